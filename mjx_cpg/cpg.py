@@ -1,0 +1,156 @@
+"""The 4-neuron Matsuoka CPG of the paper: eq. (1)-(2), Table II weights, Table III constants.
+
+    tau  du_i/dt = -u_i - sum_j w_ji y_j - beta v_i + u_e + f_i          (1)
+    tau' dv_i/dt = -v_i + y_i,           y_i = max(0, u_i)                (2)
+    tau = tau_o K_f,  tau' = tau'_o K_f
+
+Table II is read so that w_ij is the weight from neuron i onto neuron j (DESIGN.md: the literal
+reading turns the network the other way and the paper's gaits walk backwards); the network then
+cycles y1 -> y2 -> y3 -> y4, each 90 degrees behind the one before, with a period of
+1.6066 K_f seconds.
+
+Integration: classical fourth-order Runge-Kutta with a fixed step (the control tick, 10 ms by
+default, i.e. tau/28 at the fastest K_f in Table IV). The kink of max(0, u) costs RK4 its order at
+the switching instants only; against a tolerance-1e-10 `solve_ivp` solution the period and phase
+error at dt = 10 ms is under 0.1 % (tests/test_cpg.py).
+
+Because K_f scales both time constants, it only rescales time: the limit cycle is the same set
+of states for every K_f, so one fixed initial state on it (`LIMIT_CYCLE_START`, the instant where
+y1 peaks) starts every individual at the same phase.
+
+`python -m mjx_cpg.cpg --kf 0.741 --seconds 10 --csv cpg.csv --plot cpg.png` writes the outputs
+(CSV header `t,y1,y2,y3,y4`) and a plot like the paper's Fig. 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Table II, row i column j = w_ij.
+WEIGHTS = np.array(
+    [[0.0, 0.0, 2.0, 0.5],
+     [0.5, 0.0, 0.0, 2.0],
+     [2.0, 0.5, 0.0, 0.0],
+     [0.0, 2.0, 0.5, 0.0]]
+)
+# Table III.
+TAU_O = 0.2800
+TAU_PRIME_O = 0.4977
+BETA = 2.5000
+U_E = 0.4111
+# Period at K_f = 1 (solve_ivp, rtol 1e-10); the period at any K_f is PERIOD_KF1 * K_f.
+PERIOD_KF1 = 1.60658
+
+# (u1..u4, v1..v4) at the peak of y1 on the limit cycle (K_f-independent, see module docstring).
+LIMIT_CYCLE_START = np.array(
+    [0.18930896, 0.01215549, -0.09228842, 0.08779128,
+     0.08627343, 0.02740897, 0.06083217, 0.11491414]
+)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CPGState:
+    """Membrane potentials u and fatigue (adaptation) states v of the four neurons."""
+
+    u: jax.Array
+    v: jax.Array
+
+    @property
+    def y(self) -> jax.Array:
+        return jnp.maximum(self.u, 0.0)
+
+
+def initial_state() -> CPGState:
+    """The fixed start on the limit cycle shared by every individual."""
+    return CPGState(u=jnp.asarray(LIMIT_CYCLE_START[:4]), v=jnp.asarray(LIMIT_CYCLE_START[4:]))
+
+
+def derivative(state: CPGState, k_f, f) -> CPGState:
+    """Right-hand side of eq. (1)-(2); f is the feedback input (4,) (zero in open loop)."""
+    y = state.y
+    inhibition = jnp.asarray(WEIGHTS, y.dtype).T @ y  # neuron j gets sum_i w_ij y_i
+    du = (-state.u - inhibition - BETA * state.v + U_E + f) / (TAU_O * k_f)
+    dv = (-state.v + y) / (TAU_PRIME_O * k_f)
+    return CPGState(u=du, v=dv)
+
+
+def step(state: CPGState, dt, k_f, f=0.0) -> CPGState:
+    """One RK4 step of length dt (s)."""
+    f = jnp.broadcast_to(jnp.asarray(f, state.u.dtype), state.u.shape)
+
+    def add(s, ds, h):
+        return jax.tree.map(lambda a, b: a + h * b, s, ds)
+
+    k1 = derivative(state, k_f, f)
+    k2 = derivative(add(state, k1, dt / 2), k_f, f)
+    k3 = derivative(add(state, k2, dt / 2), k_f, f)
+    k4 = derivative(add(state, k3, dt), k_f, f)
+    return jax.tree.map(lambda s, a, b, c, d: s + dt / 6 * (a + 2 * b + 2 * c + d),
+                        state, k1, k2, k3, k4)
+
+
+def simulate(k_f, seconds: float, dt: float = 0.005, state: CPGState | None = None) -> jax.Array:
+    """Open-loop outputs y (n, 4) at t = 0, dt, ..., from `state` (default: the fixed start)."""
+    n = int(round(seconds / dt)) + 1
+    state = initial_state() if state is None else state
+
+    def body(s, _):
+        return step(s, dt, k_f), s.y
+
+    _, ys = jax.lax.scan(body, state, None, length=n)
+    return ys
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mjx_cpg.cpg",
+        description="Integrate the open-loop 4-neuron Matsuoka CPG and write its outputs.")
+    p.add_argument("--kf", type=float, default=1.0,
+                   help="frequency gain K_f (tau = tau_o K_f; period = 1.6066 K_f s). Default 1.0")
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated time in s (default 10)")
+    p.add_argument("--dt", type=float, default=0.005,
+                   help="RK4 step and CSV sample interval in s (default 0.005: 200 rows per s)")
+    p.add_argument("--csv", type=pathlib.Path, help="write t,y1,y2,y3,y4 to this CSV file")
+    p.add_argument("--plot", type=pathlib.Path, help="write a plot like the paper's Fig. 2 (PNG)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _parser()
+    args = p.parse_args(argv)
+    if not (args.kf > 0):
+        p.error("--kf must be positive")
+    if not (args.seconds > 0):
+        p.error("--seconds must be positive")
+    if not (0 < args.dt <= 0.01):
+        p.error("--dt must be in (0, 0.01] s (at least 100 rows per second)")
+    ys = np.asarray(simulate(args.kf, args.seconds, args.dt))
+    t = np.arange(len(ys)) * args.dt
+    print(f"K_f = {args.kf}: period {PERIOD_KF1 * args.kf:.4f} s, peak output {ys.max():.4f}, "
+          f"{len(ys)} samples")
+    try:
+        if args.csv:
+            np.savetxt(args.csv, np.column_stack([t, ys]), delimiter=",", header="t,y1,y2,y3,y4",
+                       comments="", fmt="%.6f")
+            print(f"wrote {args.csv}")
+        if args.plot:
+            from mjx_cpg.plots import plot_cpg
+
+            plot_cpg(t, ys, args.kf, args.plot)
+            print(f"wrote {args.plot}")
+    except OSError as e:
+        print(f"error: cannot write output: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,130 @@
+"""The NAO model: loading models/, resolving names to indices once, reading its sensors.
+
+`RobotIndex` is built once per model (static, hashable) and carries every index the rollout
+needs; `observe` reads one robot's `Observation` from arrays of MjData or mjx.Data alike, so the
+C MuJoCo and MJX backends share the controller and metric code exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_cpg.gait import JOINTS
+
+FSR_NAMES = ("FrontLeft", "FrontRight", "RearLeft", "RearRight")
+
+
+def models_dir() -> pathlib.Path:
+    """models/ of the source tree, or its copy installed as the package `mjx_cpg.models`."""
+    src = pathlib.Path(__file__).resolve().parents[1] / "models"
+    if (src / "nao.xml").is_file():
+        return src
+    return pathlib.Path(str(importlib.resources.files("mjx_cpg.models")))
+
+
+def load_model(scene: str = "scene.xml") -> mujoco.MjModel:
+    """A scene of models/ (default: flat ground) compiled by C MuJoCo."""
+    path = models_dir() / scene
+    if not path.is_file():
+        raise FileNotFoundError(f"no scene {scene} in {models_dir()}")
+    return mujoco.MjModel.from_xml_path(str(path))
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotIndex:
+    """Indices into MjData arrays, resolved from names once (all static ints)."""
+
+    joint_of_actuator: tuple[int, ...]  # actuator k is driven by gait.JOINTS[joint_of_actuator[k]]
+    torso_body: int
+    sole_sites: tuple[int, int]  # left, right
+    fsr_adr: tuple[int, ...]  # sensordata addresses: L FL, FR, RL, RR, then R (8)
+    fsr_pos: tuple[tuple[float, float], ...]  # contact-corner x, y in each foot's sole frame (8)
+    accel_adr: int
+    gyro_adr: int
+    stand_key: int
+
+    @classmethod
+    def resolve(cls, m: mujoco.MjModel) -> "RobotIndex":
+        names = [m.actuator(k).name for k in range(m.nu)]
+        unknown = sorted(set(names) ^ set(JOINTS))
+        if unknown:
+            raise ValueError(f"model actuators and gait.JOINTS differ: {unknown}")
+        fsr_adr, fsr_pos = [], []
+        for side in "LR":
+            sole = m.site(side + "Sole")
+            for f in FSR_NAMES:
+                fsr_adr.append(int(m.sensor(f"{side}Fsr{f}").adr[0]))
+                corner = m.geom(f"{side}Foot{f}").pos - sole.pos  # same body: ankle-roll frame
+                fsr_pos.append((float(corner[0]), float(corner[1])))
+        return cls(
+            joint_of_actuator=tuple(JOINTS.index(n) for n in names),
+            torso_body=int(m.body("torso").id),
+            sole_sites=(int(m.site("LSole").id), int(m.site("RSole").id)),
+            fsr_adr=tuple(fsr_adr),
+            fsr_pos=tuple(fsr_pos),
+            accel_adr=int(m.sensor("accelerometer").adr[0]),
+            gyro_adr=int(m.sensor("gyro").adr[0]),
+            stand_key=int(m.key("stand").id),
+        )
+
+    def ctrl_from_targets(self, targets: jax.Array) -> jax.Array:
+        """gait.targets order -> actuator order."""
+        return targets[jnp.asarray(self.joint_of_actuator)]
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Observation:
+    """What the controller and the metrics see of one robot at one instant (world frame)."""
+
+    torso_pos: jax.Array  # (3,)
+    torso_mat: jax.Array  # (3, 3) torso orientation
+    sole_pos: jax.Array  # (2, 3) left, right sole centres
+    sole_mat: jax.Array  # (2, 3, 3)
+    fsr: jax.Array  # (8,) FSR normal forces, N
+    accel: jax.Array  # (3,) accelerometer, m/s^2 (IMU frame)
+    gyro: jax.Array  # (3,) gyro, rad/s
+
+
+def observe(idx: RobotIndex, xpos, xmat, site_xpos, site_xmat, sensordata) -> Observation:
+    """Observation from the arrays of MjData (numpy) or mjx.Data (jax), unbatched."""
+    xpos, xmat, site_xpos, site_xmat, sensordata = map(
+        jnp.asarray, (xpos, xmat, site_xpos, site_xmat, sensordata))
+    soles = jnp.asarray(idx.sole_sites)
+    return Observation(
+        torso_pos=xpos[idx.torso_body],
+        torso_mat=xmat[idx.torso_body].reshape(3, 3),
+        sole_pos=site_xpos[soles],
+        sole_mat=site_xmat[soles].reshape(2, 3, 3),
+        fsr=sensordata[jnp.asarray(idx.fsr_adr)],
+        accel=sensordata[idx.accel_adr:idx.accel_adr + 3],
+        gyro=sensordata[idx.gyro_adr:idx.gyro_adr + 3],
+    )
+
+
+def observe_mjx(idx: RobotIndex, d) -> Observation:
+    return observe(idx, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
+
+
+def observe_mujoco(idx: RobotIndex, d: mujoco.MjData) -> Observation:
+    return observe(idx, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
+
+
+def stand_data(m: mujoco.MjModel, idx: RobotIndex) -> mujoco.MjData:
+    """C MjData at the `stand` keyframe, forward-computed."""
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, idx.stand_key)
+    mujoco.mj_forward(m, d)
+    return d
+
+
+def stand_pose(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    key = m.key("stand")
+    return np.array(key.qpos), np.array(key.ctrl)

@@ -1,0 +1,113 @@
+"""One robot's walk: CPG -> joint targets -> physics -> sensors -> metrics, per control tick.
+
+The controller (`control`) and the metrics are the same jax code for both backends:
+* `rollout_mjx`: a `lax.scan` over control ticks with MJX physics substeps, written for one robot
+  (vmap it over a population outside); running sums only, plus an optional qpos record.
+* `rollout_mujoco`: the same ticks stepped by C MuJoCo from Python (one jitted controller call
+  per tick), the CPU reference and the oracle for MJX.
+
+Start: the `stand` keyframe; the CPG at its fixed limit-cycle state. Over the first `ramp_s`
+seconds the targets blend linearly from the stand pose to the gait (biases and amplitudes), so no
+individual jumps from the standing pose.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_cpg import cpg, gait, metrics
+from mjx_cpg.robot import RobotIndex, observe, observe_mjx, observe_mujoco, stand_data
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """What is simulated (static: changing it recompiles)."""
+
+    duration: float = 30.0  # s
+    control_dt: float = 0.01  # s; NAO's 10 ms servo cycle; the CPG's RK4 step
+    ramp_s: float = 1.0  # s of blend from the stand pose into the gait
+
+    def n_ticks(self) -> int:
+        return int(round(self.duration / self.control_dt))
+
+    def n_substeps(self, m: mujoco.MjModel) -> int:
+        n = self.control_dt / m.opt.timestep
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise ValueError(f"control_dt {self.control_dt} is not a multiple of the physics "
+                             f"timestep {m.opt.timestep}")
+        return int(round(n))
+
+
+def control(params: gait.GaitParams, state: cpg.CPGState, t, stand_ctrl, idx: RobotIndex,
+            scenario: Scenario):
+    """One control tick: targets from the current CPG output, then advance the CPG by one tick."""
+    ramp = jnp.clip(t / scenario.ramp_s, 0.0, 1.0)
+    tgt = idx.ctrl_from_targets(gait.targets(params, state.y))
+    ctrl = stand_ctrl + ramp * (tgt - stand_ctrl)
+    return cpg.step(state, scenario.control_dt, params.k_f), ctrl
+
+
+def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
+                n_substeps: int, record: bool = False):
+    """Walk one robot from mjx.Data d0. Returns (Metrics, qpos per tick or None)."""
+    from mujoco import mjx
+
+    stand_ctrl = d0.ctrl
+
+    def substep(_, d):
+        return mjx.step(mx, d)
+
+    def tick(carry, k):
+        d, s, acc = carry
+        t = k * scenario.control_dt
+        acc = metrics.update(acc, observe_mjx(idx, d), t)
+        s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
+        d = jax.lax.fori_loop(0, n_substeps, substep, d.replace(ctrl=ctrl))
+        return (d, s, acc), (d.qpos if record else None)
+
+    carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)))
+    n = scenario.n_ticks()
+    (d, _, acc), qpos = jax.lax.scan(tick, carry0, jnp.arange(n))
+    acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt)
+    return acc, qpos
+
+
+@functools.partial(jax.jit, static_argnames=("idx", "scenario"))
+def _tick_jit(params, s, acc, k, obs_arrays, stand_ctrl, idx, scenario):
+    t = k * scenario.control_dt
+    acc = metrics.update(acc, observe(idx, *obs_arrays), t)
+    s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
+    return s, acc, ctrl
+
+
+def rollout_mujoco(m: mujoco.MjModel, idx: RobotIndex, params: gait.GaitParams,
+                   scenario: Scenario, record: bool = False):
+    """Walk one robot in C MuJoCo. Returns (Metrics, qpos per tick (n, nq) or None)."""
+    d = stand_data(m, idx)
+    n_sub = scenario.n_substeps(m)
+    stand_ctrl = jnp.asarray(d.ctrl, jnp.float32)
+    arrays = lambda: (d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)  # noqa: E731
+    s, acc = cpg.initial_state(), metrics.init(observe_mujoco(idx, d))
+    n = scenario.n_ticks()
+    qpos = np.empty((n, m.nq)) if record else None
+    for k in range(n):
+        s, acc, ctrl = _tick_jit(params, s, acc, k, arrays(), stand_ctrl, idx, scenario)
+        d.ctrl[:] = np.asarray(ctrl)
+        mujoco.mj_step(m, d, nstep=n_sub)
+        if record:
+            qpos[k] = d.qpos
+    acc = metrics.update(acc, observe_mujoco(idx, d), n * scenario.control_dt)
+    return acc, qpos
+
+
+def mjx_initial_data(m: mujoco.MjModel, idx: RobotIndex, mx=None):
+    """mjx.Data at the stand keyframe (forward-computed)."""
+    from mujoco import mjx
+
+    return mjx.put_data(m, stand_data(m, idx))

@@ -1,0 +1,36 @@
+"""Shared command-line plumbing: user errors become one line on stderr and exit status 2."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+
+class UserError(Exception):
+    """Bad input or an impossible request; its message is shown to the user as is."""
+
+
+def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) -> int:
+    """Call main(argv); a UserError or a TableError is reported in one line, exit status 2."""
+    from mjx_cpg.tables import TableError
+
+    try:
+        return main(argv)
+    except (UserError, TableError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def writable_file(path) -> None:
+    """Refuse early (before a long run) an output path whose folder is missing or unwritable."""
+    import os
+    import pathlib
+
+    parent = pathlib.Path(path).resolve().parent
+    if not parent.is_dir():
+        raise UserError(f"cannot write {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"cannot write {path}: folder {parent} is not writable")

@@ -1,0 +1,43 @@
+"""Figures: the CPG outputs (the paper's Fig. 2) and a walk's torso path."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_cpg(t: np.ndarray, ys: np.ndarray, k_f: float, path) -> None:
+    """Four stacked panels, one per neuron output, like Fig. 2."""
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(8, 6))
+    for i, ax in enumerate(axes):
+        ax.plot(t, ys[:, i], lw=1.2, color=f"C{i}")
+        ax.set_ylabel(f"$y_{i + 1}$")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"4-neuron Matsuoka CPG, open loop, $K_f$ = {k_f:g}")
+    axes[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path) -> None:
+    """Torso path from above and forward distance against the requested speed's line."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ax1.plot(torso_xy[:, 0], torso_xy[:, 1])
+    ax1.set_xlabel("x (m)")
+    ax1.set_ylabel("y (m)")
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.set_title("torso path (top view)")
+    ax2.plot(t, torso_xy[:, 0] - torso_xy[0, 0], label="measured")
+    ax2.plot(t, speed_cm_s / 100 * t, "--", label=f"{speed_cm_s:g} cm/s")
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("forward distance (m)")
+    ax2.legend()
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

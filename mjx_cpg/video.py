@@ -19,7 +19,13 @@ def write_video(m: mujoco.MjModel, qpos: np.ndarray, dt: float, path, fps: int =
     every = max(1, int(round(1.0 / (fps * dt))))
     d = mujoco.MjData(m)
     height, width = size
-    renderer = mujoco.Renderer(m, height, width)
+    try:
+        renderer = mujoco.Renderer(m, height, width)
+    except Exception as e:  # no OpenGL: say how to get one instead of a backtrace
+        from mjx_cpg.cli import UserError
+
+        raise UserError(f"cannot render video ({e}); set MUJOCO_GL=egl (or osmesa) before "
+                        "mujoco is imported") from None
     n = 0
     try:
         with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:

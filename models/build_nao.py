@@ -143,7 +143,7 @@ def merged_forearm_hand():
 
 def joint(name: str, axis, cls: str) -> str:
     lo, hi = RANGES[name]
-    return f'<joint name="{name}" class="{cls}" axis="{fmt(*axis)}" range="{lo:.6g} {hi:.6g}"/>'
+    return f'<joint name="{name}" class="{cls}" axis="{fmt(*axis)}" range="{lo:.7g} {hi:.7g}"/>'
 
 
 def arm(side: str) -> str:
@@ -242,7 +242,7 @@ def actuators() -> str:
     lines = []
     for name, cls in ACTUATED:
         lines.append(f'<position name="{name.removeprefix("L") if name == "LHipYawPitch" else name}" '
-                     f'joint="{name}" class="{cls}" ctrlrange="{RANGES[name][0]:.6g} {RANGES[name][1]:.6g}"/>')
+                     f'joint="{name}" class="{cls}" ctrlrange="{RANGES[name][0]:.7g} {RANGES[name][1]:.7g}"/>')
     return "\n    ".join(lines)
 
 

@@ -75,21 +75,21 @@
       </body>
       <body name="LPelvis" pos="0 0.05 -0.085">
         <inertial pos="-0.00781 -0.01114 0.02661" mass="0.06981" fullinertia="2.341e-05 4.764e-05 4.97e-05 1.08e-06 -1.76e-06 2.76e-06"/>
-        <joint name="LHipYawPitch" class="leg_roll" axis="0 0.707107 -0.707107" range="-1.1453 0.740718"/>
+        <joint name="LHipYawPitch" class="leg_roll" axis="0 0.707107 -0.707107" range="-1.145303 0.740718"/>
         <body name="LHip">
           <inertial pos="-0.01549 0.00029 -0.00515" mass="0.14053" fullinertia="2.384e-05 6.082e-05 5.437e-05 -6.5e-07 7.13e-06 -2.1e-07"/>
           <joint name="LHipRoll" class="leg_roll" axis="1 0 0" range="-0.379472 0.790477"/>
           <body name="LThigh">
             <inertial pos="0.00138 0.00221 -0.05373" mass="0.38968" fullinertia="0.0005098 0.0004654 0.0003011 2.11e-06 5.642e-05 -7.91e-06"/>
-            <joint name="LHipPitch" class="leg_pitch" axis="0 1 0" range="-1.53589 0.48409"/>
+            <joint name="LHipPitch" class="leg_pitch" axis="0 1 0" range="-1.535889 0.48409"/>
             <geom class="visual" type="box" pos="0 0 -0.05" size="0.035 0.035 0.045"/>
             <body name="LTibia" pos="0 0 -0.1">
               <inertial pos="0.00453 0.00225 -0.04936" mass="0.30142" fullinertia="0.0004462 0.0003881 0.0001855 3.71e-06 -3.09e-05 6.02e-06"/>
-              <joint name="LKneePitch" class="leg_pitch" axis="0 1 0" range="-0.092346 2.11253"/>
+              <joint name="LKneePitch" class="leg_pitch" axis="0 1 0" range="-0.092346 2.112528"/>
               <geom class="visual" type="box" pos="0 0 -0.05" size="0.035 0.035 0.045"/>
               <body name="LAnklePitch" pos="0 0 -0.1029">
                 <inertial pos="0.00045 0.00029 0.00685" mass="0.13416" fullinertia="3.22e-05 6.794e-05 5.483e-05 -1e-08 4.28e-06 2.8e-07"/>
-                <joint name="LAnklePitch" class="leg_pitch" axis="0 1 0" range="-1.18952 0.922747"/>
+                <joint name="LAnklePitch" class="leg_pitch" axis="0 1 0" range="-1.189516 0.922747"/>
                 <body name="LFoot">
                   <inertial pos="0.02542 0.0033 -0.03239" mass="0.17184" fullinertia="8.729e-05 0.00035302 0.00041285 8.72e-06 -2.11e-06 3.7e-07"/>
                   <joint name="LAnkleRoll" class="leg_roll" axis="1 0 0" range="-0.39788 0.769001"/>
@@ -111,21 +111,21 @@
       </body>
       <body name="RPelvis" pos="0 -0.05 -0.085">
         <inertial pos="-0.00781 0.01114 0.02661" mass="0.06981" fullinertia="2.341e-05 4.764e-05 4.97e-05 -1.08e-06 -1.76e-06 -2.76e-06"/>
-        <joint name="RHipYawPitch" class="leg_roll" axis="0 0.707107 0.707107" range="-1.1453 0.740718"/>
+        <joint name="RHipYawPitch" class="leg_roll" axis="0 0.707107 0.707107" range="-1.145303 0.740718"/>
         <body name="RHip">
           <inertial pos="-0.01549 -0.00029 -0.00515" mass="0.14053" fullinertia="2.384e-05 6.082e-05 5.437e-05 6.5e-07 7.13e-06 2.1e-07"/>
           <joint name="RHipRoll" class="leg_roll" axis="1 0 0" range="-0.790477 0.379472"/>
           <body name="RThigh">
             <inertial pos="0.00138 -0.00221 -0.05373" mass="0.38968" fullinertia="0.0005098 0.0004654 0.0003011 -2.11e-06 5.642e-05 7.91e-06"/>
-            <joint name="RHipPitch" class="leg_pitch" axis="0 1 0" range="-1.53589 0.48409"/>
+            <joint name="RHipPitch" class="leg_pitch" axis="0 1 0" range="-1.535889 0.48409"/>
             <geom class="visual" type="box" pos="0 0 -0.05" size="0.035 0.035 0.045"/>
             <body name="RTibia" pos="0 0 -0.1">
               <inertial pos="0.00453 -0.00225 -0.04936" mass="0.30142" fullinertia="0.0004462 0.0003881 0.0001855 -3.71e-06 -3.09e-05 -6.02e-06"/>
-              <joint name="RKneePitch" class="leg_pitch" axis="0 1 0" range="-0.103083 2.1202"/>
+              <joint name="RKneePitch" class="leg_pitch" axis="0 1 0" range="-0.103083 2.120198"/>
               <geom class="visual" type="box" pos="0 0 -0.05" size="0.035 0.035 0.045"/>
               <body name="RAnklePitch" pos="0 0 -0.1029">
                 <inertial pos="0.00045 -0.00029 0.00685" mass="0.13416" fullinertia="3.22e-05 6.794e-05 5.483e-05 1e-08 4.28e-06 -2.8e-07"/>
-                <joint name="RAnklePitch" class="leg_pitch" axis="0 1 0" range="-1.18645 0.932056"/>
+                <joint name="RAnklePitch" class="leg_pitch" axis="0 1 0" range="-1.186448 0.932056"/>
                 <body name="RFoot">
                   <inertial pos="0.02542 -0.0033 -0.03239" mass="0.17184" fullinertia="8.729e-05 0.00035302 0.00041285 -8.72e-06 -2.11e-06 -3.7e-07"/>
                   <joint name="RAnkleRoll" class="leg_roll" axis="1 0 0" range="-0.768992 0.397935"/>
@@ -162,16 +162,16 @@
     <position name="RShoulderRoll" joint="RShoulderRoll" class="arm_roll" ctrlrange="-1.3265 0.3142"/>
     <position name="RElbowYaw" joint="RElbowYaw" class="head_yaw" ctrlrange="-2.0857 2.0857"/>
     <position name="RElbowRoll" joint="RElbowRoll" class="arm_roll" ctrlrange="0.0349 1.5446"/>
-    <position name="HipYawPitch" joint="LHipYawPitch" class="leg_roll" ctrlrange="-1.1453 0.740718"/>
+    <position name="HipYawPitch" joint="LHipYawPitch" class="leg_roll" ctrlrange="-1.145303 0.740718"/>
     <position name="LHipRoll" joint="LHipRoll" class="leg_roll" ctrlrange="-0.379472 0.790477"/>
-    <position name="LHipPitch" joint="LHipPitch" class="leg_pitch" ctrlrange="-1.53589 0.48409"/>
-    <position name="LKneePitch" joint="LKneePitch" class="leg_pitch" ctrlrange="-0.092346 2.11253"/>
-    <position name="LAnklePitch" joint="LAnklePitch" class="leg_pitch" ctrlrange="-1.18952 0.922747"/>
+    <position name="LHipPitch" joint="LHipPitch" class="leg_pitch" ctrlrange="-1.535889 0.48409"/>
+    <position name="LKneePitch" joint="LKneePitch" class="leg_pitch" ctrlrange="-0.092346 2.112528"/>
+    <position name="LAnklePitch" joint="LAnklePitch" class="leg_pitch" ctrlrange="-1.189516 0.922747"/>
     <position name="LAnkleRoll" joint="LAnkleRoll" class="leg_roll" ctrlrange="-0.39788 0.769001"/>
     <position name="RHipRoll" joint="RHipRoll" class="leg_roll" ctrlrange="-0.790477 0.379472"/>
-    <position name="RHipPitch" joint="RHipPitch" class="leg_pitch" ctrlrange="-1.53589 0.48409"/>
-    <position name="RKneePitch" joint="RKneePitch" class="leg_pitch" ctrlrange="-0.103083 2.1202"/>
-    <position name="RAnklePitch" joint="RAnklePitch" class="leg_pitch" ctrlrange="-1.18645 0.932056"/>
+    <position name="RHipPitch" joint="RHipPitch" class="leg_pitch" ctrlrange="-1.535889 0.48409"/>
+    <position name="RKneePitch" joint="RKneePitch" class="leg_pitch" ctrlrange="-0.103083 2.120198"/>
+    <position name="RAnklePitch" joint="RAnklePitch" class="leg_pitch" ctrlrange="-1.186448 0.932056"/>
     <position name="RAnkleRoll" joint="RAnkleRoll" class="leg_roll" ctrlrange="-0.768992 0.397935"/>
   </actuator>
   <sensor>

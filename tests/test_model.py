@@ -1,0 +1,132 @@
+"""models/nao.xml against shared/nao-facts.md, and the robot standing in C MuJoCo and in MJX."""
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_cpg import gait, robot
+
+MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
+sys.path.insert(0, str(MODELS))
+import build_nao  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def model():
+    return robot.load_model()
+
+
+def test_generated_xml_is_up_to_date():
+    r = subprocess.run([sys.executable, str(MODELS / "build_nao.py"), "--check"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_structure_is_the_papers_21_dof_nao(model):
+    hinges = [model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == 3]
+    assert model.nu == 21 and len(hinges) == 22  # L/R HipYawPitch: two joints, one motor
+    assert sorted(model.actuator(k).name for k in range(model.nu)) == sorted(gait.JOINTS)
+    assert model.body_subtreemass[model.body("torso").id] == pytest.approx(5.30535, abs=1e-4)
+    assert model.body_mass[model.body("LForeArm").id] == pytest.approx(0.07761 + 0.18533)
+    for name, (lo, hi) in build_nao.RANGES.items():
+        np.testing.assert_allclose(model.joint(name).range, (lo, hi), atol=1e-6, err_msg=name)
+    np.testing.assert_allclose(model.joint("LHipYawPitch").axis, [0, 0.7071, -0.7071], atol=1e-4)
+    np.testing.assert_allclose(model.joint("RHipYawPitch").axis, [0, 0.7071, 0.7071], atol=1e-4)
+    for name, axis in (("LKneePitch", [0, 1, 0]), ("RHipRoll", [1, 0, 0]),
+                       ("LElbowRoll", [0, 0, 1]), ("RElbowYaw", [1, 0, 0])):
+        np.testing.assert_allclose(model.joint(name).axis, axis, err_msg=name)
+    eq = model.equality("HipYawPitch_coupling")
+    assert {model.joint(eq.obj1id[0]).name, model.joint(eq.obj2id[0]).name} == {
+        "LHipYawPitch", "RHipYawPitch"}
+
+
+def test_right_side_mirrors_left(model):
+    for left in ("LThigh", "LTibia", "LFoot", "LBiceps", "LPelvis"):
+        lb, rb = model.body(left), model.body("R" + left[1:])
+        np.testing.assert_allclose(rb.ipos, lb.ipos * [1, -1, 1], atol=1e-9)
+        assert rb.mass == lb.mass
+        np.testing.assert_allclose(rb.inertia, lb.inertia, rtol=1e-9)
+
+
+def test_leg_offsets_and_sole(model):
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)  # zero pose: straight legs
+    torso = d.body("torso").xpos
+    for side, y in (("L", 0.05), ("R", -0.05)):
+        np.testing.assert_allclose(d.body(side + "Pelvis").xpos - torso, [0, y, -0.085], atol=1e-9)
+        sole = d.site(side + "Sole").xpos - torso
+        assert sole[2] == pytest.approx(-0.3331, abs=1e-4)  # 85 + 100 + 102.9 + 45.19 mm
+
+
+def test_fsr_sites_at_published_positions(model):
+    for side, table in (("L", build_nao.FSR_LEFT), ("R", build_nao.FSR_RIGHT)):
+        for name, (x, y) in table.items():
+            np.testing.assert_allclose(model.site(f"{side}Fsr{name}").pos,
+                                       [x, y, -0.04519], atol=1e-9)
+
+
+def test_only_soles_touch_the_floor(model):
+    assert model.npair == 8
+    assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
+    floor = model.geom("floor").id
+    for k in range(model.npair):
+        other = model.pair_geom2[k] if model.pair_geom1[k] == floor else model.pair_geom1[k]
+        assert "Foot" in model.geom(other).name
+
+
+def test_actuator_order_mapping(model):
+    idx = robot.RobotIndex.resolve(model)
+    values = jnp.arange(len(gait.JOINTS), dtype=jnp.float32)
+    ctrl = np.asarray(idx.ctrl_from_targets(values))
+    for k in range(model.nu):
+        assert ctrl[k] == gait.JOINTS.index(model.actuator(k).name)
+
+
+def test_servos_follow_a_1hz_sine():
+    r = subprocess.run([sys.executable, str(MODELS / "servo_check.py"), "--json"],
+                       capture_output=True, text=True, check=True)
+    for row in json.loads(r.stdout):
+        assert abs(row["amplitude_ratio"] - 1) < 0.06, row
+        assert 0 < row["lag_deg"] < 10, row
+
+
+def stand_check(trajectory_z, tilt_deg, fsr_sum, weight):
+    assert np.ptp(trajectory_z) < 0.005  # torso moved less than 5 mm vertically in 5 s
+    assert tilt_deg.max() - tilt_deg.min() < 1.0
+    assert fsr_sum == pytest.approx(weight, rel=0.02)  # the feet carry the whole robot
+
+
+def test_holds_stand_for_5s_in_c_mujoco(model):
+    idx = robot.RobotIndex.resolve(model)
+    d = robot.stand_data(model, idx)
+    zs, tilts = [], []
+    for _ in range(1000):
+        mujoco.mj_step(model, d)
+        zs.append(d.qpos[2])
+        tilts.append(np.degrees(np.arccos(d.xmat[1][8])))
+    weight = model.body_subtreemass[1] * 9.81
+    stand_check(np.array(zs), np.array(tilts), d.sensordata[list(idx.fsr_adr)].sum(), weight)
+    assert abs(d.qpos[0] - model.key("stand").qpos[0]) < 0.005
+
+
+def test_holds_stand_for_5s_in_mjx(model):
+    idx = robot.RobotIndex.resolve(model)
+    mx = mjx.put_model(model)
+    d0 = mjx.put_data(model, robot.stand_data(model, idx))
+
+    def body(d, _):
+        d = mjx.step(mx, d)
+        return d, (d.qpos[2], d.xmat[1, 2, 2])
+
+    d, (zs, czz) = jax.jit(lambda d: jax.lax.scan(body, d, None, length=1000))(d0)
+    weight = model.body_subtreemass[1] * 9.81
+    fsr = np.asarray(d.sensordata)[list(idx.fsr_adr)].sum()
+    stand_check(np.asarray(zs), np.degrees(np.arccos(np.clip(np.asarray(czz), -1, 1))), fsr, weight)

@@ -1,0 +1,106 @@
+"""Rollouts: MJX against C MuJoCo (oracle), metrics, and the evaluate command."""
+
+import functools
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_cpg import evaluate, gait, metrics, robot, rollout, tables
+
+
+@pytest.fixture(scope="module")
+def setup():
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    e = tables.paper_table().entry(5.0)
+    return m, idx, gait.GaitParams.from_genes(jnp.asarray(e.genes), e.xi, e.K_f)
+
+
+def test_mjx_matches_c_mujoco_for_one_second(setup):
+    """Same controller, same controls, both physics engines: the walks agree to 0.1 mm / 1e-4 rad.
+
+    MJX runs in float32 and C MuJoCo in float64; on this model the two trajectories differ by
+    about 2e-6 after 1 s of walking (200 steps with contacts making and breaking), so 1e-4 leaves
+    a 50x margin while still catching any real modelling difference (a changed contact, solver
+    option or sensor moves the torso by millimetres within 1 s).
+    """
+    m, idx, params = setup
+    scenario = rollout.Scenario(duration=1.0)
+    walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
+                                     n_substeps=2, record=True))
+    acc_j, q_j = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
+    acc_c, q_c = rollout.rollout_mujoco(m, idx, params, scenario, record=True)
+    q_j = np.asarray(q_j)
+    assert q_j.shape == q_c.shape == (100, m.nq)
+    assert np.abs(q_c - q_c[0]).max() > 0.1  # the robot really moved (the gait ramped in)
+    np.testing.assert_allclose(q_j[:, :3], q_c[:, :3], atol=1e-4)  # torso position, m
+    np.testing.assert_allclose(q_j[:, 3:], q_c[:, 3:], atol=1e-4)  # orientation, joint angles
+    sj, sc = metrics.summary(acc_j, 1.0), metrics.summary(acc_c, 1.0)
+    assert sj["distance_m"] == pytest.approx(sc["distance_m"], abs=1e-4)
+
+
+def test_paper_gait_walks_forward_upright(setup):
+    m, idx, params = setup
+    acc, _ = rollout.rollout_mujoco(m, idx, params, rollout.Scenario(duration=6.0))
+    s = metrics.summary(acc, 6.0)
+    assert not s["fell"] and not s["diverged"]
+    assert s["velocity_cm_s"] > 1.5  # forward, not backwards (the CPG's direction matters)
+    assert s["max_torso_inclination_deg"] < 16.0
+
+
+def _obs(z=0.28, tilt_deg=0.0, nan=False):
+    c, s = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
+    pos = np.array([0.1, 0.02, np.nan if nan else z])
+    return robot.Observation(torso_pos=jnp.asarray(pos), torso_mat=jnp.asarray(
+        [[c, 0, s], [0, 1, 0], [-s, 0, c]]), sole_pos=jnp.zeros((2, 3)),
+        sole_mat=jnp.tile(jnp.eye(3), (2, 1, 1)), fsr=jnp.zeros(8), accel=jnp.zeros(3),
+        gyro=jnp.zeros(3))
+
+
+def test_metrics_fall_tilt_and_divergence():
+    acc = metrics.init(_obs())
+    acc = metrics.update(acc, _obs(tilt_deg=20.0), 0.5)
+    assert not np.isfinite(acc.fall_time) and np.degrees(acc.max_tilt) == pytest.approx(20, abs=1e-3)
+    acc = metrics.update(acc, _obs(z=0.1), 1.5)
+    acc = metrics.update(acc, _obs(z=0.05), 2.0)
+    assert float(acc.fall_time) == 1.5 and float(acc.min_height) == pytest.approx(0.05)
+    acc = metrics.update(acc, _obs(nan=True), 2.5)
+    s = metrics.summary(acc, 3.0)
+    assert s["diverged"] and s["fell"] and s["fall_time_s"] == 1.5
+    assert np.isfinite(s["min_torso_height_m"]) and np.isfinite(s["velocity_cm_s"])
+    acc = metrics.update(metrics.init(_obs()), _obs(tilt_deg=60.0), 0.7)
+    assert float(acc.fall_time) == pytest.approx(0.7)
+
+
+def test_evaluate_json_output(capsys, tmp_path):
+    video, plot = tmp_path / "walk.mp4", tmp_path / "walk.png"
+    assert evaluate.main(["paper", "--speed", "5", "--duration", "2", "--json",
+                          "--video", str(video), "--plot", str(plot)]) == 0
+    r = json.loads(capsys.readouterr().out)
+    for key, kind in (("velocity_cm_s", float), ("distance_m", float),
+                      ("lateral_deviation_m", float), ("fell", bool),
+                      ("min_torso_height_m", float), ("max_torso_inclination_deg", float)):
+        assert isinstance(r[key], kind), key
+    assert r["fall_time_s"] is None and r["fell"] is False
+    assert r["video_frames"] == 50  # 2 s at 25 fps
+    assert video.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["paper", "--speed", "4"], "no entry for 4 cm/s"),
+    (["missing.json", "--speed", "5"], "no such table file"),
+    (["paper", "--speed", "5", "--duration", "0"], "--duration must be positive"),
+    (["paper", "--speed", "5", "--video", "/nonexistent/dir/w.mp4"], "does not exist"),
+    (["paper", "--speed", "5", "--backend", "gpu"], "invalid choice"),
+])
+def test_evaluate_bad_input_is_one_line_and_exit_2(args, message):
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", *args],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert message in r.stderr and "Traceback" not in r.stderr

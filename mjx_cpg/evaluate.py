@@ -59,7 +59,7 @@ def evaluate(table_name: str, speed: float, duration: float, backend: str, recor
     if backend == "mujoco":
         acc, qpos = rollout.rollout_mujoco(m, idx, params, scenario, record=record)
     else:
-        from mujoco import mjx
+        mjx = robot.import_mjx()
 
         walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
                                          n_substeps=scenario.n_substeps(m), record=record))

@@ -7,8 +7,11 @@ C MuJoCo and MJX backends share the controller and metric code exactly.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
 import importlib.resources
+import io
 import pathlib
 
 import jax
@@ -27,6 +30,15 @@ def models_dir() -> pathlib.Path:
     if (src / "nao.xml").is_file():
         return src
     return pathlib.Path(str(importlib.resources.files("mjx_cpg.models")))
+
+
+@functools.cache
+def import_mjx():
+    """mujoco.mjx, imported without its stdout notes ("Failed to import warp") when warp-lang is
+    absent, as on CPU-only machines: they would corrupt --json output."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
 
 
 def load_model(scene: str = "scene.xml") -> mujoco.MjModel:

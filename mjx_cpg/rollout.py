@@ -22,7 +22,8 @@ import mujoco
 import numpy as np
 
 from mjx_cpg import cpg, gait, metrics
-from mjx_cpg.robot import RobotIndex, observe, observe_mjx, observe_mujoco, stand_data
+from mjx_cpg.robot import (RobotIndex, import_mjx, observe, observe_mjx, observe_mujoco,
+                           stand_data)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,7 +57,7 @@ def control(params: gait.GaitParams, state: cpg.CPGState, t, stand_ctrl, idx: Ro
 def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
                 n_substeps: int, record: bool = False):
     """Walk one robot from mjx.Data d0. Returns (Metrics, qpos per tick or None)."""
-    from mujoco import mjx
+    mjx = import_mjx()
 
     stand_ctrl = d0.ctrl
 
@@ -106,8 +107,8 @@ def rollout_mujoco(m: mujoco.MjModel, idx: RobotIndex, params: gait.GaitParams,
     return acc, qpos
 
 
-def mjx_initial_data(m: mujoco.MjModel, idx: RobotIndex, mx=None):
+def mjx_initial_data(m: mujoco.MjModel, idx: RobotIndex):
     """mjx.Data at the stand keyframe (forward-computed)."""
-    from mujoco import mjx
+    mjx = import_mjx()
 
     return mjx.put_data(m, stand_data(m, idx))

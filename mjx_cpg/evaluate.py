@@ -63,7 +63,7 @@ def evaluate(table_name: str, speed: float, duration: float, backend: str, recor
 
         walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
                                          n_substeps=scenario.n_substeps(m), record=record))
-        acc, qpos = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
+        acc, _, qpos = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
         acc = jax.block_until_ready(acc)
         qpos = None if qpos is None else np.asarray(qpos)
     wall = time.perf_counter() - t0

@@ -53,9 +53,11 @@ class GaitParams:
 
     @classmethod
     def from_genes(cls, genes, xi, k_f, k5=0.0) -> "GaitParams":
-        """genes: (..., 10) in the order of GENES."""
+        """genes: (..., 10) in the order of GENES; xi, k_f, k5 broadcast to its batch shape."""
         genes = jnp.asarray(genes)
-        return cls(**{g: genes[..., i] for i, g in enumerate(GENES)}, xi=xi, k_f=k_f, k5=k5)
+        batch = lambda x: jnp.broadcast_to(jnp.asarray(x, genes.dtype), genes.shape[:-1])  # noqa: E731
+        return cls(**{g: genes[..., i] for i, g in enumerate(GENES)}, xi=batch(xi), k_f=batch(k_f),
+                   k5=batch(k5))
 
     def genes(self) -> jax.Array:
         return jnp.stack([jnp.asarray(getattr(self, g)) for g in GENES], axis=-1)

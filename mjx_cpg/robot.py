@@ -17,7 +17,6 @@ import pathlib
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 
 from mjx_cpg.gait import JOINTS
 
@@ -57,7 +56,7 @@ class RobotIndex:
     torso_body: int
     sole_sites: tuple[int, int]  # left, right
     fsr_adr: tuple[int, ...]  # sensordata addresses: L FL, FR, RL, RR, then R (8)
-    fsr_pos: tuple[tuple[float, float], ...]  # contact-corner x, y in each foot's sole frame (8)
+    corner_xy: tuple[tuple[float, float], ...]  # contact-corner x, y in each foot's sole frame (8)
     accel_adr: int
     gyro_adr: int
     stand_key: int
@@ -68,19 +67,19 @@ class RobotIndex:
         unknown = sorted(set(names) ^ set(JOINTS))
         if unknown:
             raise ValueError(f"model actuators and gait.JOINTS differ: {unknown}")
-        fsr_adr, fsr_pos = [], []
+        fsr_adr, corner_xy = [], []
         for side in "LR":
             sole = m.site(side + "Sole")
             for f in FSR_NAMES:
                 fsr_adr.append(int(m.sensor(f"{side}Fsr{f}").adr[0]))
                 corner = m.geom(f"{side}Foot{f}").pos - sole.pos  # same body: ankle-roll frame
-                fsr_pos.append((float(corner[0]), float(corner[1])))
+                corner_xy.append((float(corner[0]), float(corner[1])))
         return cls(
             joint_of_actuator=tuple(JOINTS.index(n) for n in names),
             torso_body=int(m.body("torso").id),
             sole_sites=(int(m.site("LSole").id), int(m.site("RSole").id)),
             fsr_adr=tuple(fsr_adr),
-            fsr_pos=tuple(fsr_pos),
+            corner_xy=tuple(corner_xy),
             accel_adr=int(m.sensor("accelerometer").adr[0]),
             gyro_adr=int(m.sensor("gyro").adr[0]),
             stand_key=int(m.key("stand").id),
@@ -100,7 +99,8 @@ class Observation:
     torso_mat: jax.Array  # (3, 3) torso orientation
     sole_pos: jax.Array  # (2, 3) left, right sole centres
     sole_mat: jax.Array  # (2, 3, 3)
-    fsr: jax.Array  # (8,) FSR normal forces, N
+    corners: jax.Array  # (8, 3) the sole-corner contact points, in FSR order (L FL..RR, R ...)
+    fsr: jax.Array  # (8,) FSR normal forces, N (the force under each corner)
     accel: jax.Array  # (3,) accelerometer, m/s^2 (IMU frame)
     gyro: jax.Array  # (3,) gyro, rad/s
 
@@ -110,11 +110,16 @@ def observe(idx: RobotIndex, xpos, xmat, site_xpos, site_xmat, sensordata) -> Ob
     xpos, xmat, site_xpos, site_xmat, sensordata = map(
         jnp.asarray, (xpos, xmat, site_xpos, site_xmat, sensordata))
     soles = jnp.asarray(idx.sole_sites)
+    sole_pos, sole_mat = site_xpos[soles], site_xmat[soles].reshape(2, 3, 3)
+    local = jnp.asarray(idx.corner_xy, sole_pos.dtype).reshape(2, 4, 2)
+    local = jnp.concatenate([local, jnp.zeros_like(local[..., :1])], -1)  # on the sole plane
+    corners = sole_pos[:, None, :] + jnp.einsum("fij,fkj->fki", sole_mat, local)
     return Observation(
         torso_pos=xpos[idx.torso_body],
         torso_mat=xmat[idx.torso_body].reshape(3, 3),
-        sole_pos=site_xpos[soles],
-        sole_mat=site_xmat[soles].reshape(2, 3, 3),
+        sole_pos=sole_pos,
+        sole_mat=sole_mat,
+        corners=corners.reshape(8, 3),
         fsr=sensordata[jnp.asarray(idx.fsr_adr)],
         accel=sensordata[idx.accel_adr:idx.accel_adr + 3],
         gyro=sensordata[idx.gyro_adr:idx.gyro_adr + 3],
@@ -136,7 +141,3 @@ def stand_data(m: mujoco.MjModel, idx: RobotIndex) -> mujoco.MjData:
     mujoco.mj_forward(m, d)
     return d
 
-
-def stand_pose(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    key = m.key("stand")
-    return np.array(key.qpos), np.array(key.ctrl)

@@ -54,37 +54,67 @@ def control(params: gait.GaitParams, state: cpg.CPGState, t, stand_ctrl, idx: Ro
     return cpg.step(state, scenario.control_dt, params.k_f), ctrl
 
 
+# MuJoCo Warp's per-world overflow bits that mean a buffer was too small (results then differ
+# silently): NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD, CONTACT_MATCH, NVMAX,
+# EPA_HORIZON, TACTILE. Not ITERATIONS / LS_ITERATIONS: hitting the iteration limit is by design.
+WARP_BUFFER_OVERFLOW_BITS = 0x1FF | 0x800
+
+
+def buffer_overflow(d) -> jax.Array:
+    """True where an MJX-Warp buffer overflowed in the last step; always False for MJX-JAX."""
+    impl = getattr(d, "_impl", None)
+    flags = getattr(impl, "overflow", None)
+    if flags is None:
+        return jnp.asarray(False)
+    return jnp.any((flags & WARP_BUFFER_OVERFLOW_BITS) != 0)
+
+
 def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
                 n_substeps: int, record: bool = False):
-    """Walk one robot from mjx.Data d0. Returns (Metrics, qpos per tick or None)."""
+    """Walk one robot from mjx.Data d0.
+
+    Returns (Metrics, overflow, qpos per tick or None); `overflow` is True if any physics
+    buffer overflowed (MJX-Warp), in which case the walk must not be trusted.
+    """
     mjx = import_mjx()
 
     stand_ctrl = d0.ctrl
 
-    def substep(_, d):
-        return mjx.step(mx, d)
+    def substep(_, carry):
+        d, overflow = carry
+        d = mjx.step(mx, d)
+        return d, overflow | buffer_overflow(d)
 
     def tick(carry, k):
-        d, s, acc = carry
+        d, s, acc, overflow = carry
         t = k * scenario.control_dt
-        acc = metrics.update(acc, observe_mjx(idx, d), t)
+        acc = metrics.update(acc, observe_mjx(idx, d), t, scenario.control_dt)
         s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
-        d = jax.lax.fori_loop(0, n_substeps, substep, d.replace(ctrl=ctrl))
-        return (d, s, acc), (d.qpos if record else None)
+        d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow))
+        return (d, s, acc, overflow), (d.qpos if record else None)
 
-    carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)))
+    carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))
     n = scenario.n_ticks()
-    (d, _, acc), qpos = jax.lax.scan(tick, carry0, jnp.arange(n))
-    acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt)
-    return acc, qpos
+    (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, jnp.arange(n))
+    acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt, scenario.control_dt)
+    return acc, overflow, qpos
 
 
-@functools.partial(jax.jit, static_argnames=("idx", "scenario"))
-def _tick_jit(params, s, acc, k, obs_arrays, stand_ctrl, idx, scenario):
+def tick(params, s, acc, k, obs_arrays, stand_ctrl, idx: RobotIndex, scenario: Scenario):
+    """Metrics update and control for one tick of a C MuJoCo walk (arrays of MjData)."""
     t = k * scenario.control_dt
-    acc = metrics.update(acc, observe(idx, *obs_arrays), t)
+    acc = metrics.update(acc, observe(idx, *obs_arrays), t, scenario.control_dt)
     s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
     return s, acc, ctrl
+
+
+_tick_jit = jax.jit(tick, static_argnames=("idx", "scenario"))
+
+
+def diverged_in_c(warnings) -> np.ndarray:
+    """C MuJoCo resets a simulation whose accelerations blow up (mjWARN_BADQACC) instead of
+    returning NaN; its warning counter is the only trace, so it counts as divergence."""
+    return np.asarray(warnings)[..., mujoco.mjtWarning.mjWARN_BADQACC, 1] > 0
 
 
 def rollout_mujoco(m: mujoco.MjModel, idx: RobotIndex, params: gait.GaitParams,
@@ -103,8 +133,9 @@ def rollout_mujoco(m: mujoco.MjModel, idx: RobotIndex, params: gait.GaitParams,
         mujoco.mj_step(m, d, nstep=n_sub)
         if record:
             qpos[k] = d.qpos
-    acc = metrics.update(acc, observe_mujoco(idx, d), n * scenario.control_dt)
-    return acc, qpos
+    acc = metrics.update(acc, observe_mujoco(idx, d), n * scenario.control_dt, scenario.control_dt)
+    warn = np.array([[w.lastinfo, w.number] for w in d.warning])
+    return dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(warn)), qpos
 
 
 def mjx_initial_data(m: mujoco.MjModel, idx: RobotIndex):

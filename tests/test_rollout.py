@@ -34,7 +34,7 @@ def test_mjx_matches_c_mujoco_for_one_second(setup):
     scenario = rollout.Scenario(duration=1.0)
     walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
                                      n_substeps=2, record=True))
-    acc_j, q_j = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
+    acc_j, _, q_j = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
     acc_c, q_c = rollout.rollout_mujoco(m, idx, params, scenario, record=True)
     q_j = np.asarray(q_j)
     assert q_j.shape == q_c.shape == (100, m.nq)

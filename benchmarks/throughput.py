@@ -1,0 +1,152 @@
+"""Throughput of one GA generation: robots walked for `duration` s, per engine and population size.
+
+    python benchmarks/throughput.py --impls warp jax mujoco --populations 1000 4000 12000
+
+Workload: the paper's 5 cm/s gait (Table VII) with every gene perturbed by Gaussian noise of 1 %
+of its Table VI range (seeded), so every robot walks and makes and breaks contacts as a real
+population does. Each row times one full evaluation (walk + fitness) after compiling it
+separately (compile time is reported on its own, never inside a timing). `mujoco` is C MuJoCo on
+every CPU core (`mujoco.batch`) with the same controller and metrics, the baseline a user would
+otherwise pick; `--cpu-population` sets its (smaller) population, since its throughput does not
+depend on population size once every thread is busy.
+
+Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows)
+and prints a markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import resource
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+
+from mjx_cpg import fitness, population, rollout, tables
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+
+
+def workload(pop: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    base = np.asarray(tables.paper_table().entry(5.0).genes)
+    noise = rng.normal(size=(pop, base.size)) * 0.01 * (tables.GENE_HIGH - tables.GENE_LOW)
+    genes = np.clip(base + noise, tables.GENE_LOW, tables.GENE_HIGH)
+    genes[0] = base  # individual 0 is the paper's gait itself: a cross-engine check
+    return genes.astype(np.float32)
+
+
+def device_name() -> str:
+    d = jax.devices()[0]
+    return getattr(d, "device_kind", d.platform)
+
+
+def peak_memory(impl: str) -> int | None:
+    if impl == "mujoco":
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
+
+
+def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int) -> dict:
+    scenario = rollout.Scenario(duration=duration)
+    ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads)
+    genes = workload(pop)
+    t0 = time.perf_counter()
+    ev.evaluate(genes, 5.0)  # compiles (MJX) or warms up (C): not timed as a generation
+    first = time.perf_counter() - t0
+    compile_s = ev.compile_s
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = ev.evaluate(genes, 5.0)
+        times.append(time.perf_counter() - t0)
+    sec = min(times)
+    steps = pop * round(duration / ev.model.opt.timestep)
+    v0 = float(100 * (r.metrics.last_pos[0, 0] - r.metrics.start_pos[0, 0]) / duration)
+    return {
+        "backend": {"warp": "mjx-warp", "jax": "mjx-jax", "mujoco": "mujoco-c"}[impl],
+        "population": pop,
+        "duration_s": duration,
+        "seconds_per_generation": sec,
+        "robot_seconds_per_second": pop * duration / sec,
+        "steps_per_second": steps / sec,
+        "peak_memory_bytes": peak_memory(impl),
+        "compile_s": compile_s if impl != "mujoco" else 0.0,
+        "first_call_s": first,
+        "threads": ev.threads if impl == "mujoco" else None,
+        "chunk": ev.chunk_used if impl != "mujoco" else None,
+        "paper_gait_velocity_cm_s": v0,
+        "accepted_fraction": float(np.mean(np.asarray(r.reason) == 0)),
+        "fell_fraction": float(np.mean(np.asarray(r.reason) == fitness.REASONS.index("fell"))),
+        "mean_fitness": float(np.mean(np.asarray(r.fitness))),
+    }
+
+
+def markdown(rows: list[dict]) -> str:
+    head = ("| backend | population | duration (s) | s / generation | robot-s / s | steps / s | "
+            "peak memory (GB) | compile (s) | threads | paper gait (cm/s) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in rows:
+        mem = "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}"
+        lines.append(
+            f"| {r['backend']} | {r['population']} | {r['duration_s']:g} | "
+            f"{r['seconds_per_generation']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
+            f"{r['steps_per_second']:,.0f} | {mem} | {r['compile_s']:.1f} | "
+            f"{r['threads'] or ''} | {r['paper_gait_velocity_cm_s']:.3f} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--impls", nargs="+", choices=population.IMPLS,
+                   default=[population.default_impl(), "mujoco"],
+                   help="engines to time (default: this machine's MJX default, then C MuJoCo)")
+    p.add_argument("--populations", nargs="+", type=int, default=[1000, 4000, 12000],
+                   help="population sizes for the MJX engines (default 1000 4000 12000)")
+    p.add_argument("--cpu-population", type=int, default=None,
+                   help="population for C MuJoCo (default 64 per thread)")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
+    p.add_argument("--threads", type=int, default=None, help="C MuJoCo threads (default: all cores)")
+    p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON and .md")
+    args = p.parse_args()
+    if args.duration <= 0 or min(args.populations) < 1 or args.repeats < 1:
+        p.error("duration, populations and repeats must be positive")
+    threads = args.threads or os.cpu_count()
+    rows = []
+    for impl in args.impls:
+        pops = [args.cpu_population or 64 * threads] if impl == "mujoco" else args.populations
+        for pop in pops:
+            print(f"{impl}: {pop} robots x {args.duration:g} s ...", file=sys.stderr, flush=True)
+            rows.append(run_row(impl, pop, args.duration, threads, args.repeats))
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                            cwd=pathlib.Path(__file__).parent).stdout.strip() or None
+    record = {
+        "device": device_name(), "host_cpus": os.cpu_count(), "platform": platform.platform(),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "commit": commit, "command": " ".join(["python", "benchmarks/throughput.py", *sys.argv[1:]]),
+        "jax": jax.__version__, "rows": rows,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = f"throughput-{record['device'].replace(' ', '_')}-{record['date'][:19].replace(':', '')}"
+    (args.out / f"{stem}.json").write_text(json.dumps(record, indent=2) + "\n")
+    table = markdown(rows)
+    (args.out / f"{stem}.md").write_text(f"{record['device']}, {record['date']}, commit {commit}\n\n"
+                                         f"`{record['command']}`\n\n{table}\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""The paper's fitness (section II.B): four terms, summed, and two restrictions plus falls.
+
+    fitness = velocity + distance + deviation + stability          (each term a named function)
+
+* velocity: Gaussian of (forward velocity - requested velocity), width VELOCITY_WIDTH x request.
+* distance: Gaussian of (straight-line distance from start to end - request x duration), width
+  DISTANCE_WIDTH x that distance. Measured as the straight start-to-end distance (not the forward
+  component) so that, beside the velocity term, it is largest for a straight walk.
+* deviation: -|lateral deviation| at the end (m), clipped at -MAX_DEVIATION_M.
+* stability: fraction of samples whose ZMP stability margin exceeds
+  metrics.ZMP_MARGIN_THRESHOLD_M (1 cm: a quarter of the foot's half width, well above the
+  millimetre errors of a measured centre of pressure).
+
+DESIGN.md: the terms are summed, not averaged: the paper's acceptance threshold 2.4 is only
+reachable by a sum, whose best value is 3.0. The widths are ours: a Gaussian relative to the
+request (a quarter of it) tells apart Table IV's speeds, 2 cm/s apart: at 3 cm/s, walking at
+1 or 5 scores 0.03 on the velocity term, and a robot that stands still scores exp(-8) whatever
+the request; passing 2.4 needs about |v - request| < 0.17 request.
+
+Rejected individuals get FLOOR (below every valid score, which is at least -MAX_DEVIATION_M) and a
+reason, first that applies: diverged (non-finite state), fell, torso inclination (the sustained
+lean, metrics.max_posture_tilt, over MAX_INCLINATION_DEG), swing foot (under
+MIN_SWING_GOOD_FRACTION of swing samples clear of the floor by 1 cm and parallel to it, or no swing
+at all: a robot that shuffles or stands never lifts a foot). Never NaN.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from mjx_cpg import metrics as metrics_lib
+
+VELOCITY_WIDTH = 0.25
+DISTANCE_WIDTH = 0.25
+MAX_DEVIATION_M = 1.0
+MAX_INCLINATION_DEG = 16.0
+MIN_SWING_GOOD_FRACTION = 0.5
+FLOOR = -2.0
+REASONS = ("ok", "diverged", "fell", "torso_inclination", "swing_foot")
+TERMS = ("velocity", "distance", "deviation", "stability")
+
+
+def velocity_term(velocity_cm_s, speed_cm_s):
+    width = VELOCITY_WIDTH * speed_cm_s
+    return jnp.exp(-0.5 * ((velocity_cm_s - speed_cm_s) / width) ** 2)
+
+
+def distance_term(straight_distance_m, speed_cm_s, duration_s):
+    target = speed_cm_s / 100.0 * duration_s
+    return jnp.exp(-0.5 * ((straight_distance_m - target) / (DISTANCE_WIDTH * target)) ** 2)
+
+
+def deviation_term(lateral_deviation_m):
+    return -jnp.minimum(lateral_deviation_m, MAX_DEVIATION_M)
+
+
+def stability_term(zmp_margin_ok_fraction):
+    return zmp_margin_ok_fraction
+
+
+def reason(q: dict) -> jnp.ndarray:
+    """Reason code (index into REASONS) from metrics.derived values; 0 = accepted."""
+    swing_bad = (q["swing_fraction"] <= 0) | (q["swing_good_fraction"] < MIN_SWING_GOOD_FRACTION)
+    code = jnp.where(swing_bad, 4, 0)
+    code = jnp.where(q["max_posture_inclination_deg"] > MAX_INCLINATION_DEG, 3, code)
+    code = jnp.where(q["fell"], 2, code)
+    return jnp.where(q["diverged"], 1, code)
+
+
+def score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float):
+    """(fitness, reason code, {term: value}) from (batched) Metrics."""
+    q = metrics_lib.derived(m, duration_s)
+    terms = {
+        "velocity": velocity_term(q["velocity_cm_s"], speed_cm_s),
+        "distance": distance_term(q["straight_distance_m"], speed_cm_s, duration_s),
+        "deviation": deviation_term(q["lateral_deviation_m"]),
+        "stability": stability_term(q["zmp_margin_ok_fraction"]),
+    }
+    code = reason(q)
+    total = sum(terms.values())
+    fitness = jnp.where((code == 0) & jnp.isfinite(total), total, FLOOR)
+    terms = {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in terms.items()}
+    return fitness, code, terms

@@ -1,0 +1,217 @@
+"""A whole GA population walked in one batched MJX rollout and scored by the paper's fitness.
+
+`PopulationEvaluator(scenario).evaluate(genes, speed)` runs `rollout.rollout_mjx` (written for one
+robot) under `jax.vmap` for every individual at once, keeping running metrics only, then scores
+them (fitness.py). On NVIDIA GPUs the physics is MJX's Warp implementation (`impl="warp"`),
+elsewhere MJX's JAX implementation (`"jax"`); the rollout code is the same. `impl="mujoco"` walks
+the same population in C MuJoCo on every CPU core (`mujoco.batch`), with the same controller and
+metrics code vmapped over the population once per tick: the CPU baseline.
+
+Chunks: a population can be split into equal chunks walked one after another inside the same
+jitted call (`lax.map` over chunks of a vmapped rollout); the last chunk is padded by repeating an
+individual and the padding is dropped, so results do not depend on the chunk size (up to float
+rounding). By default the whole population is one chunk; if the device runs out of memory the
+chunk is halved and the call repeated.
+
+Warp buffers are sized from the model so they cannot overflow: `naconmax` = (contact pairs) x
+(robots per chunk), since each sole-sphere/floor pair yields at most one contact; `njmax` = the
+largest number of constraint rows one world can have (`max_constraint_rows`). Any overflow bit
+Warp still reports marks the individual (`overflow`) and `evaluate` refuses the result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_cpg import cpg, fitness, gait, metrics, robot, rollout
+from mjx_cpg.tables import kf_xi_for_speed
+
+
+class BufferOverflow(RuntimeError):
+    """An MJX-Warp physics buffer overflowed: the walks differ from the true ones."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PopulationResult:
+    """Per individual (leading axis = population)."""
+
+    fitness: jax.Array
+    reason: jax.Array  # index into fitness.REASONS
+    terms: dict  # fitness term name -> value
+    metrics: metrics.Metrics
+    overflow: jax.Array
+
+
+IMPLS = ("warp", "jax", "mujoco")
+
+
+def default_impl() -> str:
+    """'warp' on an NVIDIA GPU with warp-lang installed, else 'jax'."""
+    if jax.default_backend() != "gpu":
+        return "jax"
+    try:
+        import warp  # noqa: F401
+    except ImportError:
+        return "jax"
+    return "warp"
+
+
+def max_constraint_rows(m: mujoco.MjModel) -> int:
+    """Upper bound on constraint rows per world: contacts, equalities, joint limits, friction."""
+    rows = 0
+    for k in range(m.npair):
+        condim = int(m.pair_dim[k])
+        rows += condim if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(1, 2 * (condim - 1))
+    eq_rows = {mujoco.mjtEq.mjEQ_JOINT: 1, mujoco.mjtEq.mjEQ_CONNECT: 3, mujoco.mjtEq.mjEQ_WELD: 6}
+    rows += sum(eq_rows[mujoco.mjtEq(t)] for t in m.eq_type)
+    rows += int(m.jnt_limited.sum())
+    rows += int((m.dof_frictionloss > 0).sum())
+    return rows
+
+
+class PopulationEvaluator:
+    """Compiles and runs the batched evaluation of populations on one scene."""
+
+    def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
+                 chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None):
+        self.scenario = scenario
+        self.impl = impl or default_impl()
+        if self.impl not in IMPLS:
+            raise ValueError(f"unknown physics implementation {self.impl!r} (use one of {IMPLS})")
+        self.chunk = chunk
+        self.threads = threads or os.cpu_count() or 1
+        self.model = robot.load_model(scene)
+        self.idx = robot.RobotIndex.resolve(self.model)
+        self.n_substeps = scenario.n_substeps(self.model)
+        self.njmax = max_constraint_rows(self.model)
+        self.compile_s = 0.0  # of the last evaluate call that compiled
+        self.chunk_used = None
+        if self.impl != "mujoco":
+            self._mjx = robot.import_mjx()
+            self._mx = self._mjx.put_model(self.model, impl=self.impl)
+
+    def initial_data(self, chunk: int):
+        """One robot's mjx.Data at the stand pose (Warp: buffers for `chunk` worlds)."""
+        d = robot.stand_data(self.model, self.idx)
+        if self.impl == "warp":
+            return self._mjx.put_data(self.model, d, impl="warp",
+                                      naconmax=max(1, self.model.npair) * chunk, njmax=self.njmax)
+        return self._mjx.put_data(self.model, d, impl="jax")
+
+    def walk(self, genes: jax.Array, xi, k_f, speed_cm_s, d0, chunk: int) -> PopulationResult:
+        """Pure, jittable: walk and score genes (P, 10) in chunks of `chunk` robots."""
+        pop = genes.shape[0]
+        n_chunks = -(-pop // chunk)
+        pad = n_chunks * chunk - pop
+        if pad:
+            genes = jnp.concatenate([genes, jnp.repeat(genes[-1:], pad, axis=0)])
+        xi = jnp.broadcast_to(jnp.asarray(xi, genes.dtype), genes.shape[:1])
+        k_f = jnp.broadcast_to(jnp.asarray(k_f, genes.dtype), genes.shape[:1])
+
+        def one(g, x, k):
+            params = gait.GaitParams.from_genes(g, x, k)
+            acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
+                                                   self.n_substeps)
+            return acc, overflow
+
+        batch = jax.vmap(one)
+        if n_chunks == 1:
+            acc, overflow = batch(genes, xi, k_f)
+        else:
+            split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
+            acc, overflow = jax.lax.map(lambda a: batch(*a), (split(genes), split(xi), split(k_f)))
+            acc, overflow = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), (acc, overflow))
+        acc, overflow = jax.tree.map(lambda a: a[:pop], (acc, overflow))
+        fit, reason, terms = fitness.score(acc, speed_cm_s, self.scenario.duration)
+        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
+                                overflow=overflow)
+
+    @functools.cache
+    def _compiled(self, pop: int, chunk: int):
+        """Ahead-of-time compiled walk for this population size and chunk (compile timed)."""
+        d0 = self.initial_data(chunk)
+        f32 = jnp.float32
+        example = (jnp.zeros((pop, len(gait.GENES)), f32), f32(0), f32(1), f32(1), d0)
+        t0 = time.perf_counter()
+        fn = jax.jit(functools.partial(self.walk, chunk=chunk)).lower(*example).compile()
+        return fn, d0, time.perf_counter() - t0
+
+    def evaluate(self, genes, speed_cm_s: float, xi=None, k_f=None,
+                 extrapolate: bool = False) -> PopulationResult:
+        """Walk and score a population; K_f and xi default to Table IV for the speed."""
+        if xi is None or k_f is None:
+            kf_t, xi_t = kf_xi_for_speed(speed_cm_s, extrapolate)
+            xi = xi_t if xi is None else xi
+            k_f = kf_t if k_f is None else k_f
+        genes = jnp.asarray(genes, jnp.float32)
+        xi, k_f, speed = (jnp.asarray(x, jnp.float32) for x in (xi, k_f, speed_cm_s))
+        if self.impl == "mujoco":
+            return self._evaluate_mujoco(genes, xi, k_f, speed)
+        pop = genes.shape[0]
+        chunk = min(self.chunk or pop, pop)
+        while True:
+            cached = self._compiled.cache_info().currsize
+            fn, d0, compile_s = self._compiled(pop, chunk)
+            self.compile_s = compile_s if self._compiled.cache_info().currsize > cached else 0.0
+            try:
+                result = jax.block_until_ready(fn(genes, xi, k_f, speed, d0))
+                break
+            except jax.errors.JaxRuntimeError as e:
+                if "RESOURCE_EXHAUSTED" not in str(e) or chunk == 1:
+                    raise
+                chunk = -(-chunk // 2)
+        self.chunk_used = chunk
+        if bool(jnp.any(result.overflow)):
+            n = int(jnp.sum(result.overflow))
+            raise BufferOverflow(f"{n} of {pop} walks overflowed an MJX-Warp buffer "
+                                 f"(njmax {self.njmax}, naconmax {self.model.npair * chunk})")
+        return result
+
+    def _evaluate_mujoco(self, genes, xi, k_f, speed) -> PopulationResult:
+        """The same walks in C MuJoCo (`mujoco.batch`, all threads); controller and metrics are
+        the jax code of `rollout.tick`, vmapped over the population, on the CPU."""
+        from mujoco import batch
+
+        m, idx, sc = self.model, self.idx, self.scenario
+        pop = genes.shape[0]
+        cpu = jax.devices("cpu")[0]
+        b = batch.Batch(m, nsim=pop, nthread=self.threads)
+        fields = [b.bind(n) for n in ("xpos", "xmat", "site_xpos", "site_xmat", "sensordata")]
+        ctrl = b.bind("ctrl")
+        b.reset(keyframe=idx.stand_key)
+        with jax.default_device(cpu):
+            t0 = time.perf_counter()
+            params = gait.GaitParams.from_genes(genes, xi, k_f)
+            tick = _batched_tick(idx, sc)
+            obs = jax.vmap(lambda *a: robot.observe(idx, *a))(*map(np.asarray, fields))
+            acc = jax.vmap(metrics.init)(obs)
+            s = jax.tree.map(lambda a: jnp.broadcast_to(a, (pop,) + a.shape), cpg.initial_state())
+            stand_ctrl = jnp.asarray(m.key(idx.stand_key).ctrl, jnp.float32)
+            n = sc.n_ticks()
+            for k in range(n):
+                s, acc, c = tick(params, s, acc, k, [np.asarray(f) for f in fields], stand_ctrl)
+                ctrl[:] = np.asarray(c)
+                b.step(nstep=self.n_substeps)
+            final = jax.vmap(lambda *a: robot.observe(idx, *a))(*map(np.asarray, fields))
+            acc = jax.vmap(metrics.update, in_axes=(0, 0, None, None))(
+                acc, final, n * sc.control_dt, sc.control_dt)
+            acc = dataclasses.replace(acc, diverged=acc.diverged | rollout.diverged_in_c(b.warning))
+            fit, reason, terms = fitness.score(acc, speed, sc.duration)
+            self.wall_s = time.perf_counter() - t0
+        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
+                                overflow=jnp.zeros(pop, bool))
+
+
+@functools.cache
+def _batched_tick(idx: robot.RobotIndex, scenario: rollout.Scenario):
+    tick = functools.partial(rollout.tick, idx=idx, scenario=scenario)
+    return jax.jit(jax.vmap(tick, in_axes=(0, 0, 0, None, 0, None)))

@@ -1,4 +1,1 @@
-import os
-
-# Tests import mujoco before mjx_cpg; pick the headless OpenGL backend before either.
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mjx_cpg  # noqa: F401  (chooses the headless OpenGL backend before any test imports mujoco)

@@ -130,8 +130,9 @@ def main() -> int:
             print(f"{impl}: {pop} robots x {args.duration:g} s ...", file=sys.stderr, flush=True)
             rows.append(run_row(impl, pop, args.duration, threads, args.repeats))
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                            cwd=pathlib.Path(__file__).parent).stdout.strip() or None
+    commit = os.environ.get("MJX_CPG_COMMIT") or subprocess.run(
+        ["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+        cwd=pathlib.Path(__file__).parent).stdout.strip() or None
     record = {
         "device": device_name(), "host_cpus": os.cpu_count(), "platform": platform.platform(),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

@@ -98,6 +98,11 @@ class PopulationEvaluator:
         if self.impl != "mujoco":
             self._mjx = robot.import_mjx()
             self._mx = self._mjx.put_model(self.model, impl=self.impl)
+            if self.impl == "warp":  # hitting the 5 solver iterations is by design: no printf
+                o = self._mx.opt
+                quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
+                self._mx = self._mx.replace(opt=o.replace(_impl=o._impl.replace(
+                    warn_overflow=quiet)))
 
     def initial_data(self, chunk: int):
         """One robot's mjx.Data at the stand pose (Warp: buffers for `chunk` worlds)."""
@@ -112,10 +117,10 @@ class PopulationEvaluator:
         pop = genes.shape[0]
         n_chunks = -(-pop // chunk)
         pad = n_chunks * chunk - pop
-        if pad:
-            genes = jnp.concatenate([genes, jnp.repeat(genes[-1:], pad, axis=0)])
-        xi = jnp.broadcast_to(jnp.asarray(xi, genes.dtype), genes.shape[:1])
-        k_f = jnp.broadcast_to(jnp.asarray(k_f, genes.dtype), genes.shape[:1])
+        xi, k_f = (jnp.broadcast_to(jnp.asarray(x, genes.dtype), (pop,)) for x in (xi, k_f))
+        if pad:  # repeat the last individual; dropped again below
+            genes, xi, k_f = (jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)])
+                              for a in (genes, xi, k_f))
 
         def one(g, x, k):
             params = gait.GaitParams.from_genes(g, x, k)
@@ -140,7 +145,8 @@ class PopulationEvaluator:
         """Ahead-of-time compiled walk for this population size and chunk (compile timed)."""
         d0 = self.initial_data(chunk)
         f32 = jnp.float32
-        example = (jnp.zeros((pop, len(gait.GENES)), f32), f32(0), f32(1), f32(1), d0)
+        example = (jnp.zeros((pop, len(gait.GENES)), f32), jnp.zeros(pop, f32), jnp.ones(pop, f32),
+                   f32(1), d0)
         t0 = time.perf_counter()
         fn = jax.jit(functools.partial(self.walk, chunk=chunk)).lower(*example).compile()
         return fn, d0, time.perf_counter() - t0
@@ -153,10 +159,11 @@ class PopulationEvaluator:
             xi = xi_t if xi is None else xi
             k_f = kf_t if k_f is None else k_f
         genes = jnp.asarray(genes, jnp.float32)
-        xi, k_f, speed = (jnp.asarray(x, jnp.float32) for x in (xi, k_f, speed_cm_s))
+        pop = genes.shape[0]
+        xi, k_f = (jnp.broadcast_to(jnp.asarray(x, jnp.float32), (pop,)) for x in (xi, k_f))
+        speed = jnp.asarray(speed_cm_s, jnp.float32)
         if self.impl == "mujoco":
             return self._evaluate_mujoco(genes, xi, k_f, speed)
-        pop = genes.shape[0]
         chunk = min(self.chunk or pop, pop)
         while True:
             cached = self._compiled.cache_info().currsize

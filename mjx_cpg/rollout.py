@@ -14,7 +14,6 @@ individual jumps from the standing pose.
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -58,6 +57,7 @@ def control(params: gait.GaitParams, state: cpg.CPGState, t, stand_ctrl, idx: Ro
 # silently): NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD, CONTACT_MATCH, NVMAX,
 # EPA_HORIZON, TACTILE. Not ITERATIONS / LS_ITERATIONS: hitting the iteration limit is by design.
 WARP_BUFFER_OVERFLOW_BITS = 0x1FF | 0x800
+WARP_ITERATION_BITS = 0x600  # ITERATIONS | LS_ITERATIONS
 
 
 def buffer_overflow(d) -> jax.Array:

@@ -1,0 +1,104 @@
+"""Batched population evaluation: vmapped == alone, divergence isolated, chunks, C MuJoCo batch."""
+
+import types
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_cpg import fitness, population, robot, rollout, tables
+
+SCENARIO = rollout.Scenario(duration=4.0)
+SPEED = 1.0
+
+
+@pytest.fixture(scope="module")
+def genes():
+    """Paper 1 and 3 cm/s gaits, then six random points of the Table VI box."""
+    rng = np.random.default_rng(7)
+    paper = [tables.paper_table().entry(v).genes for v in (1.0, 3.0)]
+    box = rng.uniform(tables.GENE_LOW, tables.GENE_HIGH, size=(6, len(tables.GENE_LOW)))
+    return np.vstack([paper, box]).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def evaluator():
+    return population.PopulationEvaluator(SCENARIO, impl="jax")
+
+
+@pytest.fixture(scope="module")
+def batch(evaluator, genes):
+    return evaluator.evaluate(genes, SPEED)
+
+
+def test_vmapped_result_equals_evaluating_alone(evaluator, genes, batch):
+    for i in (0, 1, 2):
+        alone = evaluator.evaluate(genes[i:i + 1], SPEED)
+        assert int(alone.reason[0]) == int(batch.reason[i])
+        np.testing.assert_allclose(alone.fitness[0], batch.fitness[i], atol=1e-4)
+        np.testing.assert_allclose(alone.metrics.last_pos[0], batch.metrics.last_pos[i], atol=1e-4)
+        for name in fitness.TERMS:
+            np.testing.assert_allclose(alone.terms[name][0], batch.terms[name][i], atol=1e-4)
+
+
+def test_diverging_individual_is_floored_and_isolated(evaluator, genes, batch):
+    k_f = np.full(len(genes), tables.kf_xi_for_speed(SPEED)[0], np.float32)
+    k_f[1] = 1e-4  # tau 1e4 times too short: the CPG's RK4 step explodes to NaN
+    r = evaluator.evaluate(genes, SPEED, k_f=k_f)
+    assert fitness.REASONS[int(r.reason[1])] == "diverged"
+    assert float(r.fitness[1]) == fitness.FLOOR
+    assert all(np.isfinite(np.asarray(v)).all() for v in r.terms.values())
+    others = np.arange(len(genes)) != 1
+    np.testing.assert_array_equal(np.asarray(r.fitness)[others], np.asarray(batch.fitness)[others])
+    np.testing.assert_array_equal(np.asarray(r.reason)[others], np.asarray(batch.reason)[others])
+
+
+def test_chunked_population_gives_the_same_results(genes, batch):
+    ev = population.PopulationEvaluator(SCENARIO, impl="jax", chunk=3)  # 3 chunks, 1 padded
+    r = ev.evaluate(genes, SPEED)
+    assert r.fitness.shape == (len(genes),)
+    np.testing.assert_array_equal(np.asarray(r.reason), np.asarray(batch.reason))
+    np.testing.assert_allclose(r.fitness, batch.fitness, atol=1e-4)
+
+
+def test_paper_gait_beats_random_points_of_the_box(batch):
+    f = np.asarray(batch.fitness)
+    assert fitness.REASONS[int(batch.reason[0])] == "ok"
+    assert f[0] > 1.5
+    assert f[0] > f[2:].max()
+
+
+def test_c_mujoco_batch_agrees_with_mjx_on_the_paper_gaits(genes, batch):
+    ev = population.PopulationEvaluator(SCENARIO, impl="mujoco", threads=2)
+    r = ev.evaluate(genes[:2], SPEED)
+    for i in (0, 1):
+        assert int(r.reason[i]) == int(batch.reason[i])
+        np.testing.assert_allclose(r.metrics.last_pos[i, :2], batch.metrics.last_pos[i, :2],
+                                   atol=2e-3)
+    np.testing.assert_allclose(r.fitness[0], batch.fitness[0], atol=0.02)
+
+
+def test_constraint_bound_covers_a_standing_robot():
+    m = robot.load_model()
+    bound = population.max_constraint_rows(m)
+    # 8 sole/floor pairs x 4 pyramidal rows, 1 HipYawPitch equality, 22 limited hinges
+    assert bound == m.npair * 4 + 1 + 22
+    d = robot.stand_data(m, robot.RobotIndex.resolve(m))
+    mujoco.mj_forward(m, d)
+    assert 0 < d.nefc <= bound
+
+
+def test_only_buffer_overflow_bits_flag_a_walk():
+    def data(bits):
+        return types.SimpleNamespace(_impl=types.SimpleNamespace(overflow=jnp.asarray(bits)))
+
+    assert bool(rollout.buffer_overflow(data(1 << 0)))  # NEFC: njmax too small
+    assert bool(rollout.buffer_overflow(data(1 << 3)))  # NARROWPHASE: naconmax too small
+    assert not bool(rollout.buffer_overflow(data(rollout.WARP_ITERATION_BITS)))
+    assert not bool(rollout.buffer_overflow(types.SimpleNamespace()))  # MJX-JAX data
+
+
+def test_unknown_impl_is_refused():
+    with pytest.raises(ValueError, match="unknown physics implementation"):
+        population.PopulationEvaluator(SCENARIO, impl="cuda")

@@ -44,11 +44,6 @@ def workload(pop: int, seed: int = 0) -> np.ndarray:
     return genes.astype(np.float32)
 
 
-def device_name() -> str:
-    d = jax.devices()[0]
-    return getattr(d, "device_kind", d.platform)
-
-
 def peak_memory(impl: str) -> int | None:
     if impl == "mujoco":
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -134,7 +129,7 @@ def main() -> int:
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True,
         cwd=pathlib.Path(__file__).parent).stdout.strip() or None
     record = {
-        "device": device_name(), "host_cpus": os.cpu_count(), "platform": platform.platform(),
+        "device": population.device_name(), "host_cpus": os.cpu_count(), "platform": platform.platform(),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "commit": commit, "command": " ".join(["python", "benchmarks/throughput.py", *sys.argv[1:]]),
         "jax": jax.__version__, "rows": rows,

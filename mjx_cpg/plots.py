@@ -1,4 +1,4 @@
-"""Figures: the CPG outputs (the paper's Fig. 2) and a walk's torso path."""
+"""Figures: the CPG outputs (the paper's Fig. 2), a walk's torso path, fitness over generations."""
 
 from __future__ import annotations
 
@@ -38,6 +38,35 @@ def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path) -> N
     ax2.legend()
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_fitness(log: list[dict], threshold: float, path) -> None:
+    """Best, median and mean fitness per generation, one panel per speed, one line style per GA
+    run (evolve's log.jsonl records), with the acceptance threshold."""
+    speeds = sorted({r["speed_cm_s"] for r in log})
+    if not speeds:
+        return
+    fig, axes = plt.subplots(1, len(speeds), figsize=(4.5 * len(speeds), 3.6), squeeze=False,
+                             sharey=True)
+    for ax, v in zip(axes[0], speeds):
+        for rep in sorted({r["repeat"] for r in log if r["speed_cm_s"] == v}):
+            rs = sorted((r for r in log if r["speed_cm_s"] == v and r["repeat"] == rep),
+                        key=lambda r: r["generation"])
+            g = [r["generation"] for r in rs]
+            first = rep == 0
+            ax.plot(g, [r["best"] for r in rs], "o-", color="C0", label="best" if first else None)
+            ax.plot(g, [r["median"] for r in rs], "s--", color="C1", ms=3,
+                    label="median" if first else None)
+            ax.plot(g, [r["mean"] for r in rs], ":", color="C2", label="mean" if first else None)
+        ax.axhline(threshold, color="k", lw=0.8, ls="--", label=f"threshold {threshold:g}")
+        ax.set_title(f"{v:g} cm/s")
+        ax.set_xlabel("generation")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("fitness (max 3)")
+    axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -65,6 +65,12 @@ def default_impl() -> str:
     return "warp"
 
 
+def device_name() -> str:
+    """jax's default device, as its kind (e.g. 'NVIDIA H100 80GB HBM3', 'cpu')."""
+    d = jax.devices()[0]
+    return getattr(d, "device_kind", d.platform)
+
+
 def max_constraint_rows(m: mujoco.MjModel) -> int:
     """Upper bound on constraint rows per world: contacts, equalities, joint limits, friction."""
     rows = 0
@@ -93,8 +99,9 @@ class PopulationEvaluator:
         self.idx = robot.RobotIndex.resolve(self.model)
         self.n_substeps = scenario.n_substeps(self.model)
         self.njmax = max_constraint_rows(self.model)
-        self.compile_s = 0.0  # of the last evaluate call that compiled
+        self.compile_s = 0.0  # seconds the last run spent compiling (0 when cached)
         self.chunk_used = None
+        self._cache = {}  # (program, shapes, chunk) -> (compiled, initial data)
         if self.impl != "mujoco":
             self._mjx = robot.import_mjx()
             self._mx = self._mjx.put_model(self.model, impl=self.impl)
@@ -140,37 +147,19 @@ class PopulationEvaluator:
         return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
                                 overflow=overflow)
 
-    @functools.cache
-    def _compiled(self, pop: int, chunk: int):
-        """Ahead-of-time compiled walk for this population size and chunk (compile timed)."""
-        d0 = self.initial_data(chunk)
-        f32 = jnp.float32
-        example = (jnp.zeros((pop, len(gait.GENES)), f32), jnp.zeros(pop, f32), jnp.ones(pop, f32),
-                   f32(1), d0)
-        t0 = time.perf_counter()
-        fn = jax.jit(functools.partial(self.walk, chunk=chunk)).lower(*example).compile()
-        return fn, d0, time.perf_counter() - t0
+    def run(self, program, pop: int, *args):
+        """Run `program(walk, *args) -> (out, PopulationResult)` as one jitted call, where
+        `walk(genes, xi, k_f, speed)` walks and scores `pop` individuals (the batched rollout).
 
-    def evaluate(self, genes, speed_cm_s: float, xi=None, k_f=None,
-                 extrapolate: bool = False) -> PopulationResult:
-        """Walk and score a population; K_f and xi default to Table IV for the speed."""
-        if xi is None or k_f is None:
-            kf_t, xi_t = kf_xi_for_speed(speed_cm_s, extrapolate)
-            xi = xi_t if xi is None else xi
-            k_f = kf_t if k_f is None else k_f
-        genes = jnp.asarray(genes, jnp.float32)
-        pop = genes.shape[0]
-        xi, k_f = (jnp.broadcast_to(jnp.asarray(x, jnp.float32), (pop,)) for x in (xi, k_f))
-        speed = jnp.asarray(speed_cm_s, jnp.float32)
-        if self.impl == "mujoco":
-            return self._evaluate_mujoco(genes, xi, k_f, speed)
+        Compiled ahead of time once per program, argument shapes and chunk (`compile_s` records
+        it). If the device runs out of memory the chunk is halved and the call repeated; a result
+        in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
+        """
         chunk = min(self.chunk or pop, pop)
         while True:
-            cached = self._compiled.cache_info().currsize
-            fn, d0, compile_s = self._compiled(pop, chunk)
-            self.compile_s = compile_s if self._compiled.cache_info().currsize > cached else 0.0
+            fn, d0 = self._compile(program, pop, chunk, args)
             try:
-                result = jax.block_until_ready(fn(genes, xi, k_f, speed, d0))
+                out, result = jax.block_until_ready(fn(d0, *args))
                 break
             except jax.errors.JaxRuntimeError as e:
                 if "RESOURCE_EXHAUSTED" not in str(e) or chunk == 1:
@@ -181,7 +170,45 @@ class PopulationEvaluator:
             n = int(jnp.sum(result.overflow))
             raise BufferOverflow(f"{n} of {pop} walks overflowed an MJX-Warp buffer "
                                  f"(njmax {self.njmax}, naconmax {self.model.npair * chunk})")
-        return result
+        return out, result
+
+    def _compile(self, program, pop: int, chunk: int, args):
+        shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.result_type(a)),
+                              args)
+        key = (program, pop, chunk, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
+        if key not in self._cache:
+            d0 = self.initial_data(chunk)
+
+            def call(d0, *a):
+                return program(functools.partial(self.walk, d0=d0, chunk=chunk), *a)
+
+            t0 = time.perf_counter()
+            fn = jax.jit(call).lower(d0, *shapes).compile()
+            self.compile_s = time.perf_counter() - t0
+            self._cache[key] = (fn, d0)
+        else:
+            self.compile_s = 0.0
+        return self._cache[key]
+
+    def evaluate(self, genes, speed_cm_s: float, xi=None, k_f=None,
+                 extrapolate: bool = False) -> PopulationResult:
+        """Walk and score a population; K_f and xi default to Table IV for the speed."""
+        genes, xi, k_f, speed = self.inputs(genes, speed_cm_s, xi, k_f, extrapolate)
+        if self.impl == "mujoco":
+            return self._evaluate_mujoco(genes, xi, k_f, speed)
+        return self.run(_walk_only, genes.shape[0], genes, xi, k_f, speed)[1]
+
+    @staticmethod
+    def inputs(genes, speed_cm_s: float, xi=None, k_f=None, extrapolate: bool = False):
+        """float32 (genes (P, 10), xi (P,), K_f (P,), speed); K_f, xi default to Table IV."""
+        if xi is None or k_f is None:
+            kf_t, xi_t = kf_xi_for_speed(speed_cm_s, extrapolate)
+            xi = xi_t if xi is None else xi
+            k_f = kf_t if k_f is None else k_f
+        genes = jnp.asarray(genes, jnp.float32)
+        pop = genes.shape[0]
+        xi, k_f = (jnp.broadcast_to(jnp.asarray(x, jnp.float32), (pop,)) for x in (xi, k_f))
+        return genes, xi, k_f, jnp.asarray(speed_cm_s, jnp.float32)
 
     def _evaluate_mujoco(self, genes, xi, k_f, speed) -> PopulationResult:
         """The same walks in C MuJoCo (`mujoco.batch`, all threads); controller and metrics are
@@ -196,7 +223,6 @@ class PopulationEvaluator:
         ctrl = b.bind("ctrl")
         b.reset(keyframe=idx.stand_key)
         with jax.default_device(cpu):
-            t0 = time.perf_counter()
             params = gait.GaitParams.from_genes(genes, xi, k_f)
             tick = _batched_tick(idx, sc)
             obs = jax.vmap(lambda *a: robot.observe(idx, *a))(*map(np.asarray, fields))
@@ -213,9 +239,12 @@ class PopulationEvaluator:
                 acc, final, n * sc.control_dt, sc.control_dt)
             acc = dataclasses.replace(acc, diverged=acc.diverged | rollout.diverged_in_c(b.warning))
             fit, reason, terms = fitness.score(acc, speed, sc.duration)
-            self.wall_s = time.perf_counter() - t0
         return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
                                 overflow=jnp.zeros(pop, bool))
+
+
+def _walk_only(walk, genes, xi, k_f, speed):
+    return None, walk(genes, xi, k_f, speed)
 
 
 @functools.cache

@@ -1,0 +1,551 @@
+"""`python -m mjx_cpg.evolve --speed 7`: evolve the gait for a walking speed (the paper, sec. II).
+
+For each requested speed: K_f and xi from Table IV; `--repeats` independent GA runs, each of at
+most `--generations` generations of `--population` robots walked for `--duration` s in one
+batched rollout per generation, until the paper's stop rule; the runs whose best fitness passes
+`--threshold` give the table entry as the median of their parameters (the paper's Table VII
+procedure). If no run passes, the best run's parameters are written with `"passed": false`.
+
+Everything goes into a run folder, written as it happens so a killed run loses at most the
+generation in flight: config.json, log.jsonl (one line per generation), checkpoints/ (orbax, after
+every generation), runs.jsonl (one line per finished GA run), table.json and table.csv (after every
+speed), fitness.png, and walk_v<speed>.mp4 of each table gait when offscreen rendering works.
+`--resume RUN_DIR` continues a killed run from its last checkpoint, with its own settings; the
+result is the same as that of an uninterrupted run on the same device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import math
+import os
+import pathlib
+import secrets
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_cpg import cli, fitness, ga, gait, tables
+
+SCHEMA = "mjx_cpg.run/1"
+# Settings a run folder records; --resume takes them from there.
+RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
+               "backend", "chunk", "extrapolate", "video_seconds")
+DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
+            "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
+            "video_seconds": 10.0}
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mjx_cpg.evolve",
+        description="Evolve CPG gait parameters (a..f, bias1..bias4) for one or more walking "
+                    "speeds with the paper's genetic algorithm, every generation simulated as one "
+                    "batched MuJoCo-MJX rollout. Writes a run folder with the parameter table.",
+        epilog="Defaults are the paper's protocol for one GA run. A quick CPU try: "
+               "--speed 3 --population 64 --generations 3 --duration 10")
+    p.add_argument("--speed", type=float, nargs="+", metavar="V",
+                   help="walking speed(s) in cm/s, within Table IV's 1..9 (e.g. --speed 1 3 5 7 9 "
+                        "for the whole table). Required unless --resume")
+    p.add_argument("--population", type=int, help="robots per generation (default 12000, >= 4)")
+    p.add_argument("--generations", type=int,
+                   help="generation limit per GA run (default 8, the paper's)")
+    p.add_argument("--duration", type=float,
+                   help="simulated seconds per evaluation (default 30, the paper's)")
+    p.add_argument("--repeats", type=int,
+                   help="independent GA runs per speed (default 1; the paper runs 50)")
+    p.add_argument("--threshold", type=float,
+                   help="best fitness a run must reach to count for the table (default 2.4, of a "
+                        "best possible 3.0)")
+    p.add_argument("--seed", type=int, help="random seed; same seed, same device: same table "
+                                            "(default 0)")
+    p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"),
+                   help="physics: 'warp' (MJX-Warp, NVIDIA GPUs), 'jax' (MJX-JAX, any jax "
+                        "device), 'mujoco' (C MuJoCo on every CPU core); 'auto' (default) picks "
+                        "warp on an NVIDIA GPU with warp-lang, else mujoco")
+    p.add_argument("--chunk", type=int,
+                   help="robots simulated at once (default: the whole population; halved "
+                        "automatically if the GPU runs out of memory); results do not depend on it")
+    p.add_argument("--video-seconds", type=float,
+                   help="length of the video of each table gait (default 10; 0: no video)")
+    p.add_argument("--extrapolate", action="store_true", default=None,
+                   help="allow speeds outside 1..9 cm/s by extending Table IV linearly")
+    p.add_argument("--out", metavar="DIR",
+                   help="run folder to create (refused if it exists and is not empty); default "
+                        "runs/<date>-v<speeds>-<id>")
+    p.add_argument("--resume", metavar="RUN_DIR",
+                   help="continue a killed run from its last completed generation, with the "
+                        "settings recorded in RUN_DIR/config.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings
+
+
+def settings_from_args(args) -> dict:
+    given = {k: getattr(args, k) for k in RUN_OPTIONS if getattr(args, k) is not None}
+    if args.resume:
+        if given:
+            names = ", ".join("--" + k.replace("_", "-") for k in given)
+            raise cli.UserError(f"--resume takes its settings from the run folder; drop {names}")
+        if args.out:
+            raise cli.UserError("--resume continues RUN_DIR itself; drop --out")
+        return {}
+    if not args.speed:
+        raise cli.UserError("give --speed V (cm/s), or --resume RUN_DIR")
+    s = {**DEFAULTS, **given}
+    check_settings(s)
+    return s
+
+
+def check_settings(s: dict) -> None:
+    for v in s["speed"]:
+        tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
+    if len(set(s["speed"])) != len(s["speed"]):
+        raise cli.UserError("each speed may be given once")
+    if s["population"] < 4:
+        raise cli.UserError(f"--population must be at least 4 (got {s['population']})")
+    if s["generations"] < 1:
+        raise cli.UserError(f"--generations must be at least 1 (got {s['generations']})")
+    if s["repeats"] < 1:
+        raise cli.UserError(f"--repeats must be at least 1 (got {s['repeats']})")
+    if not (math.isfinite(s["duration"]) and s["duration"] > 0):
+        raise cli.UserError(f"--duration must be a positive number of seconds (got {s['duration']:g})")
+    if not math.isfinite(s["threshold"]):
+        raise cli.UserError("--threshold must be a number")
+    if s["chunk"] is not None and s["chunk"] < 1:
+        raise cli.UserError(f"--chunk must be at least 1 (got {s['chunk']})")
+    if not (math.isfinite(s["video_seconds"]) and s["video_seconds"] >= 0):
+        raise cli.UserError("--video-seconds must be 0 or more")
+    from mjx_cpg import rollout
+
+    if rollout.Scenario(duration=s["duration"]).n_ticks() < 1:
+        raise cli.UserError("--duration is shorter than one 10 ms control tick")
+
+
+def ga_config(s: dict) -> ga.GAConfig:
+    return ga.GAConfig(population=s["population"], generations=s["generations"])
+
+
+def resolve_backend(name: str) -> str:
+    from mjx_cpg import population
+
+    if name == "auto":
+        impl = population.default_impl()
+        return impl if impl == "warp" else "mujoco"
+    if name == "warp" and population.default_impl() != "warp":
+        raise cli.UserError("--backend warp needs an NVIDIA GPU with jax[cuda] and warp-lang "
+                            "(pip install -e '.[cuda]')")
+    return name
+
+
+# ---------------------------------------------------------------------------------------------
+# Run folder
+
+
+class RunFolder:
+    """The files of one evolve run; every write is atomic (temporary file, then rename)."""
+
+    def __init__(self, path: pathlib.Path):
+        self.path = path
+
+    @classmethod
+    def create(cls, out: str | None, settings: dict) -> "RunFolder":
+        if out is None:
+            stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+            speeds = "-".join(f"{v:g}" for v in settings["speed"])
+            path = pathlib.Path("runs") / f"{stamp}-v{speeds}-{secrets.token_hex(3)}"
+        else:
+            path = pathlib.Path(out)
+        if path.exists() and (not path.is_dir() or any(path.iterdir())):
+            raise cli.UserError(f"--out {path} exists and is not empty (use --resume {path} to "
+                                "continue a run, or another folder)")
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            probe = path / ".write-test"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as e:
+            raise cli.UserError(f"cannot write the run folder {path}: {e.strerror}") from None
+        return cls(path)
+
+    @classmethod
+    def open(cls, path: str) -> "RunFolder":
+        p = pathlib.Path(path)
+        if not (p / "config.json").is_file():
+            raise cli.UserError(f"--resume {path}: not a run folder (no config.json)")
+        if not os.access(p, os.W_OK):
+            raise cli.UserError(f"--resume {path}: folder is not writable")
+        return cls(p)
+
+    def write_text(self, name: str, text: str) -> None:
+        tmp = self.path / f".{name}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, self.path / name)
+
+    def write_json(self, name: str, obj) -> None:
+        self.write_text(name, json.dumps(obj, indent=2) + "\n")
+
+    def read_config(self) -> dict:
+        try:
+            cfg = json.loads((self.path / "config.json").read_text())
+            s = cfg["settings"]
+            assert cfg.get("schema") == SCHEMA and all(k in s for k in RUN_OPTIONS)
+        except (json.JSONDecodeError, KeyError, AssertionError, TypeError):
+            raise cli.UserError(f"--resume {self.path}: config.json is damaged or not an "
+                                "mjx_cpg run") from None
+        check_settings(s)
+        return cfg
+
+    def read_lines(self, name: str) -> list[dict]:
+        """JSON lines; a last line cut short by a kill is dropped."""
+        path = self.path / name
+        if not path.exists():
+            return []
+        out = []
+        for line in path.read_text().splitlines():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+        return out
+
+    def append_line(self, name: str, record: dict) -> None:
+        with open(self.path / name, "a") as fh:
+            fh.write(json.dumps(record) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def rewrite_lines(self, name: str, records: list[dict]) -> None:
+        self.write_text(name, "".join(json.dumps(r) + "\n" for r in records))
+
+    def checkpoints(self, speed: float, repeat: int) -> pathlib.Path:
+        return (self.path / "checkpoints" / f"v{speed:g}_r{repeat}").absolute()
+
+
+class Checkpoints:
+    """Orbax checkpoints of one GA run's state, one per generation (the last two kept)."""
+
+    def __init__(self, path: pathlib.Path):
+        import orbax.checkpoint as ocp
+
+        self._ocp = ocp
+        self.path = path
+        self.manager = ocp.CheckpointManager(
+            path, options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
+
+    def save(self, state: ga.GAState) -> None:
+        step = int(state.generation)
+        self.manager.save(step, args=self._ocp.args.StandardSave(_as_dict(state)), force=True)
+        self.manager.wait_until_finished()
+
+    def latest(self, like: ga.GAState) -> ga.GAState | None:
+        step = self.manager.latest_step()
+        if step is None:
+            return None
+        abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), _as_dict(like))
+        try:
+            d = self.manager.restore(step, args=self._ocp.args.StandardRestore(abstract))
+            state = ga.GAState(**{k: jnp.asarray(v) for k, v in d.items()})
+            assert int(state.generation) == step
+        except Exception as e:  # orbax raises many kinds for truncated or garbled files
+            raise cli.UserError(f"--resume: checkpoint {self.path / str(step)} is damaged "
+                                f"({type(e).__name__}); nothing was changed") from None
+        return state
+
+
+def _as_dict(state: ga.GAState) -> dict:
+    return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)}
+
+
+# ---------------------------------------------------------------------------------------------
+# One GA run
+
+
+class Evolution:
+    """Runs the GA for every (speed, repeat) of a run folder's settings, resumably."""
+
+    def __init__(self, folder: RunFolder, config: dict, quiet: bool = False):
+        from mjx_cpg import population, rollout
+
+        self.folder, self.config, self.s = folder, config, config["settings"]
+        self.cfg = ga_config(self.s)
+        self.impl = config["backend"]
+        self.scenario = rollout.Scenario(duration=self.s["duration"])
+        self.ev = _evaluator(self.scenario, self.impl, self.s["chunk"])
+        self.quiet = quiet
+        self.root = jax.random.key(self.s["seed"])
+
+    def tasks(self):
+        return [(v, r) for v in self.s["speed"] for r in range(self.s["repeats"])]
+
+    def run(self) -> tables.ParamTable:
+        done = {(d["speed_cm_s"], d["repeat"]): d for d in self.folder.read_lines("runs.jsonl")}
+        total = len(self.tasks()) * self.cfg.generations
+        with _progress(total, self.quiet) as bar:
+            bar.update(sum(d["generations"] for d in done.values()))
+            for v in self.s["speed"]:
+                for r in range(self.s["repeats"]):
+                    if (v, r) not in done:
+                        done[(v, r)] = self.ga_run(v, r, bar)
+                        self.folder.append_line("runs.jsonl", done[(v, r)])
+                        self.plot()
+                write_table(self.folder, self.table(done))
+        return self.table(done)
+
+    def ga_run(self, speed: float, repeat: int, bar) -> dict:
+        k_f, xi = tables.kf_xi_for_speed(speed, bool(self.s["extrapolate"]))
+        run_key = jax.random.fold_in(jax.random.fold_in(self.root, round(speed * 1000)), repeat)
+        ckpt = Checkpoints(self.folder.checkpoints(speed, repeat))
+        state = ga.init(jax.random.fold_in(run_key, 0), self.cfg)
+        state = ckpt.latest(state) or state
+        self._trim_log(speed, repeat, int(state.generation))
+        while not (stop := ga.should_stop(state, self.cfg))[0]:
+            g = int(state.generation)
+            key = jax.random.fold_in(run_key, g + 1)
+            t0 = time.perf_counter()
+            state, result = self.generation(key, state, speed, xi, k_f)
+            seconds = time.perf_counter() - t0
+            record = self.log_record(speed, repeat, state, result, seconds, self.ev.compile_s)
+            self.folder.append_line("log.jsonl", record)
+            ckpt.save(state)
+            bar.update(1)
+            bar.set_postfix_str(f"best {record['best_so_far']:.3f}, {seconds:.1f} s/gen",
+                                refresh=False)
+            bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
+        bar.update(self.cfg.generations - int(state.generation))  # stopped early
+        best = np.asarray(state.best_genes)
+        return {"speed_cm_s": speed, "repeat": repeat, "generations": int(state.generation),
+                "stop": stop[1], "best_fitness": float(state.best_fitness),
+                "passed": bool(float(state.best_fitness) >= self.s["threshold"]),
+                "best_genes": dict(zip(gait.GENES, map(float, best)))}
+
+    def generation(self, key, state, speed, xi, k_f):
+        """Ask, walk and score, tell: one jitted call on MJX; on C MuJoCo the walk is outside."""
+        genes, xi_p, kf_p, v = self.ev.inputs(state.population, speed, xi, k_f)
+        if self.impl == "mujoco":
+            genes = _ask(key, state, self.cfg)
+            result = self.ev.evaluate(genes, speed, xi_p, kf_p)
+            return _tell(state, genes, result.fitness, self.cfg), result
+        return self.ev.run(_generation_program(self.cfg), self.cfg.population, key, state,
+                           xi_p, kf_p, v)
+
+    def log_record(self, speed, repeat, state, result, seconds, compile_s) -> dict:
+        from mjx_cpg import metrics
+
+        f = np.asarray(result.fitness)
+        i = int(np.argmax(f))
+        reasons = np.bincount(np.asarray(result.reason), minlength=len(fitness.REASONS))
+        best_metrics = metrics.summary(jax.tree.map(lambda a: a[i], result.metrics),
+                                       self.s["duration"])
+        walked = seconds - compile_s
+        return {
+            "speed_cm_s": speed, "repeat": repeat, "generation": int(state.generation),
+            "best": float(f[i]), "mean": float(f.mean()), "median": float(np.median(f)),
+            "best_so_far": float(state.best_fitness),
+            "terms_of_best": {k: float(v[i]) for k, v in result.terms.items()},
+            "metrics_of_best": best_metrics,
+            "genes_of_best": dict(zip(gait.GENES, map(float, np.asarray(state.population)[i]))),
+            "reasons": {name: int(n) for name, n in zip(fitness.REASONS, reasons)},
+            "seconds": seconds, "compile_s": compile_s,
+            "robot_seconds_per_second": self.cfg.population * self.s["duration"] / walked,
+            "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        }
+
+    def _trim_log(self, speed, repeat, generation) -> None:
+        """Drop log lines of generations after the checkpoint (a kill between log and save)."""
+        lines = self.folder.read_lines("log.jsonl")
+        keep = [r for r in lines if not (r["speed_cm_s"] == speed and r["repeat"] == repeat
+                                         and r["generation"] > generation)]
+        if len(keep) != len(lines) or (self.folder.path / "log.jsonl").exists():
+            self.folder.rewrite_lines("log.jsonl", keep)
+
+    # -- outputs ----------------------------------------------------------------------------
+
+    def table(self, done: dict) -> tables.ParamTable:
+        entries = []
+        for v in self.s["speed"]:
+            runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
+            if len(runs) < self.s["repeats"]:
+                continue
+            entries.append(table_entry(v, runs, self.s))
+        return tables.ParamTable(tuple(entries), source=f"mjx_cpg.evolve {self.folder.path}")
+
+
+    def plot(self) -> None:
+        from mjx_cpg import plots
+
+        plots.plot_fitness(self.folder.read_lines("log.jsonl"), self.s["threshold"],
+                           self.folder.path / "fitness.png")
+
+
+def table_entry(speed: float, runs: list[dict], s: dict) -> tables.TableEntry:
+    """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
+    did, the best run's parameters, marked as not passed."""
+    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
+    passed = [r for r in runs if r["passed"]]
+    chosen = passed or [max(runs, key=lambda r: r["best_fitness"])]
+    genes = np.median([[r["best_genes"][g] for g in gait.GENES] for r in chosen], axis=0)
+    extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
+             "best_fitness": max(r["best_fitness"] for r in runs),
+             "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
+                                          if passed else None)}
+    return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
+
+
+_ask = jax.jit(ga.ask, static_argnames="cfg")
+_tell = jax.jit(ga.tell, static_argnames="cfg")
+_PROGRAMS: dict = {}
+
+
+def _generation_program(cfg: ga.GAConfig):
+    """ask -> batched walk and score -> tell, as one program for PopulationEvaluator.run (one
+    object per GA setting, so its compilation is cached)."""
+    if cfg not in _PROGRAMS:
+        def program(walk, key, state, xi, k_f, speed):
+            genes = ga.ask(key, state, cfg)
+            result = walk(genes, xi, k_f, speed)
+            return ga.tell(state, genes, result.fitness, cfg), result
+
+        _PROGRAMS[cfg] = program
+    return _PROGRAMS[cfg]
+
+
+_EVALUATORS: dict = {}
+
+
+def _evaluator(scenario, impl, chunk):
+    """One evaluator (and its compiled programs) per setting, reused within a process."""
+    from mjx_cpg import population
+
+    key = (scenario, impl, chunk)
+    if key not in _EVALUATORS:
+        _EVALUATORS[key] = population.PopulationEvaluator(scenario, impl=impl, chunk=chunk)
+    return _EVALUATORS[key]
+
+
+class _progress:
+    """tqdm bar over generations (upper bound: early stops jump ahead), or nothing."""
+
+    def __init__(self, total, quiet):
+        self.total, self.quiet = total, quiet
+
+    def __enter__(self):
+        if self.quiet:
+            self.bar = _NoBar()
+        else:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="gen", file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{desc}: {bar:20} {n_fmt}/{total_fmt} generations "
+                                       "[{elapsed} elapsed, ETA {remaining}] {postfix}")
+        return self.bar
+
+    def __exit__(self, *exc):
+        self.bar.close()
+
+
+class _NoBar:
+    def update(self, n=1): ...
+    def set_postfix_str(self, s, refresh=True): ...
+    def set_description(self, s): ...
+    def close(self): ...
+
+
+# ---------------------------------------------------------------------------------------------
+# Main
+
+
+def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> tables.ParamTable:
+    """Walk each table gait once in C MuJoCo for the evaluation duration (what `evaluate`
+    measures), record the result in the table, and render the first `video_seconds` of it."""
+    from mjx_cpg import metrics, robot, rollout, video
+
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    scenario = rollout.Scenario(duration=s["duration"])
+    entries = []
+    for e in table.entries:
+        params = gait.GaitParams.from_genes(jnp.asarray(e.genes, jnp.float32), e.xi, e.K_f)
+        acc, qpos = rollout.rollout_mujoco(m, idx, params, scenario, record=True)
+        fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
+        q = metrics.summary(acc, s["duration"])
+        check = {"check_fitness_c_mujoco": float(fit),
+                 "check_reason_c_mujoco": fitness.REASONS[int(code)],
+                 "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
+                 "check_fell_c_mujoco": q["fell"]}
+        if s["video_seconds"] > 0:
+            name = f"walk_v{e.speed_cm_s:g}.mp4"
+            n = int(round(min(s["video_seconds"], s["duration"]) / scenario.control_dt))
+            try:
+                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / name)
+                check["video"] = name
+            except cli.UserError as err:  # no OpenGL here: the table is what matters
+                print(f"note: no video ({err})", file=sys.stderr)
+        entries.append(dataclasses.replace(e, extra={**e.extra, **check}))
+    return dataclasses.replace(table, entries=tuple(entries))
+
+
+def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
+    folder.write_json("table.json", tables.to_json(table))
+    tmp = folder.path / ".table.csv.tmp"
+    tables.write_csv(table, tmp)
+    os.replace(tmp, folder.path / "table.csv")
+
+
+def summary_text(table: tables.ParamTable, folder: RunFolder, threshold: float) -> str:
+    lines = [f"run folder: {folder.path}",
+             "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check: cm/s, fitness"]
+    for e in table.entries:
+        x = e.extra
+        lines.append(f"{e.speed_cm_s:12g} | {x['best_fitness']:12.3f} | "
+                     f"{'yes' if x['passed'] else 'NO':6} | {x['runs_passed']:>4}/{x['runs']:<6} | "
+                     f"{x['check_velocity_cm_s_c_mujoco']:.2f}, {x['check_fitness_c_mujoco']:.3f} "
+                     f"({x['check_reason_c_mujoco']})")
+    if not all(e.extra["passed"] for e in table.entries):
+        lines.append(f"note: no GA run reached the threshold {threshold:g} for the speeds marked "
+                     "NO; their entries are the best run's parameters")
+    lines.append(f"table: {folder.path / 'table.json'} and table.csv")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mjx_cpg import population
+
+    args = parser().parse_args(argv)
+    settings = settings_from_args(args)
+    if args.resume:
+        folder = RunFolder.open(args.resume)
+        config = folder.read_config()
+        if config["backend"] == "warp":
+            resolve_backend("warp")  # refuses where there is no GPU to continue on
+    else:
+        backend = resolve_backend(settings["backend"])
+        folder = RunFolder.create(args.out, settings)
+        config = {"schema": SCHEMA, "settings": settings, "backend": backend,
+                  "ga": dataclasses.asdict(ga_config(settings)),
+                  "device": population.device_name(),
+                  "command": " ".join(["python -m mjx_cpg.evolve",
+                                       *(sys.argv[1:] if argv is None else argv)]),
+                  "created": datetime.datetime.now(datetime.timezone.utc)
+                  .isoformat(timespec="seconds")}
+        folder.write_json("config.json", config)
+    print(f"run folder: {folder.path} ({config['backend']} on {population.device_name()})",
+          file=sys.stderr)
+    table = Evolution(folder, config, quiet=args.quiet).run()
+    table = check_and_render(folder, table, config["settings"])
+    write_table(folder, table)
+    print(summary_text(table, folder, config["settings"]["threshold"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli.run(main))

@@ -1,0 +1,171 @@
+"""`python -m mjx_cpg.evolve`: the run folder, resume after kill -9, bad input, table entries."""
+
+import hashlib
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mjx_cpg import cli, evolve, gait, tables
+
+# Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second.
+SMALL = ["--speed", "3", "--population", "16", "--generations", "4", "--duration", "3",
+         "--backend", "mujoco", "--seed", "3", "--video-seconds", "0", "--quiet"]
+
+
+def run(argv, capsys):
+    code = cli.run(evolve.main, argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def snapshot(folder: pathlib.Path) -> dict:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("evolve") / "full"
+    assert cli.run(evolve.main, SMALL + ["--out", str(out)]) == 0
+    return out
+
+
+def test_run_folder_holds_config_log_checkpoints_table_and_plot(uninterrupted):
+    d = uninterrupted
+    config = json.loads((d / "config.json").read_text())
+    assert config["settings"]["population"] == 16 and config["backend"] == "mujoco"
+    log = [json.loads(x) for x in (d / "log.jsonl").read_text().splitlines()]
+    assert [r["generation"] for r in log] == list(range(1, len(log) + 1))
+    for r in log:
+        assert set(r["terms_of_best"]) == {"velocity", "distance", "deviation", "stability"}
+        assert r["best"] >= r["median"] and sum(r["reasons"].values()) == 16
+        assert r["seconds"] > 0 and r["robot_seconds_per_second"] > 0
+    best = [r["best_so_far"] for r in log]
+    assert best == sorted(best)  # elitism
+    assert (d / "checkpoints" / "v3_r0" / str(len(log))).is_dir()
+    table = tables.load_table(str(d / "table.json"))
+    e = table.entry(3.0)
+    assert (e.K_f, e.xi) == pytest.approx(tables.kf_xi_for_speed(3.0))
+    assert e.extra["best_fitness"] == pytest.approx(best[-1])
+    assert e.extra["check_reason_c_mujoco"] in ("ok", "fell", "torso_inclination", "swing_foot")
+    assert tables.load_table(str(d / "table.csv")).entry(3.0).genes == pytest.approx(e.genes,
+                                                                                     abs=1e-5)
+    assert (d / "fitness.png").stat().st_size > 1000
+
+
+def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsys):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "mjx_cpg.evolve", *SMALL, "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = out / "checkpoints" / "v3_r0" / "1"
+    deadline = time.time() + 300
+    while not first.is_dir() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (out / "runs.jsonl").exists(), "the run finished before it could be killed"
+
+    damaged = tmp_path / "damaged"  # a copy whose newest checkpoint is garbled
+    subprocess.run(["cp", "-a", str(out), str(damaged)], check=True)
+    steps = sorted(int(p.name) for p in (damaged / "checkpoints" / "v3_r0").iterdir()
+                   if p.name.isdigit())
+    for f in (damaged / "checkpoints" / "v3_r0" / str(steps[-1])).rglob("*"):
+        if f.is_file():
+            f.write_bytes(b"\x00garbage")
+    before = snapshot(damaged)
+    code, _, err = run(["--resume", str(damaged)], capsys)
+    assert code == 2 and "checkpoint" in err and "damaged" in err and "Traceback" not in err
+    assert snapshot(damaged) == before
+
+    code, _, _ = run(["--resume", str(out)], capsys)
+    assert code == 0
+    a = json.loads((out / "table.json").read_text())["speeds"][0]
+    b = json.loads((uninterrupted / "table.json").read_text())["speeds"][0]
+    assert [a[g] for g in gait.GENES] == [b[g] for g in gait.GENES]
+    assert a["best_fitness"] == b["best_fitness"]
+    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    full = [json.loads(x) for x in (uninterrupted / "log.jsonl").read_text().splitlines()]
+    assert [r["generation"] for r in log] == [r["generation"] for r in full]
+    assert [r["best"] for r in log] == [r["best"] for r in full]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--speed", "12"], "outside Table IV"),
+    (["--speed", "5", "--population", "3"], "at least 4"),
+    (["--speed", "5", "--duration", "0"], "positive"),
+    (["--speed", "5", "--duration", "-2"], "positive"),
+    (["--population", "8"], "--speed"),
+    (["--resume", "."], "not a run folder"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(argv, capsys)
+    assert code == 2
+    assert message in err and err.count("\n") == 1 and err.startswith("error:")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_existing_output_is_never_overwritten(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    code, _, err = run(["--speed", "5", "--out", str(out)], capsys)
+    assert code == 2 and "not empty" in err
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, _, err = run(["--speed", "5", "--out", str(blocker / "run")], capsys)
+    assert code == 2 and "cannot write" in err and blocker.read_text() == "x"
+
+
+def test_resume_refuses_new_settings(uninterrupted, capsys):
+    code, _, err = run(["--resume", str(uninterrupted), "--population", "99"], capsys)
+    assert code == 2 and "--population" in err
+
+
+def test_real_cli_reports_bad_input_without_traceback():
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evolve", "--speed", "0.5"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().startswith("error:") and "Traceback" not in r.stderr
+
+
+def test_help_explains_every_option():
+    text = evolve.parser().format_help()
+    for opt in ("--speed", "--population", "--generations", "--duration", "--repeats",
+                "--threshold", "--seed", "--out", "--resume", "--backend", "--chunk",
+                "--video-seconds", "--extrapolate", "--quiet"):
+        assert opt in text
+
+
+def test_table_entry_is_the_median_of_passing_runs():
+    s = {"extrapolate": False}
+
+    def run_(fit, value):
+        return {"best_fitness": fit, "passed": fit >= 2.4,
+                "best_genes": {g: value for g in gait.GENES}}
+
+    e = evolve.table_entry(5.0, [run_(2.5, 1.0), run_(1.0, 9.0), run_(2.6, 2.0),
+                                 run_(2.45, 4.0)], s)
+    assert e.genes == pytest.approx([2.0] * 10)  # median of 1, 2, 4; the failed run ignored
+    assert e.extra["passed"] and e.extra["runs_passed"] == 3 and e.extra["runs"] == 4
+    none = evolve.table_entry(5.0, [run_(1.0, 1.0), run_(2.0, 3.0)], s)
+    assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
+
+
+def test_jitted_generation_on_mjx(tmp_path):
+    """The MJX path: ask, walk, score and tell in one compiled call, logged like the C path."""
+    out = tmp_path / "mjx"
+    argv = ["--speed", "5", "--population", "4", "--generations", "1", "--duration", "1",
+            "--backend", "jax", "--video-seconds", "0", "--quiet", "--out", str(out)]
+    assert cli.run(evolve.main, argv) == 0
+    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    assert len(log) == 1 and log[0]["compile_s"] > 0
+    assert np.isfinite(log[0]["best"])

@@ -1,0 +1,128 @@
+"""GA operators keep the Table VI box, elitism keeps the best, selection prefers the fit, the stop
+rule, and the GA climbs a known fitness landscape."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_cpg import fitness, ga, tables
+
+CFG = ga.GAConfig(population=64, generations=8)
+
+
+def test_init_fills_the_table_vi_box():
+    s = ga.init(jax.random.key(0), CFG)
+    pop = np.asarray(s.population)
+    assert pop.shape == (64, 10)
+    assert (pop >= tables.GENE_LOW - 1e-6).all() and (pop <= tables.GENE_HIGH + 1e-6).all()
+    # uniform over the box: every gene uses most of its range
+    spread = (pop.max(0) - pop.min(0)) / (tables.GENE_HIGH - tables.GENE_LOW)
+    assert spread.min() > 0.8
+    assert int(s.generation) == 0 and np.isneginf(float(s.best_fitness))
+
+
+def test_first_ask_returns_the_initial_population():
+    s = ga.init(jax.random.key(0), CFG)
+    np.testing.assert_array_equal(ga.ask(jax.random.key(1), s, CFG), s.population)
+
+
+def told(fit, key=0):
+    s = ga.init(jax.random.key(key), CFG)
+    return ga.tell(s, s.population, jnp.asarray(fit, jnp.float32), CFG)
+
+
+def test_children_stay_in_the_box_even_with_wild_mutation():
+    cfg = dataclasses.replace(CFG, mutation_prob=1.0, mutation_sigma=5.0)
+    s = told(np.arange(64.0))
+    nxt = np.asarray(ga.ask(jax.random.key(3), s, cfg))
+    assert (nxt >= tables.GENE_LOW - 1e-6).all() and (nxt <= tables.GENE_HIGH + 1e-6).all()
+    assert (nxt == tables.GENE_LOW).any() and (nxt == tables.GENE_HIGH).any()  # clipped, not wrapped
+
+
+def test_elite_is_copied_unchanged_and_first():
+    fit = np.random.default_rng(0).normal(size=64)
+    s = told(fit)
+    nxt = np.asarray(ga.ask(jax.random.key(5), s, CFG))
+    order = np.argsort(-fit)
+    n = CFG.n_elite()
+    assert n == 1  # 1% of 64, at least one
+    np.testing.assert_array_equal(nxt[:n], np.asarray(s.population)[order[:n]])
+    cfg4 = dataclasses.replace(CFG, elite=4)
+    nxt4 = np.asarray(ga.ask(jax.random.key(5), s, cfg4))
+    np.testing.assert_array_equal(nxt4[:4], np.asarray(s.population)[order[:4]])
+
+
+def test_tell_tracks_the_best_and_never_loses_it():
+    s = told(np.where(np.arange(64) == 10, 2.5, 0.0))
+    assert float(s.best_fitness) == pytest.approx(2.5)
+    np.testing.assert_array_equal(s.best_genes, s.population[10])
+    worse = ga.tell(s, s.population, jnp.zeros(64), CFG)  # a later, worse generation
+    assert float(worse.best_fitness) == pytest.approx(2.5)
+    np.testing.assert_array_equal(worse.best_genes, s.population[10])
+    assert int(worse.generation) == 2
+    np.testing.assert_allclose(np.asarray(worse.history)[:2], [2.5, 2.5])
+
+
+def test_tell_treats_nan_as_worst():
+    fit = np.zeros(64)
+    fit[3] = np.nan
+    s = told(fit)
+    assert np.isfinite(float(s.best_fitness))
+    assert np.isneginf(np.asarray(s.fitness)[3])
+
+
+def test_tournament_prefers_the_fitter():
+    fit = jnp.arange(100.0)
+    keys = jax.random.split(jax.random.key(0), 2000)
+    won = np.asarray(jax.vmap(lambda k: ga.tournament(k, fit, 3))(keys))
+    # the winner of 3 uniform draws has mean rank 3/4 of the population
+    assert won.mean() == pytest.approx(0.75 * 99, abs=3)
+
+
+def test_sbx_children_centre_on_the_parents():
+    a, b = jnp.full(10, 0.2), jnp.full(10, 0.6)
+    keys = jax.random.split(jax.random.key(1), 4000)
+    kids = np.asarray(jax.vmap(lambda k: ga.sbx(k, a, b, 15.0))(keys))
+    assert kids.mean() == pytest.approx(0.4, abs=0.01)  # symmetric about the parents' mean
+    near = (np.abs(kids - 0.2) < 0.05) | (np.abs(kids - 0.6) < 0.05)
+    assert near.mean() > 0.7  # eta 15: children lie close to one parent
+
+
+def history_state(values):
+    s = ga.init(jax.random.key(0), CFG)
+    for v in values:
+        s = ga.tell(s, s.population, jnp.full(64, v, jnp.float32), CFG)
+    return s
+
+
+def test_stop_rule():
+    assert ga.should_stop(history_state([1.0, 1.5]), CFG)[0] is False
+    assert ga.should_stop(history_state([1.0, 1.5, 1.5004, 1.5008]), CFG)[0] is True
+    assert ga.should_stop(history_state([1.0, 1.5, 1.502, 1.504]), CFG)[0] is False
+    # nobody accepted yet: the floor never counts as convergence
+    assert ga.should_stop(history_state([fitness.FLOOR] * 4), CFG)[0] is False
+    stop, why = ga.should_stop(history_state(np.linspace(0, 2, 8)), CFG)
+    assert stop and "limit" in why
+
+
+def test_ga_climbs_a_known_landscape():
+    """Maximise -|u - target|^2 in the unit box: the best must close most of the gap."""
+    target = jnp.linspace(0.1, 0.9, 10)
+    cfg = dataclasses.replace(CFG, population=128, generations=15)
+    f = lambda g: -jnp.sum((ga.to_unit(g) - target) ** 2, axis=1)  # noqa: E731
+
+    @jax.jit
+    def generation(key, s):
+        genes = ga.ask(key, s, cfg)
+        return ga.tell(s, genes, f(genes), cfg)
+
+    s = ga.init(jax.random.key(0), cfg)
+    for g in range(15):
+        s = generation(jax.random.fold_in(jax.random.key(1), g), s)
+    hist = np.asarray(s.history)
+    first = float(f(ga.init(jax.random.key(0), cfg).population).max())
+    assert float(s.best_fitness) > 0.1 * first  # gap shrunk tenfold
+    assert (np.diff(hist[np.isfinite(hist)]) >= 0).all()  # elitism: never worse

@@ -1,0 +1,100 @@
+"""Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
++ fitness) against physics alone (the same number of MJX steps, constant controls), per engine.
+
+    python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
+
+Each variant is compiled first and then timed (best of --repeats); the difference between the two
+rows is what the controller and the running metrics cost. Prints JSON lines and a markdown table;
+`--out DIR` also writes them as profile-<device>-<date>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from mjx_cpg import population, rollout
+from throughput import workload  # benchmarks/ is the script's folder
+
+
+def physics_only(ev: population.PopulationEvaluator, pop: int, n_steps: int):
+    """A jitted function walking `pop` robots `n_steps` physics steps at their stand controls,
+    each robot's controls offset a little so the worlds differ (as a population's do)."""
+    mjx = ev._mjx
+    d0 = ev.initial_data(pop)
+    offsets = jnp.linspace(-0.02, 0.02, pop)
+
+    def one(off):
+        d = d0.replace(ctrl=d0.ctrl + off)
+        d = jax.lax.fori_loop(0, n_steps, lambda _, d: mjx.step(ev._mx, d), d)
+        return d.qpos[2]
+
+    return jax.jit(lambda o: jax.vmap(one)(o)), offsets
+
+
+def timed(fn, *args, repeats: int) -> tuple[float, float]:
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return first, best
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--impls", nargs="+", choices=("warp", "jax"), default=[population.default_impl()])
+    p.add_argument("--population", type=int, default=12000)
+    p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--out", type=pathlib.Path, default=None)
+    args = p.parse_args()
+    rows = []
+    genes = workload(args.population)
+    for impl in args.impls:
+        ev = population.PopulationEvaluator(rollout.Scenario(duration=args.duration), impl=impl)
+        n_steps = ev.scenario.n_ticks() * ev.n_substeps
+        inputs = ev.inputs(genes, 5.0)
+        first, walk_s = timed(lambda: ev.run(population._walk_only, args.population, *inputs)[1]
+                              .fitness, repeats=args.repeats)
+        fn, offsets = physics_only(ev, args.population, n_steps)
+        compile_p, phys_s = timed(fn, offsets, repeats=args.repeats)
+        for variant, sec, first_s in (("full walk", walk_s, first), ("physics only", phys_s,
+                                                                     compile_p)):
+            rows.append({"impl": impl, "variant": variant, "population": args.population,
+                         "duration_s": args.duration, "seconds": sec,
+                         "first_call_s": first_s,
+                         "steps_per_second": args.population * n_steps / sec,
+                         "robot_seconds_per_second": args.population * args.duration / sec})
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    lines = ["| impl | variant | population | sim s | seconds | robot-s / s | steps / s |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['impl']} | {r['variant']} | {r['population']} | {r['duration_s']:g} | "
+              f"{r['seconds']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
+              f"{r['steps_per_second']:,.0f} |" for r in rows]
+    print("\n".join(lines))
+    if args.out:
+        date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        record = {"device": population.device_name(), "date": date,
+                  "commit": os.environ.get("MJX_CPG_COMMIT"),
+                  "command": " ".join(["python", "benchmarks/profile_generation.py", *sys.argv[1:]]),
+                  "rows": rows}
+        args.out.mkdir(parents=True, exist_ok=True)
+        stem = f"profile-{record['device'].replace(' ', '_')}-{date[:19].replace(':', '')}"
+        (args.out / f"{stem}.json").write_text(json.dumps(record, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -59,22 +59,22 @@ def _obs(z=0.28, tilt_deg=0.0, nan=False):
     pos = np.array([0.1, 0.02, np.nan if nan else z])
     return robot.Observation(torso_pos=jnp.asarray(pos), torso_mat=jnp.asarray(
         [[c, 0, s], [0, 1, 0], [-s, 0, c]]), sole_pos=jnp.zeros((2, 3)),
-        sole_mat=jnp.tile(jnp.eye(3), (2, 1, 1)), fsr=jnp.zeros(8), accel=jnp.zeros(3),
+        sole_mat=jnp.tile(jnp.eye(3), (2, 1, 1)), corners=jnp.zeros((8, 3)), fsr=jnp.zeros(8), accel=jnp.zeros(3),
         gyro=jnp.zeros(3))
 
 
 def test_metrics_fall_tilt_and_divergence():
     acc = metrics.init(_obs())
-    acc = metrics.update(acc, _obs(tilt_deg=20.0), 0.5)
+    acc = metrics.update(acc, _obs(tilt_deg=20.0), 0.5, 0.01)
     assert not np.isfinite(acc.fall_time) and np.degrees(acc.max_tilt) == pytest.approx(20, abs=1e-3)
-    acc = metrics.update(acc, _obs(z=0.1), 1.5)
-    acc = metrics.update(acc, _obs(z=0.05), 2.0)
+    acc = metrics.update(acc, _obs(z=0.1), 1.5, 0.01)
+    acc = metrics.update(acc, _obs(z=0.05), 2.0, 0.01)
     assert float(acc.fall_time) == 1.5 and float(acc.min_height) == pytest.approx(0.05)
-    acc = metrics.update(acc, _obs(nan=True), 2.5)
+    acc = metrics.update(acc, _obs(nan=True), 2.5, 0.01)
     s = metrics.summary(acc, 3.0)
     assert s["diverged"] and s["fell"] and s["fall_time_s"] == 1.5
     assert np.isfinite(s["min_torso_height_m"]) and np.isfinite(s["velocity_cm_s"])
-    acc = metrics.update(metrics.init(_obs()), _obs(tilt_deg=60.0), 0.7)
+    acc = metrics.update(metrics.init(_obs()), _obs(tilt_deg=60.0), 0.7, 0.01)
     assert float(acc.fall_time) == pytest.approx(0.7)
 
 

@@ -88,7 +88,8 @@ class PopulationEvaluator:
     """Compiles and runs the batched evaluation of populations on one scene."""
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
-                 chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None):
+                 chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
+                 timestep: float | None = None):
         self.scenario = scenario
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
@@ -96,6 +97,8 @@ class PopulationEvaluator:
         self.chunk = chunk
         self.threads = threads or os.cpu_count() or 1
         self.model = robot.load_model(scene)
+        if timestep is not None:  # e.g. a finer step for the quality guard (quality.py)
+            self.model.opt.timestep = timestep
         self.idx = robot.RobotIndex.resolve(self.model)
         self.n_substeps = scenario.n_substeps(self.model)
         self.njmax = max_constraint_rows(self.model)

@@ -12,6 +12,11 @@ every generation), runs.jsonl (one line per finished GA run), table.json and tab
 speed), fitness.png, and walk_v<speed>.mp4 of each table gait when offscreen rendering works.
 `--resume RUN_DIR` continues a killed run from its last checkpoint, with its own settings; the
 result is the same as that of an uninterrupted run on the same device.
+
+Each generation's batched walk is spread over every GPU jax sees (population.py). With
+`--distributed`, one process per host runs under `jax.distributed` and the walk spans the GPUs of
+all hosts; every process runs the same GA on replicated state and process 0 alone reads and
+writes the run folder (multihost.py).
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import cli, fitness, ga, gait, tables
+from mjx_cpg import cli, fitness, ga, gait, multihost, tables
 
 SCHEMA = "mjx_cpg.run/1"
 # Settings a run folder records; --resume takes them from there.
@@ -83,6 +88,17 @@ def parser() -> argparse.ArgumentParser:
                    help="continue a killed run from its last completed generation, with the "
                         "settings recorded in RUN_DIR/config.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    d = p.add_argument_group(
+        "several hosts", "one process per host, each seeing its own GPUs; process 0 writes the "
+        "run folder (give every process the same arguments, see README)")
+    d.add_argument("--distributed", action="store_true",
+                   help="start jax.distributed (implied by --coordinator); under SLURM or Open "
+                        "MPI the three options below are found automatically")
+    d.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="address of process 0 that every process can reach "
+                        "(or JAX_COORDINATOR_ADDRESS)")
+    d.add_argument("--num-processes", type=int, metavar="N", help="number of processes (hosts)")
+    d.add_argument("--process-id", type=int, metavar="I", help="this process, 0..N-1")
     return p
 
 
@@ -152,10 +168,11 @@ def resolve_backend(name: str) -> str:
 
 
 class RunFolder:
-    """The files of one evolve run; every write is atomic (temporary file, then rename)."""
+    """The files of one evolve run; every write is atomic (temporary file, then rename). Only a
+    writer (process 0 of a distributed run) writes; the others' writes do nothing."""
 
-    def __init__(self, path: pathlib.Path):
-        self.path = path
+    def __init__(self, path: pathlib.Path, writer: bool = True):
+        self.path, self.writer = path, writer
 
     @classmethod
     def create(cls, out: str | None, settings: dict) -> "RunFolder":
@@ -187,6 +204,8 @@ class RunFolder:
         return cls(p)
 
     def write_text(self, name: str, text: str) -> None:
+        if not self.writer:
+            return
         tmp = self.path / f".{name}.tmp"
         tmp.write_text(text)
         os.replace(tmp, self.path / name)
@@ -219,6 +238,8 @@ class RunFolder:
         return out
 
     def append_line(self, name: str, record: dict) -> None:
+        if not self.writer:
+            return
         with open(self.path / name, "a") as fh:
             fh.write(json.dumps(record) + "\n")
             fh.flush()
@@ -232,38 +253,53 @@ class RunFolder:
 
 
 class Checkpoints:
-    """Orbax checkpoints of one GA run's state, one per generation (the last two kept)."""
+    """Orbax checkpoints of one GA run's state (as host numpy arrays), one per generation, the
+    last two kept. Written and read by process 0 alone; a restored state is handed to all."""
 
     def __init__(self, path: pathlib.Path):
         import orbax.checkpoint as ocp
 
         self._ocp = ocp
         self.path = path
-        self.manager = ocp.CheckpointManager(
-            path, options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
+        self.manager = None
+        if multihost.is_primary():
+            solo = ({"active_processes": {0}} if jax.process_count() > 1 else {})
+            self.manager = ocp.CheckpointManager(path, options=ocp.CheckpointManagerOptions(
+                max_to_keep=2, create=True,
+                multiprocessing_options=ocp.options.MultiprocessingOptions(**solo)))
 
     def save(self, state: ga.GAState) -> None:
-        step = int(state.generation)
-        self.manager.save(step, args=self._ocp.args.StandardSave(_as_dict(state)), force=True)
+        if self.manager is None:
+            return
+        self.manager.save(int(state.generation), force=True,
+                          args=self._ocp.args.StandardSave(_as_numpy(state)))
         self.manager.wait_until_finished()
 
     def latest(self, like: ga.GAState) -> ga.GAState | None:
-        step = self.manager.latest_step()
-        if step is None:
+        found = {}
+
+        def restore():
+            step = self.manager.latest_step()
+            if step is None:
+                return False
+            try:
+                d = self.manager.restore(step,
+                                         args=self._ocp.args.StandardRestore(_as_numpy(like)))
+                assert int(d["generation"]) == step
+            except Exception as e:  # orbax raises many kinds for truncated or garbled files
+                raise cli.UserError(f"--resume: checkpoint {self.path / str(step)} is damaged "
+                                    f"({type(e).__name__}); nothing was changed") from None
+            found.update(d)
+            return True
+
+        if not multihost.share(restore):
             return None
-        abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), _as_dict(like))
-        try:
-            d = self.manager.restore(step, args=self._ocp.args.StandardRestore(abstract))
-            state = ga.GAState(**{k: jnp.asarray(v) for k, v in d.items()})
-            assert int(state.generation) == step
-        except Exception as e:  # orbax raises many kinds for truncated or garbled files
-            raise cli.UserError(f"--resume: checkpoint {self.path / str(step)} is damaged "
-                                f"({type(e).__name__}); nothing was changed") from None
-        return state
+        d = multihost.broadcast(found or _as_numpy(like))
+        return ga.GAState(**{k: jnp.asarray(v) for k, v in d.items()})
 
 
-def _as_dict(state: ga.GAState) -> dict:
-    return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)}
+def _as_numpy(state: ga.GAState) -> dict:
+    return {f.name: np.asarray(getattr(state, f.name)) for f in dataclasses.fields(state)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -288,7 +324,8 @@ class Evolution:
         return [(v, r) for v in self.s["speed"] for r in range(self.s["repeats"])]
 
     def run(self) -> tables.ParamTable:
-        done = {(d["speed_cm_s"], d["repeat"]): d for d in self.folder.read_lines("runs.jsonl")}
+        done = {(d["speed_cm_s"], d["repeat"]): d
+                for d in multihost.share(lambda: self.folder.read_lines("runs.jsonl"))}
         total = len(self.tasks()) * self.cfg.generations
         with _progress(total, self.quiet) as bar:
             bar.update(sum(d["generations"] for d in done.values()))
@@ -362,6 +399,8 @@ class Evolution:
 
     def _trim_log(self, speed, repeat, generation) -> None:
         """Drop log lines of generations after the checkpoint (a kill between log and save)."""
+        if not self.folder.writer:
+            return
         lines = self.folder.read_lines("log.jsonl")
         keep = [r for r in lines if not (r["speed_cm_s"] == speed and r["repeat"] == repeat
                                          and r["generation"] > generation)]
@@ -379,8 +418,9 @@ class Evolution:
             entries.append(table_entry(v, runs, self.s))
         return tables.ParamTable(tuple(entries), source=f"mjx_cpg.evolve {self.folder.path}")
 
-
     def plot(self) -> None:
+        if not self.folder.writer:
+            return
         from mjx_cpg import plots
 
         plots.plot_fitness(self.folder.read_lines("log.jsonl"), self.s["threshold"],
@@ -495,6 +535,8 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
 
 
 def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
+    if not folder.writer:
+        return
     folder.write_json("table.json", tables.to_json(table))
     tmp = folder.path / ".table.csv.tmp"
     tables.write_csv(table, tmp)
@@ -521,26 +563,47 @@ def main(argv: list[str] | None = None) -> int:
     from mjx_cpg import population
 
     args = parser().parse_args(argv)
+    distributed = args.distributed or args.coordinator is not None
+    if distributed:  # before anything touches a jax device
+        multihost.initialize(args.coordinator, args.num_processes, args.process_id)
     settings = settings_from_args(args)
-    if args.resume:
-        folder = RunFolder.open(args.resume)
-        config = folder.read_config()
-        if config["backend"] == "warp":
-            resolve_backend("warp")  # refuses where there is no GPU to continue on
-    else:
-        backend = resolve_backend(settings["backend"])
-        folder = RunFolder.create(args.out, settings)
-        config = {"schema": SCHEMA, "settings": settings, "backend": backend,
-                  "ga": dataclasses.asdict(ga_config(settings)),
-                  "device": population.device_name(),
-                  "command": " ".join(["python -m mjx_cpg.evolve",
-                                       *(sys.argv[1:] if argv is None else argv)]),
-                  "created": datetime.datetime.now(datetime.timezone.utc)
-                  .isoformat(timespec="seconds")}
-        folder.write_json("config.json", config)
-    print(f"run folder: {folder.path} ({config['backend']} on {population.device_name()})",
-          file=sys.stderr)
-    table = Evolution(folder, config, quiet=args.quiet).run()
+
+    def refuse_c_mujoco(backend):
+        if distributed and backend == "mujoco":
+            raise cli.UserError("--distributed spreads MJX walks over devices, and this run's "
+                                "backend is C MuJoCo: use --backend warp or jax")
+
+    def open_folder():
+        """(path, config) of the run folder, created or reopened; process 0 only."""
+        if args.resume:
+            folder = RunFolder.open(args.resume)
+            config = folder.read_config()
+            refuse_c_mujoco(config["backend"])
+            if config["backend"] == "warp":
+                resolve_backend("warp")  # refuses where there is no GPU to continue on
+        else:
+            backend = resolve_backend(settings["backend"])
+            refuse_c_mujoco(backend)
+            folder = RunFolder.create(args.out, settings)
+            config = {"schema": SCHEMA, "settings": settings, "backend": backend,
+                      "ga": dataclasses.asdict(ga_config(settings)),
+                      "device": population.device_name(),
+                      "devices": jax.device_count(), "processes": jax.process_count(),
+                      "command": " ".join(["python -m mjx_cpg.evolve",
+                                           *(sys.argv[1:] if argv is None else argv)]),
+                      "created": datetime.datetime.now(datetime.timezone.utc)
+                      .isoformat(timespec="seconds")}
+            folder.write_json("config.json", config)
+        return str(folder.path), config
+
+    path, config = multihost.share(open_folder)
+    folder = RunFolder(pathlib.Path(path), writer=multihost.is_primary())
+    if folder.writer:
+        print(f"run folder: {folder.path} ({config['backend']} on {jax.device_count()} x "
+              f"{population.device_name()}, {jax.process_count()} process(es))", file=sys.stderr)
+    table = Evolution(folder, config, quiet=args.quiet or not folder.writer).run()
+    if not folder.writer:
+        return 0
     table = check_and_render(folder, table, config["settings"])
     write_table(folder, table)
     print(summary_text(table, folder, config["settings"]["threshold"]))

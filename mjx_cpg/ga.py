@@ -24,8 +24,8 @@ import numpy as np
 from mjx_cpg.fitness import FLOOR
 from mjx_cpg.tables import GENE_HIGH, GENE_LOW
 
-LOW = jnp.asarray(GENE_LOW, jnp.float32)
-HIGH = jnp.asarray(GENE_HIGH, jnp.float32)
+LOW = np.asarray(GENE_LOW, np.float32)  # numpy: importing touches no jax device
+HIGH = np.asarray(GENE_HIGH, np.float32)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,6 +13,11 @@ individual and the padding is dropped, so results do not depend on the chunk siz
 rounding). By default the whole population is one chunk; if the device runs out of memory the
 chunk is halved and the call repeated.
 
+Devices: with several devices (GPUs of a host, or of several hosts under jax.distributed), the
+population axis is split over a 1-D mesh ("pop") with `shard_map`: each device walks its share,
+chunk by chunk; the scores come back replicated, so GA selection and crossover see the whole
+population. Padding fills every device's chunks, so results do not depend on the device count.
+
 Warp buffers are sized from the model so they cannot overflow: `naconmax` = (contact pairs) x
 (robots per chunk), since each sole-sphere/floor pair yields at most one contact; `njmax` = the
 largest number of constraint rows one world can have (`max_constraint_rows`). Any overflow bit
@@ -30,8 +35,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mjx_cpg import cpg, fitness, gait, metrics, robot, rollout
+from mjx_cpg import cpg, fitness, gait, metrics, multihost, robot, rollout
 from mjx_cpg.tables import kf_xi_for_speed
 
 
@@ -89,7 +95,7 @@ class PopulationEvaluator:
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
-                 timestep: float | None = None):
+                 timestep: float | None = None, devices=None):
         self.scenario = scenario
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
@@ -105,9 +111,18 @@ class PopulationEvaluator:
         self.compile_s = 0.0  # seconds the last run spent compiling (0 when cached)
         self.chunk_used = None
         self._cache = {}  # (program, shapes, chunk) -> (compiled, initial data)
+        # MJX: the population is split over `devices` (default: every device jax sees, on every
+        # host), each walking its share in chunks; GA code sees the whole population.
+        self.devices = list(devices or jax.devices()) if self.impl != "mujoco" else []
+        self.mesh = Mesh(np.array(self.devices), ("pop",)) if len(self.devices) > 1 else None
+        self._replicated = self.mesh and NamedSharding(self.mesh, PartitionSpec())
+        # model and initial data start on this process's own device (mjx's default is the first
+        # device of all hosts); with a mesh they are then replicated over it
+        self._local = ([d for d in self.devices if d.process_index == jax.process_index()]
+                       or jax.local_devices())[0]
         if self.impl != "mujoco":
             self._mjx = robot.import_mjx()
-            self._mx = self._mjx.put_model(self.model, impl=self.impl)
+            self._mx = self._mjx.put_model(self.model, impl=self.impl, device=self._local)
             if self.impl == "warp":  # hitting the 5 solver iterations is by design: no printf
                 o = self._mx.opt
                 quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
@@ -118,20 +133,38 @@ class PopulationEvaluator:
         """One robot's mjx.Data at the stand pose (Warp: buffers for `chunk` worlds)."""
         d = robot.stand_data(self.model, self.idx)
         if self.impl == "warp":
-            return self._mjx.put_data(self.model, d, impl="warp",
+            return self._mjx.put_data(self.model, d, impl="warp", device=self._local,
                                       naconmax=max(1, self.model.npair) * chunk, njmax=self.njmax)
-        return self._mjx.put_data(self.model, d, impl="jax")
+        return self._mjx.put_data(self.model, d, impl="jax", device=self._local)
 
     def walk(self, genes: jax.Array, xi, k_f, speed_cm_s, d0, chunk: int) -> PopulationResult:
-        """Pure, jittable: walk and score genes (P, 10) in chunks of `chunk` robots."""
+        """Pure, jittable: walk and score genes (P, 10), each device walking its share of the
+        population in chunks of `chunk` robots. The population is padded (by repeating its last
+        individual) to fill every device's chunks and the padding dropped, so results do not
+        depend on the number of devices or the chunk size."""
         pop = genes.shape[0]
-        n_chunks = -(-pop // chunk)
-        pad = n_chunks * chunk - pop
+        n_dev = 1 if self.mesh is None else self.mesh.size
+        per_dev = -(-pop // n_dev)
+        per_dev = -(-per_dev // chunk) * chunk
+        pad = per_dev * n_dev - pop
         xi, k_f = (jnp.broadcast_to(jnp.asarray(x, genes.dtype), (pop,)) for x in (xi, k_f))
-        if pad:  # repeat the last individual; dropped again below
+        if pad:
             genes, xi, k_f = (jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)])
                               for a in (genes, xi, k_f))
+        local = functools.partial(self._walk_local, chunk=chunk)
+        if self.mesh is not None:
+            pop_axis = PartitionSpec("pop")
+            local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
+                                  in_specs=(pop_axis, pop_axis, pop_axis, PartitionSpec()),
+                                  out_specs=pop_axis)
+        acc, overflow = local(genes, xi, k_f, d0)
+        acc, overflow = jax.tree.map(lambda a: a[:pop], (acc, overflow))
+        fit, reason, terms = fitness.score(acc, speed_cm_s, self.scenario.duration)
+        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
+                                overflow=overflow)
 
+    def _walk_local(self, genes, xi, k_f, d0, chunk: int):
+        """(Metrics, overflow) of one device's robots, `chunk` at a time (`lax.map`)."""
         def one(g, x, k):
             params = gait.GaitParams.from_genes(g, x, k)
             acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
@@ -139,16 +172,12 @@ class PopulationEvaluator:
             return acc, overflow
 
         batch = jax.vmap(one)
+        n_chunks = genes.shape[0] // chunk
         if n_chunks == 1:
-            acc, overflow = batch(genes, xi, k_f)
-        else:
-            split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
-            acc, overflow = jax.lax.map(lambda a: batch(*a), (split(genes), split(xi), split(k_f)))
-            acc, overflow = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), (acc, overflow))
-        acc, overflow = jax.tree.map(lambda a: a[:pop], (acc, overflow))
-        fit, reason, terms = fitness.score(acc, speed_cm_s, self.scenario.duration)
-        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
-                                overflow=overflow)
+            return batch(genes, xi, k_f)
+        split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
+        out = jax.lax.map(lambda a: batch(*a), (split(genes), split(xi), split(k_f)))
+        return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
 
     def run(self, program, pop: int, *args):
         """Run `program(walk, *args) -> (out, PopulationResult)` as one jitted call, where
@@ -158,7 +187,10 @@ class PopulationEvaluator:
         it). If the device runs out of memory the chunk is halved and the call repeated; a result
         in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
         """
-        chunk = min(self.chunk or pop, pop)
+        per_dev = -(-pop // max(1, len(self.devices)))
+        chunk = min(self.chunk or per_dev, per_dev)
+        if self.mesh is not None:  # global (all hosts) replicated inputs
+            args = multihost.replicate(args, self._replicated)
         while True:
             fn, d0 = self._compile(program, pop, chunk, args)
             try:
@@ -169,8 +201,9 @@ class PopulationEvaluator:
                     raise
                 chunk = -(-chunk // 2)
         self.chunk_used = chunk
-        if bool(jnp.any(result.overflow)):
-            n = int(jnp.sum(result.overflow))
+        overflow = np.asarray(result.overflow)
+        if overflow.any():
+            n = int(overflow.sum())
             raise BufferOverflow(f"{n} of {pop} walks overflowed an MJX-Warp buffer "
                                  f"(njmax {self.njmax}, naconmax {self.model.npair * chunk})")
         return out, result
@@ -185,8 +218,12 @@ class PopulationEvaluator:
             def call(d0, *a):
                 return program(functools.partial(self.walk, d0=d0, chunk=chunk), *a)
 
+            jit = jax.jit(call)
+            if self.mesh is not None:  # replicated in and out: every host logs the same results
+                d0 = multihost.replicate(d0, self._replicated)
+                jit = jax.jit(call, in_shardings=self._replicated, out_shardings=self._replicated)
             t0 = time.perf_counter()
-            fn = jax.jit(call).lower(d0, *shapes).compile()
+            fn = jit.lower(d0, *shapes).compile()
             self.compile_s = time.perf_counter() - t0
             self._cache[key] = (fn, d0)
         else:

@@ -1,0 +1,137 @@
+"""A generation spread over several devices, and over several processes (jax.distributed), gives
+the result of one device. CPU devices stand in for GPUs (--xla_force_host_platform_device_count);
+each case runs in fresh processes, since the device count is fixed when jax starts."""
+
+import json
+import os
+import pathlib
+import shutil
+import socket
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+GENERATION = textwrap.dedent("""
+    import dataclasses, json, sys
+    import jax, numpy as np
+    from mjx_cpg import evolve, ga, population, rollout, tables
+
+    # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
+    # the fitness (and so selection in the second generation) is not all floor.
+    cfg = evolve.ga_config({**evolve.DEFAULTS, "population": 6})
+    state = ga.init(jax.random.key(1), cfg)
+    paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
+    state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
+    out = {}
+    for n in (1, 4):
+        ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
+                                            devices=jax.devices()[:n])
+        s, rec = state, []
+        for g in range(2):
+            _, xi, k_f, v = ev.inputs(s.population, 3.0)
+            s, r = ev.run(evolve._generation_program(cfg), 6, jax.random.key(10 + g), s, xi, k_f, v)
+            rec.append({"fitness": np.asarray(r.fitness).tolist(),
+                        "reason": np.asarray(r.reason).tolist(),
+                        "population": np.asarray(s.population).tolist()})
+        out[n] = {"generations": rec, "mesh": 1 if ev.mesh is None else ev.mesh.size,
+                  "chunk": ev.chunk_used}
+    json.dump(out, sys.stdout)
+""")
+
+
+def cpu_env(devices: int) -> dict:
+    return {**os.environ, "JAX_PLATFORMS": "cpu",
+            "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
+
+
+def test_one_and_four_devices_give_the_same_generations():
+    done = subprocess.run([sys.executable, "-c", GENERATION], env=cpu_env(4), capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout)
+    one, four = out["1"], out["4"]
+    assert (one["mesh"], four["mesh"]) == (1, 4)
+    assert four["chunk"] == 2  # each device walked its own share
+    for a, b in zip(one["generations"], four["generations"]):
+        assert a["reason"] == b["reason"]
+        assert max(a["fitness"]) > -2.0  # some accepted walks: selection had something to do
+        np.testing.assert_allclose(a["fitness"], b["fitness"], atol=1e-4)
+        np.testing.assert_allclose(a["population"], b["population"], atol=1e-6)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+ARGS = ["--speed", "3", "--population", "6", "--generations", "2", "--duration", "2",
+        "--backend", "jax", "--seed", "5", "--video-seconds", "0", "--quiet"]
+
+
+def evolve_distributed(tmp_path, extra: list[str], tag: str) -> list[pathlib.Path]:
+    """Two processes of two CPU devices each, each in its own working folder; the run folder
+    path is relative, so whatever process 1 wrote would land in its own folder."""
+    port = free_port()
+    cwds, procs = [], []
+    for i in (0, 1):
+        cwd = tmp_path / f"{tag}-process{i}"
+        cwd.mkdir()
+        if i == 0 and "--resume" in extra:
+            shutil.copytree(tmp_path / "killed", cwd / "run")
+        cwds.append(cwd)
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "mjx_cpg.evolve", *extra, "--coordinator",
+             f"localhost:{port}", "--num-processes", "2", "--process-id", str(i)],
+            cwd=cwd, env=cpu_env(2), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for p in procs:
+        out, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err[-3000:]
+    return cwds
+
+
+def genes_of(folder) -> dict:
+    e = json.loads((folder / "table.json").read_text())["speeds"][0]
+    return {k: e[k] for k in ("a", "b", "c", "d", "e", "f", "bias1", "bias2", "bias3", "bias4",
+                              "best_fitness")}
+
+
+def test_two_processes_give_the_table_of_one_and_only_process_0_writes(tmp_path):
+    single = subprocess.run([sys.executable, "-m", "mjx_cpg.evolve", *ARGS, "--out", "run"],
+                            cwd=tmp_path, env=cpu_env(4), capture_output=True, text=True,
+                            timeout=600)
+    assert single.returncode == 0, single.stderr[-3000:]
+    reference = genes_of(tmp_path / "run")
+
+    p0, p1 = evolve_distributed(tmp_path, ARGS + ["--out", "run"], "fresh")
+    assert genes_of(p0 / "run") == pytest.approx(reference, abs=1e-5)
+    assert json.loads((p0 / "run" / "config.json").read_text())["processes"] == 2
+    assert not (p1 / "run").exists()
+
+    # A run killed after its first generation (its second checkpoint, log line and results
+    # gone), resumed by two processes: process 0 reads the checkpoint and hands it over.
+    killed = tmp_path / "killed"
+    shutil.copytree(tmp_path / "run", killed)
+    for name in ("runs.jsonl", "table.json", "table.csv"):
+        (killed / name).unlink()
+    shutil.rmtree(killed / "checkpoints" / "v3_r0" / "2")
+    log = (killed / "log.jsonl").read_text().splitlines()
+    (killed / "log.jsonl").write_text(log[0] + "\n")
+    p0, p1 = evolve_distributed(tmp_path, ["--resume", "run", "--quiet"], "resumed")
+    assert genes_of(p0 / "run") == pytest.approx(reference, abs=1e-5)
+    assert len((p0 / "run" / "log.jsonl").read_text().splitlines()) == 2
+    assert not (p1 / "run").exists()
+
+
+def test_distributed_refuses_c_mujoco_before_creating_anything(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "mjx_cpg.evolve", "--speed", "3", "--backend", "mujoco",
+         "--out", "run", "--coordinator", f"localhost:{free_port()}", "--num-processes", "1",
+         "--process-id", "0"], cwd=tmp_path, env=cpu_env(1), capture_output=True, text=True,
+        timeout=300)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1].startswith("error: --distributed spreads MJX")
+    assert not (tmp_path / "run").exists()

@@ -1,6 +1,7 @@
 """Throughput of one GA generation: robots walked for `duration` s, per engine and population size.
 
     python benchmarks/throughput.py --impls warp jax mujoco --populations 1000 4000 12000
+    python benchmarks/throughput.py --impls warp --populations 12000 48000 --devices 1 2 4 8
 
 Workload: the paper's 5 cm/s gait (Table VII) with every gene perturbed by Gaussian noise of 1 %
 of its Table VI range (seeded), so every robot walks and makes and breaks contacts as a real
@@ -44,16 +45,20 @@ def workload(pop: int, seed: int = 0) -> np.ndarray:
     return genes.astype(np.float32)
 
 
-def peak_memory(impl: str) -> int | None:
+def peak_memory(impl: str, devices) -> int | None:
+    """C MuJoCo: the process's peak RSS; MJX: XLA's peak bytes on the busiest device used."""
     if impl == "mujoco":
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    stats = jax.devices()[0].memory_stats() or {}
-    return stats.get("peak_bytes_in_use")
+    peaks = [(d.memory_stats() or {}).get("peak_bytes_in_use") for d in devices]
+    return max(peaks) if None not in peaks else None
 
 
-def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int) -> dict:
+def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int,
+            n_devices: int | None = None) -> dict:
+    """One timed row; MJX rows spread the population over the first `n_devices` devices."""
     scenario = rollout.Scenario(duration=duration)
-    ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads)
+    devices = jax.devices()[:n_devices] if impl != "mujoco" else []
+    ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads, devices=devices)
     genes = workload(pop)
     t0 = time.perf_counter()
     ev.evaluate(genes, 5.0)  # compiles (MJX) or warms up (C): not timed as a generation
@@ -74,7 +79,8 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
         "seconds_per_generation": sec,
         "robot_seconds_per_second": pop * duration / sec,
         "steps_per_second": steps / sec,
-        "peak_memory_bytes": peak_memory(impl),
+        "peak_memory_bytes": peak_memory(impl, ev.devices),
+        "devices": len(ev.devices) or None,
         "compile_s": compile_s if impl != "mujoco" else 0.0,
         "first_call_s": first,
         "threads": ev.threads if impl == "mujoco" else None,
@@ -87,14 +93,15 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
 
 
 def markdown(rows: list[dict]) -> str:
-    head = ("| backend | population | duration (s) | s / generation | robot-s / s | steps / s | "
-            "peak memory (GB) | compile (s) | threads | paper gait (cm/s) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|")
+    head = ("| backend | devices | population | duration (s) | s / generation | robot-s / s | "
+            "steps / s | peak memory (GB) | compile (s) | threads | paper gait (cm/s) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         mem = "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}"
         lines.append(
-            f"| {r['backend']} | {r['population']} | {r['duration_s']:g} | "
+            f"| {r['backend']} | {r.get('devices') or ''} | {r['population']} | "
+            f"{r['duration_s']:g} | "
             f"{r['seconds_per_generation']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
             f"{r['steps_per_second']:,.0f} | {mem} | {r['compile_s']:.1f} | "
             f"{r['threads'] or ''} | {r['paper_gait_velocity_cm_s']:.3f} |")
@@ -112,19 +119,26 @@ def main() -> int:
                    help="population for C MuJoCo (default 64 per thread)")
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
     p.add_argument("--threads", type=int, default=None, help="C MuJoCo threads (default: all cores)")
+    p.add_argument("--devices", nargs="+", type=int, default=[None], metavar="N",
+                   help="MJX rows on the first N devices, for each N given (e.g. 1 2 4 8 for a "
+                        "scaling table; default: all devices jax sees)")
     p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON and .md")
     args = p.parse_args()
     if args.duration <= 0 or min(args.populations) < 1 or args.repeats < 1:
         p.error("duration, populations and repeats must be positive")
+    if any(n is not None and not 1 <= n <= jax.device_count() for n in args.devices):
+        p.error(f"--devices must be within 1..{jax.device_count()} (the devices jax sees)")
     threads = args.threads or os.cpu_count()
     rows = []
     for impl in args.impls:
         pops = [args.cpu_population or 64 * threads] if impl == "mujoco" else args.populations
-        for pop in pops:
-            print(f"{impl}: {pop} robots x {args.duration:g} s ...", file=sys.stderr, flush=True)
-            rows.append(run_row(impl, pop, args.duration, threads, args.repeats))
-            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+        for n in [None] if impl == "mujoco" else args.devices:
+            for pop in pops:
+                print(f"{impl}: {pop} robots x {args.duration:g} s on "
+                      f"{n or jax.device_count()} device(s) ...", file=sys.stderr, flush=True)
+                rows.append(run_row(impl, pop, args.duration, threads, args.repeats, n))
+                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     commit = os.environ.get("MJX_CPG_COMMIT") or subprocess.run(
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True,
         cwd=pathlib.Path(__file__).parent).stdout.strip() or None

@@ -53,8 +53,8 @@ def parser() -> argparse.ArgumentParser:
         description="Evolve CPG gait parameters (a..f, bias1..bias4) for one or more walking "
                     "speeds with the paper's genetic algorithm, every generation simulated as one "
                     "batched MuJoCo-MJX rollout. Writes a run folder with the parameter table.",
-        epilog="Defaults are the paper's protocol for one GA run. A quick CPU try: "
-               "--speed 3 --population 64 --generations 3 --duration 10")
+        epilog="Defaults are the paper's protocol for one GA run (sized for a GPU). A CPU-sized "
+               "run, about 2 minutes on 2 cores: --speed 3 --population 256 --duration 15")
     p.add_argument("--speed", type=float, nargs="+", metavar="V",
                    help="walking speed(s) in cm/s, within Table IV's 1..9 (e.g. --speed 1 3 5 7 9 "
                         "for the whole table). Required unless --resume")
@@ -485,7 +485,7 @@ class _progress:
             from tqdm import tqdm
 
             self.bar = tqdm(total=self.total, unit="gen", file=sys.stderr, dynamic_ncols=True,
-                            bar_format="{desc}: {bar:20} {n_fmt}/{total_fmt} generations "
+                            bar_format="{desc}{bar:20} {n_fmt}/{total_fmt} generations "
                                        "[{elapsed} elapsed, ETA {remaining}] {postfix}")
         return self.bar
 
@@ -599,8 +599,10 @@ def main(argv: list[str] | None = None) -> int:
     path, config = multihost.share(open_folder)
     folder = RunFolder(pathlib.Path(path), writer=multihost.is_primary())
     if folder.writer:
-        print(f"run folder: {folder.path} ({config['backend']} on {jax.device_count()} x "
-              f"{population.device_name()}, {jax.process_count()} process(es))", file=sys.stderr)
+        where = (f"C MuJoCo on {os.cpu_count()} CPU threads" if config["backend"] == "mujoco"
+                 else f"MJX-{config['backend']} on {jax.device_count()} x "
+                      f"{population.device_name()}, {jax.process_count()} process(es)")
+        print(f"run folder: {folder.path} ({where})", file=sys.stderr)
     table = Evolution(folder, config, quiet=args.quiet or not folder.writer).run()
     if not folder.writer:
         return 0

@@ -33,6 +33,7 @@ def batch(evaluator, genes):
 
 
 def test_vmapped_result_equals_evaluating_alone(evaluator, genes, batch):
+    assert (np.asarray(batch.reason[:2]) == 0).all()  # the paper gaits walk
     for i in (0, 1, 2):
         alone = evaluator.evaluate(genes[i:i + 1], SPEED)
         assert int(alone.reason[0]) == int(batch.reason[i])
@@ -40,8 +41,9 @@ def test_vmapped_result_equals_evaluating_alone(evaluator, genes, batch):
         # float32 sums vectorise differently for 1 and 8 robots; contacts amplify the last-bit
         # differences to a fraction of a millimetre over 4 s (another individual: centimetres)
         np.testing.assert_allclose(alone.metrics.last_pos[0], batch.metrics.last_pos[i], atol=1e-3)
-        for name in fitness.TERMS:
-            np.testing.assert_allclose(alone.terms[name][0], batch.terms[name][i], atol=1e-4)
+        if int(batch.reason[i]) == 0:  # a fall (floored) is chaotic: its terms are not scored
+            for name in fitness.TERMS:
+                np.testing.assert_allclose(alone.terms[name][0], batch.terms[name][i], atol=1e-4)
 
 
 def test_diverging_individual_is_floored_and_isolated(evaluator, genes, batch):

@@ -345,6 +345,7 @@ class Evolution:
         state = ga.init(jax.random.fold_in(run_key, 0), self.cfg)
         state = ckpt.latest(state) or state
         self._trim_log(speed, repeat, int(state.generation))
+        bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
         while not (stop := ga.should_stop(state, self.cfg))[0]:
             g = int(state.generation)
             key = jax.random.fold_in(run_key, g + 1)
@@ -354,10 +355,9 @@ class Evolution:
             record = self.log_record(speed, repeat, state, result, seconds, self.ev.compile_s)
             self.folder.append_line("log.jsonl", record)
             ckpt.save(state)
-            bar.update(1)
             bar.set_postfix_str(f"best {record['best_so_far']:.3f}, {seconds:.1f} s/gen",
                                 refresh=False)
-            bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
+            bar.update(1)
         bar.update(self.cfg.generations - int(state.generation))  # stopped early
         best = np.asarray(state.best_genes)
         return {"speed_cm_s": speed, "repeat": repeat, "generations": int(state.generation),
@@ -486,7 +486,7 @@ class _progress:
 
             self.bar = tqdm(total=self.total, unit="gen", file=sys.stderr, dynamic_ncols=True,
                             bar_format="{desc}{bar:20} {n_fmt}/{total_fmt} generations "
-                                       "[{elapsed} elapsed, ETA {remaining}] {postfix}")
+                                       "[{elapsed} elapsed, ETA {remaining}]{postfix}")
         return self.bar
 
     def __exit__(self, *exc):

@@ -15,7 +15,7 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import cli
+from mjx_cpg import cli, fitness
 from mjx_cpg.tables import load_table
 
 BACKENDS = ("mujoco", "mjx")
@@ -83,6 +83,8 @@ def report(r: dict) -> str:
         f"  lateral deviation   {r['lateral_deviation_m']:8.3f} m",
         f"  lowest torso height {r['min_torso_height_m']:8.3f} m",
         f"  max inclination     {r['max_torso_inclination_deg']:8.2f} deg",
+        f"  max sustained lean  {r['max_posture_inclination_deg']:8.2f} deg  (moving average; "
+        f"the fitness rejects over {fitness.MAX_INCLINATION_DEG:g})",
         f"  fell                {fell}",
         *(["  DIVERGED: the simulation produced non-finite states"] if r["diverged"] else []),
         f"  ({r['wall_s']:.1f} s wall clock)",

@@ -87,6 +87,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="RUN_DIR",
                    help="continue a killed run from its last completed generation, with the "
                         "settings recorded in RUN_DIR/config.json")
+    p.add_argument("--devices", type=int, metavar="N",
+                   help="MJX backends: spread each generation over the first N devices (default: "
+                        "every device jax sees, on every host); results do not depend on it")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     d = p.add_argument_group(
         "several hosts", "one process per host, each seeing its own GPUs; process 0 writes the "
@@ -309,14 +312,15 @@ def _as_numpy(state: ga.GAState) -> dict:
 class Evolution:
     """Runs the GA for every (speed, repeat) of a run folder's settings, resumably."""
 
-    def __init__(self, folder: RunFolder, config: dict, quiet: bool = False):
-        from mjx_cpg import population, rollout
+    def __init__(self, folder: RunFolder, config: dict, quiet: bool = False,
+                 devices: int | None = None):
+        from mjx_cpg import rollout
 
         self.folder, self.config, self.s = folder, config, config["settings"]
         self.cfg = ga_config(self.s)
         self.impl = config["backend"]
         self.scenario = rollout.Scenario(duration=self.s["duration"])
-        self.ev = _evaluator(self.scenario, self.impl, self.s["chunk"])
+        self.ev = _evaluator(self.scenario, self.impl, self.s["chunk"], devices)
         self.quiet = quiet
         self.root = jax.random.key(self.s["seed"])
 
@@ -462,13 +466,15 @@ def _generation_program(cfg: ga.GAConfig):
 _EVALUATORS: dict = {}
 
 
-def _evaluator(scenario, impl, chunk):
-    """One evaluator (and its compiled programs) per setting, reused within a process."""
+def _evaluator(scenario, impl, chunk, devices=None):
+    """One evaluator (and its compiled programs) per setting, reused within a process; MJX on the
+    first `devices` devices (default all)."""
     from mjx_cpg import population
 
-    key = (scenario, impl, chunk)
+    key = (scenario, impl, chunk, devices)
     if key not in _EVALUATORS:
-        _EVALUATORS[key] = population.PopulationEvaluator(scenario, impl=impl, chunk=chunk)
+        _EVALUATORS[key] = population.PopulationEvaluator(
+            scenario, impl=impl, chunk=chunk, devices=jax.devices()[:devices])
     return _EVALUATORS[key]
 
 
@@ -567,6 +573,9 @@ def main(argv: list[str] | None = None) -> int:
     if distributed:  # before anything touches a jax device
         multihost.initialize(args.coordinator, args.num_processes, args.process_id)
     settings = settings_from_args(args)
+    if args.devices is not None and not 1 <= args.devices <= jax.device_count():
+        raise cli.UserError(f"--devices must be within 1..{jax.device_count()} (the devices jax "
+                            "sees)")
 
     def refuse_c_mujoco(backend):
         if distributed and backend == "mujoco":
@@ -588,7 +597,8 @@ def main(argv: list[str] | None = None) -> int:
             config = {"schema": SCHEMA, "settings": settings, "backend": backend,
                       "ga": dataclasses.asdict(ga_config(settings)),
                       "device": population.device_name(),
-                      "devices": jax.device_count(), "processes": jax.process_count(),
+                      "devices": args.devices or jax.device_count(),
+                      "processes": jax.process_count(),
                       "command": " ".join(["python -m mjx_cpg.evolve",
                                            *(sys.argv[1:] if argv is None else argv)]),
                       "created": datetime.datetime.now(datetime.timezone.utc)
@@ -600,10 +610,11 @@ def main(argv: list[str] | None = None) -> int:
     folder = RunFolder(pathlib.Path(path), writer=multihost.is_primary())
     if folder.writer:
         where = (f"C MuJoCo on {os.cpu_count()} CPU threads" if config["backend"] == "mujoco"
-                 else f"MJX-{config['backend']} on {jax.device_count()} x "
+                 else f"MJX-{config['backend']} on {args.devices or jax.device_count()} x "
                       f"{population.device_name()}, {jax.process_count()} process(es)")
         print(f"run folder: {folder.path} ({where})", file=sys.stderr)
-    table = Evolution(folder, config, quiet=args.quiet or not folder.writer).run()
+    table = Evolution(folder, config, quiet=args.quiet or not folder.writer,
+                      devices=args.devices).run()
     if not folder.writer:
         return 0
     table = check_and_render(folder, table, config["settings"])

@@ -103,6 +103,8 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     (["--speed", "5", "--duration", "-2"], "positive"),
     (["--population", "8"], "--speed"),
     (["--resume", "."], "not a run folder"),
+    (["--speed", "5", "--devices", "0"], "--devices must be within"),
+    (["--speed", "5", "--devices", "99"], "--devices must be within"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -99,16 +99,19 @@ def genes_of(folder) -> dict:
                               "best_fitness")}
 
 
-def test_two_processes_give_the_table_of_one_and_only_process_0_writes(tmp_path):
-    single = subprocess.run([sys.executable, "-m", "mjx_cpg.evolve", *ARGS, "--out", "run"],
-                            cwd=tmp_path, env=cpu_env(4), capture_output=True, text=True,
-                            timeout=600)
+def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tmp_path):
+    # the reference: one process on one of its four devices
+    single = subprocess.run([sys.executable, "-m", "mjx_cpg.evolve", *ARGS, "--out", "run",
+                             "--devices", "1"], cwd=tmp_path, env=cpu_env(4),
+                            capture_output=True, text=True, timeout=600)
     assert single.returncode == 0, single.stderr[-3000:]
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["devices"] == 1
     reference = genes_of(tmp_path / "run")
 
     p0, p1 = evolve_distributed(tmp_path, ARGS + ["--out", "run"], "fresh")
     assert genes_of(p0 / "run") == pytest.approx(reference, abs=1e-5)
-    assert json.loads((p0 / "run" / "config.json").read_text())["processes"] == 2
+    config = json.loads((p0 / "run" / "config.json").read_text())
+    assert (config["processes"], config["devices"]) == (2, 4)
     assert not (p1 / "run").exists()
 
     # A run killed after its first generation (its second checkpoint, log line and results

@@ -266,7 +266,7 @@ class Checkpoints:
         self.path = path
         self.manager = None
         if multihost.is_primary():
-            solo = ({"active_processes": {0}} if jax.process_count() > 1 else {})
+            solo = {"active_processes": {0}} if jax.process_count() > 1 else {}
             self.manager = ocp.CheckpointManager(path, options=ocp.CheckpointManagerOptions(
                 max_to_keep=2, create=True,
                 multiprocessing_options=ocp.options.MultiprocessingOptions(**solo)))

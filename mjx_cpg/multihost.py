@@ -3,8 +3,8 @@
 Every process runs the same GA on the same replicated state (the population is sharded only
 inside the batched walk, see population.py), so all of them reach the same decisions. Only
 process 0 touches the run folder: it reads what a resume needs and hands it to the others
-(`share`, `broadcast`), and it alone writes. With one process every function here is the
-identity, so single-host runs do not pay for any of it.
+(`share`, `broadcast`), and it alone writes. With one process `share` just calls and
+`broadcast` returns its argument, so single-host runs pay nothing for this.
 """
 
 from __future__ import annotations

@@ -206,12 +206,16 @@ class RunFolder:
             raise cli.UserError(f"--resume {path}: folder is not writable")
         return cls(p)
 
-    def write_text(self, name: str, text: str) -> None:
+    def write_file(self, name: str, write) -> None:
+        """write(path) fills a temporary file, which then replaces `name` at once."""
         if not self.writer:
             return
         tmp = self.path / f".{name}.tmp"
-        tmp.write_text(text)
+        write(tmp)
         os.replace(tmp, self.path / name)
+
+    def write_text(self, name: str, text: str) -> None:
+        self.write_file(name, lambda path: path.write_text(text))
 
     def write_json(self, name: str, obj) -> None:
         self.write_text(name, json.dumps(obj, indent=2) + "\n")
@@ -541,12 +545,8 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
 
 
 def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
-    if not folder.writer:
-        return
     folder.write_json("table.json", tables.to_json(table))
-    tmp = folder.path / ".table.csv.tmp"
-    tables.write_csv(table, tmp)
-    os.replace(tmp, folder.path / "table.csv")
+    folder.write_file("table.csv", lambda path: tables.write_csv(table, path))
 
 
 def summary_text(table: tables.ParamTable, folder: RunFolder, threshold: float) -> str:

@@ -114,7 +114,8 @@ class PopulationEvaluator:
         # MJX: the population is split over `devices` (default: every device jax sees, on every
         # host), each walking its share in chunks; GA code sees the whole population.
         self.devices = list(devices or jax.devices()) if self.impl != "mujoco" else []
-        self.mesh = Mesh(np.array(self.devices), ("pop",)) if len(self.devices) > 1 else None
+        self.n_devices = max(1, len(self.devices))
+        self.mesh = Mesh(np.array(self.devices), ("pop",)) if self.n_devices > 1 else None
         self._replicated = self.mesh and NamedSharding(self.mesh, PartitionSpec())
         # model and initial data start on this process's own device (mjx's default is the first
         # device of all hosts); with a mesh they are then replicated over it
@@ -143,10 +144,8 @@ class PopulationEvaluator:
         individual) to fill every device's chunks and the padding dropped, so results do not
         depend on the number of devices or the chunk size."""
         pop = genes.shape[0]
-        n_dev = 1 if self.mesh is None else self.mesh.size
-        per_dev = -(-pop // n_dev)
-        per_dev = -(-per_dev // chunk) * chunk
-        pad = per_dev * n_dev - pop
+        per_dev = -(-self._share(pop) // chunk) * chunk
+        pad = per_dev * self.n_devices - pop
         xi, k_f = (jnp.broadcast_to(jnp.asarray(x, genes.dtype), (pop,)) for x in (xi, k_f))
         if pad:
             genes, xi, k_f = (jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)])
@@ -162,6 +161,10 @@ class PopulationEvaluator:
         fit, reason, terms = fitness.score(acc, speed_cm_s, self.scenario.duration)
         return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
                                 overflow=overflow)
+
+    def _share(self, pop: int) -> int:
+        """Robots per device (before padding to whole chunks)."""
+        return -(-pop // self.n_devices)
 
     def _walk_local(self, genes, xi, k_f, d0, chunk: int):
         """(Metrics, overflow) of one device's robots, `chunk` at a time (`lax.map`)."""
@@ -187,8 +190,8 @@ class PopulationEvaluator:
         it). If the device runs out of memory the chunk is halved and the call repeated; a result
         in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
         """
-        per_dev = -(-pop // max(1, len(self.devices)))
-        chunk = min(self.chunk or per_dev, per_dev)
+        share = self._share(pop)
+        chunk = min(self.chunk or share, share)
         if self.mesh is not None:  # global (all hosts) replicated inputs
             args = multihost.replicate(args, self._replicated)
         while True:

@@ -10,6 +10,7 @@ process 0 touches the run folder: it reads what a resume needs and hands it to t
 from __future__ import annotations
 
 import json
+import os
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +24,10 @@ def initialize(coordinator: str | None, num_processes: int | None,
                process_id: int | None) -> None:
     """`jax.distributed.initialize`; arguments left out are found from the environment (SLURM,
     Open MPI, or JAX_COORDINATOR_ADDRESS)."""
+    address = coordinator or os.environ.get("JAX_COORDINATOR_ADDRESS")
+    host, _, port = (address or "").rpartition(":")
+    if address is not None and not (host and port.isdigit()):
+        raise cli.UserError(f"--distributed: coordinator address {address!r} is not HOST:PORT")
     try:
         jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
                                    process_id=process_id)

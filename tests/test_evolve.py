@@ -105,6 +105,8 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     (["--resume", "."], "not a run folder"),
     (["--speed", "5", "--devices", "0"], "--devices must be within"),
     (["--speed", "5", "--devices", "99"], "--devices must be within"),
+    (["--speed", "5", "--coordinator", "nonsense", "--num-processes", "2", "--process-id", "0"],
+     "is not HOST:PORT"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

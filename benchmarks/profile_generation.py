@@ -1,11 +1,13 @@
 """Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
-+ fitness) against physics alone (the same number of MJX steps, constant controls), per engine.
++ fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
+and the full walk with every sensor at every substep (lean_sensors=False, the way before
+2026-12-14), which gives the same walks with more work.
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
-Each variant is compiled first and then timed (best of --repeats); the difference between the two
-rows is what the controller and the running metrics cost. Prints JSON lines and a markdown table;
-`--out DIR` also writes them as profile-<device>-<date>.json.
+Each variant is compiled first and then timed (best of --repeats); the difference between the
+"full walk" and "physics only" rows is what the controller and the running metrics cost. Prints
+JSON lines and a markdown table; `--out DIR` also writes them as profile-<device>-<date>.json.
 """
 
 from __future__ import annotations
@@ -25,16 +27,20 @@ from mjx_cpg import population, rollout
 from throughput import workload  # benchmarks/ is the script's folder
 
 
-def physics_only(ev: population.PopulationEvaluator, pop: int, n_steps: int):
-    """A jitted function walking `pop` robots `n_steps` physics steps at their stand controls,
-    each robot's controls offset a little so the worlds differ (as a population's do)."""
+def physics_only(ev: population.PopulationEvaluator, pop: int, n_ticks: int):
+    """A jitted function walking `pop` robots `n_ticks` control ticks of physics substeps (sensors
+    on the last substep of a tick, as the walk computes them) at their stand controls, each
+    robot's controls offset a little so the worlds differ (as a population's do)."""
     mjx = ev._mjx
     d0 = ev.initial_data(pop)
     offsets = jnp.linspace(-0.02, 0.02, pop)
 
+    def tick(_, d):
+        d = jax.lax.fori_loop(0, ev.n_substeps - 1, lambda _, d: mjx.step(ev._mx_sensorless, d), d)
+        return mjx.step(ev._mx, d)
+
     def one(off):
-        d = d0.replace(ctrl=d0.ctrl + off)
-        d = jax.lax.fori_loop(0, n_steps, lambda _, d: mjx.step(ev._mx, d), d)
+        d = jax.lax.fori_loop(0, n_ticks, tick, d0.replace(ctrl=d0.ctrl + off))
         return d.qpos[2]
 
     return jax.jit(lambda o: jax.vmap(one)(o)), offsets
@@ -62,16 +68,20 @@ def main() -> int:
     args = p.parse_args()
     rows = []
     genes = workload(args.population)
+    scenario = rollout.Scenario(duration=args.duration)
     for impl in args.impls:
-        ev = population.PopulationEvaluator(rollout.Scenario(duration=args.duration), impl=impl)
-        n_steps = ev.scenario.n_ticks() * ev.n_substeps
-        inputs = ev.inputs(genes, 5.0)
-        first, walk_s = timed(lambda: ev.run(population._walk_only, args.population, *inputs)[1]
-                              .fitness, repeats=args.repeats)
-        fn, offsets = physics_only(ev, args.population, n_steps)
-        compile_p, phys_s = timed(fn, offsets, repeats=args.repeats)
-        for variant, sec, first_s in (("full walk", walk_s, first), ("physics only", phys_s,
-                                                                     compile_p)):
+        timings = []
+        for variant, lean in (("full walk", True), ("full walk, all sensors", False)):
+            ev = population.PopulationEvaluator(scenario, impl=impl, lean_sensors=lean)
+            inputs = ev.inputs(genes, 5.0)
+            timings.append((variant, *timed(
+                lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
+                repeats=args.repeats)))
+        ev = population.PopulationEvaluator(scenario, impl=impl)
+        n_steps = scenario.n_ticks() * ev.n_substeps
+        fn, offsets = physics_only(ev, args.population, scenario.n_ticks())
+        timings.append(("physics only", *timed(fn, offsets, repeats=args.repeats)))
+        for variant, first_s, sec in timings:
             rows.append({"impl": impl, "variant": variant, "population": args.population,
                          "duration_s": args.duration, "seconds": sec,
                          "first_call_s": first_s,

@@ -8,6 +8,7 @@ C MuJoCo and MJX backends share the controller and metric code exactly.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import functools
 import importlib.resources
@@ -21,6 +22,7 @@ import mujoco
 from mjx_cpg.gait import JOINTS
 
 FSR_NAMES = ("FrontLeft", "FrontRight", "RearLeft", "RearRight")
+IMU_SENSORS = ("accelerometer", "gyro", "orientation")
 
 
 def models_dir() -> pathlib.Path:
@@ -40,12 +42,30 @@ def import_mjx():
     return mjx
 
 
-def load_model(scene: str = "scene.xml") -> mujoco.MjModel:
-    """A scene of models/ (default: flat ground) compiled by C MuJoCo."""
+def load_model(scene: str = "scene.xml", imu: bool = True) -> mujoco.MjModel:
+    """A scene of models/ (default: flat ground) compiled by C MuJoCo.
+
+    imu=False leaves out the IMU sensors (IMU_SENSORS), for walks that never read them: the
+    accelerometer alone makes every physics step run an extra pass over the tree
+    (mj_rnePostConstraint). Sensors feed nothing back, so the physics is the same.
+    """
     path = models_dir() / scene
     if not path.is_file():
         raise FileNotFoundError(f"no scene {scene} in {models_dir()}")
-    return mujoco.MjModel.from_xml_path(str(path))
+    if imu:
+        return mujoco.MjModel.from_xml_path(str(path))
+    spec = mujoco.MjSpec.from_file(str(path))
+    for sensor in [s for s in spec.sensors if s.name in IMU_SENSORS]:
+        spec.delete(sensor)
+    return spec.compile()
+
+
+def without_sensors(m: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of m that computes no sensors (mjDSBL_SENSOR): for the physics substeps whose
+    sensor values the next substep overwrites unread."""
+    quiet = copy.copy(m)
+    quiet.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    return quiet
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +77,7 @@ class RobotIndex:
     sole_sites: tuple[int, int]  # left, right
     fsr_adr: tuple[int, ...]  # sensordata addresses: L FL, FR, RL, RR, then R (8)
     corner_xy: tuple[tuple[float, float], ...]  # contact-corner x, y in each foot's sole frame (8)
-    accel_adr: int
+    accel_adr: int  # -1 where the model has no such sensor (load_model(imu=False))
     gyro_adr: int
     stand_key: int
 
@@ -80,14 +100,22 @@ class RobotIndex:
             sole_sites=(int(m.site("LSole").id), int(m.site("RSole").id)),
             fsr_adr=tuple(fsr_adr),
             corner_xy=tuple(corner_xy),
-            accel_adr=int(m.sensor("accelerometer").adr[0]),
-            gyro_adr=int(m.sensor("gyro").adr[0]),
+            accel_adr=_sensor_adr(m, "accelerometer"),
+            gyro_adr=_sensor_adr(m, "gyro"),
             stand_key=int(m.key("stand").id),
         )
 
     def ctrl_from_targets(self, targets: jax.Array) -> jax.Array:
         """gait.targets order -> actuator order."""
         return targets[jnp.asarray(self.joint_of_actuator)]
+
+
+def _sensor_adr(m: mujoco.MjModel, name: str) -> int:
+    """sensordata address of a sensor, -1 if the model has none of that name."""
+    try:
+        return int(m.sensor(name).adr[0])
+    except KeyError:
+        return -1
 
 
 @jax.tree_util.register_dataclass
@@ -101,8 +129,12 @@ class Observation:
     sole_mat: jax.Array  # (2, 3, 3)
     corners: jax.Array  # (8, 3) the sole-corner contact points, in FSR order (L FL..RR, R ...)
     fsr: jax.Array  # (8,) FSR normal forces, N (the force under each corner)
-    accel: jax.Array  # (3,) accelerometer, m/s^2 (IMU frame)
-    gyro: jax.Array  # (3,) gyro, rad/s
+    accel: jax.Array | None  # (3,) accelerometer, m/s^2 (IMU frame); None: no IMU in the model
+    gyro: jax.Array | None  # (3,) gyro, rad/s; None: no IMU in the model
+
+
+def _vec3(sensordata, adr: int):
+    return None if adr < 0 else sensordata[adr:adr + 3]
 
 
 def observe(idx: RobotIndex, xpos, xmat, site_xpos, site_xmat, sensordata) -> Observation:
@@ -121,8 +153,8 @@ def observe(idx: RobotIndex, xpos, xmat, site_xpos, site_xmat, sensordata) -> Ob
         sole_mat=sole_mat,
         corners=corners.reshape(8, 3),
         fsr=sensordata[jnp.asarray(idx.fsr_adr)],
-        accel=sensordata[idx.accel_adr:idx.accel_adr + 3],
-        gyro=sensordata[idx.gyro_adr:idx.gyro_adr + 3],
+        accel=_vec3(sensordata, idx.accel_adr),
+        gyro=_vec3(sensordata, idx.gyro_adr),
     )
 
 

@@ -130,3 +130,35 @@ def test_holds_stand_for_5s_in_mjx(model):
     weight = model.body_subtreemass[1] * 9.81
     fsr = np.asarray(d.sensordata)[list(idx.fsr_adr)].sum()
     stand_check(np.asarray(zs), np.degrees(np.arccos(np.clip(np.asarray(czz), -1, 1))), fsr, weight)
+
+
+def test_model_without_imu_keeps_the_fsrs_and_the_physics(model):
+    lean = robot.load_model(imu=False)
+    names = {lean.sensor(k).name for k in range(lean.nsensor)}
+    assert not names & set(robot.IMU_SENSORS)
+    assert lean.nsensor == model.nsensor - len(robot.IMU_SENSORS)
+    idx, lean_idx = robot.RobotIndex.resolve(model), robot.RobotIndex.resolve(lean)
+    assert lean_idx.accel_adr == lean_idx.gyro_adr == -1
+    datas = []
+    for m, i in ((model, idx), (lean, lean_idx)):
+        d = robot.stand_data(m, i)
+        d.ctrl[:] += 0.05  # move every servo: contacts shift, so the FSRs change
+        mujoco.mj_step(m, d, nstep=200)
+        datas.append((d, robot.observe_mujoco(i, d)))
+    (d_full, obs_full), (d_lean, obs_lean) = datas
+    np.testing.assert_array_equal(d_full.qpos, d_lean.qpos)
+    np.testing.assert_array_equal(obs_full.fsr, obs_lean.fsr)
+    assert obs_lean.accel is None and obs_lean.gyro is None
+    assert obs_full.accel.shape == (3,) and float(jnp.linalg.norm(obs_full.accel)) > 0.1
+
+
+def test_sensorless_copy_leaves_the_model_alone(model):
+    quiet = robot.without_sensors(model)
+    assert quiet.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
+    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
+    d = robot.stand_data(model, robot.RobotIndex.resolve(model))
+    d.sensordata[:] = -1.0
+    mujoco.mj_step(quiet, d)
+    assert (d.sensordata == -1.0).all()  # nothing computed
+    mujoco.mj_step(model, d)
+    assert (d.sensordata != -1.0).any()

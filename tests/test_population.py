@@ -83,6 +83,25 @@ def test_c_mujoco_batch_agrees_with_mjx_on_the_paper_gaits(genes, batch):
     np.testing.assert_allclose(r.fitness[0], batch.fitness[0], atol=0.02)
 
 
+def test_lean_sensors_give_exactly_the_walks_of_all_sensors(genes, batch):
+    """Default evaluation: no IMU, sensors on the last substep of a tick only. The same batch
+    with every sensor at every substep (mj_step's way) must give bit-identical walks."""
+    full = population.PopulationEvaluator(SCENARIO, impl="jax", lean_sensors=False)
+    assert full.model.nsensor > population.PopulationEvaluator(SCENARIO, impl="jax").model.nsensor
+    r = full.evaluate(genes, SPEED)
+    np.testing.assert_array_equal(np.asarray(r.fitness), np.asarray(batch.fitness))
+    np.testing.assert_array_equal(np.asarray(r.metrics.last_pos), np.asarray(batch.metrics.last_pos))
+
+
+def test_lean_sensors_give_exactly_the_walks_of_all_sensors_in_c_mujoco(genes):
+    short = rollout.Scenario(duration=1.0)
+    lean, full = (population.PopulationEvaluator(short, impl="mujoco", threads=2, lean_sensors=s)
+                  .evaluate(genes[:3], SPEED) for s in (True, False))
+    np.testing.assert_array_equal(np.asarray(lean.metrics.last_pos), np.asarray(full.metrics.last_pos))
+    for name in fitness.TERMS:
+        np.testing.assert_array_equal(np.asarray(lean.terms[name]), np.asarray(full.terms[name]))
+
+
 def test_constraint_bound_covers_a_standing_robot():
     m = robot.load_model()
     bound = population.max_constraint_rows(m)

@@ -13,9 +13,7 @@ JSON lines and a markdown table; `--out DIR` also writes them as profile-<device
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
 import pathlib
 import sys
 import time
@@ -24,7 +22,8 @@ import jax
 import jax.numpy as jnp
 
 from mjx_cpg import population, rollout
-from throughput import workload  # benchmarks/ is the script's folder
+import records  # benchmarks/ is the script's folder
+from throughput import workload
 
 
 def physics_only(ev: population.PopulationEvaluator, pop: int, n_ticks: int):
@@ -95,14 +94,8 @@ def main() -> int:
               f"{r['steps_per_second']:,.0f} |" for r in rows]
     print("\n".join(lines))
     if args.out:
-        date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-        record = {"device": population.device_name(), "date": date,
-                  "commit": os.environ.get("MJX_CPG_COMMIT"),
-                  "command": " ".join(["python", "benchmarks/profile_generation.py", *sys.argv[1:]]),
-                  "rows": rows}
-        args.out.mkdir(parents=True, exist_ok=True)
-        stem = f"profile-{record['device'].replace(' ', '_')}-{date[:19].replace(':', '')}"
-        (args.out / f"{stem}.json").write_text(json.dumps(record, indent=2) + "\n")
+        record = records.record(population.device_name(), rows=rows)
+        records.write(args.out, records.stem("profile", record), record)
     return 0
 
 

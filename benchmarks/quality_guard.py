@@ -9,14 +9,13 @@ Writes benchmarks/results/quality-<run>-<date>.json and prints a markdown table.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
 import pathlib
 import sys
 
 import numpy as np
 
+import records  # benchmarks/ is the script's folder
 from mjx_cpg import gait, population, quality
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
@@ -46,14 +45,8 @@ def main() -> int:
         for f0, f1, c, why in zip(r["fitness"], r["fitness_fine"], r["relative_change"],
                                   r["reason_fine"]):
             print(f"|  | {f0:.4f} | {f1:.4f} ({why}) | {c:+.1%} |")
-    date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    record = {"device": population.device_name(), "date": date,
-              "commit": os.environ.get("MJX_CPG_COMMIT"), "run": str(args.run),
-              "command": " ".join(["python", "benchmarks/quality_guard.py", *sys.argv[1:]]),
-              "rows": rows}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"quality-{args.run.name}-{date[:10]}.json").write_text(
-        json.dumps(record, indent=2) + "\n")
+    record = records.record(population.device_name(), run=str(args.run), rows=rows)
+    records.write(args.out, f"quality-{args.run.name}-{record['date'][:10]}", record)
     return 0 if all(r["passed"] for r in rows) else 1
 
 

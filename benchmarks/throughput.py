@@ -18,19 +18,18 @@ and prints a markdown table.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 import pathlib
 import platform
 import resource
-import subprocess
 import sys
 import time
 
 import jax
 import numpy as np
 
+import records  # benchmarks/ is the script's folder
 from mjx_cpg import fitness, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
@@ -139,20 +138,12 @@ def main() -> int:
                       f"{n or jax.device_count()} device(s) ...", file=sys.stderr, flush=True)
                 rows.append(run_row(impl, pop, args.duration, threads, args.repeats, n))
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    commit = os.environ.get("MJX_CPG_COMMIT") or subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-        cwd=pathlib.Path(__file__).parent).stdout.strip() or None
-    record = {
-        "device": population.device_name(), "host_cpus": os.cpu_count(), "platform": platform.platform(),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "commit": commit, "command": " ".join(["python", "benchmarks/throughput.py", *sys.argv[1:]]),
-        "jax": jax.__version__, "rows": rows,
-    }
-    args.out.mkdir(parents=True, exist_ok=True)
-    stem = f"throughput-{record['device'].replace(' ', '_')}-{record['date'][:19].replace(':', '')}"
-    (args.out / f"{stem}.json").write_text(json.dumps(record, indent=2) + "\n")
+    record = records.record(population.device_name(), host_cpus=os.cpu_count(),
+                            platform=platform.platform(), jax=jax.__version__, rows=rows)
+    stem = records.stem("throughput", record)
+    records.write(args.out, stem, record)
     table = markdown(rows)
-    (args.out / f"{stem}.md").write_text(f"{record['device']}, {record['date']}, commit {commit}\n\n"
+    (args.out / f"{stem}.md").write_text(f"{record['device']}, {record['date']}, commit {record['commit']}\n\n"
                                          f"`{record['command']}`\n\n{table}\n")
     print(table)
     return 0

@@ -1,0 +1,199 @@
+"""Per-kernel time of MuJoCo-Warp's physics for a walking population, outside JAX.
+
+    python benchmarks/warp_kernels.py --worlds 12000 --out benchmarks/results
+
+`profile_generation.py` says physics is 90 % of a generation; this says which of the physics
+kernels take that time. The population is the benchmark workload (the paper's 5 cm/s gait with
+every gene perturbed by 1 % of its Table VI range), driven open loop by the package's own
+controller, stepped as `PopulationEvaluator` steps it: the evaluation model (no IMU), sensors on
+the last substep of each control tick only, Warp buffers sized as there. After --warmup seconds
+of walking (so feet lift and land and the contact set changes as in a generation), --ticks
+control ticks are measured three ways:
+
+* kernels: each launch's own time (CUDA activity timing on a GPU; on the CPU, the launch timed
+  with a synchronisation either side), summed per kernel over the ticks;
+* eager: the wall time of a tick launched from Python, kernel by kernel;
+* graph (GPU only): the wall time of the same tick captured once as a CUDA graph and replayed,
+  as MJX launches Warp from XLA; graph time minus kernel time is launch latency and idle GPU.
+
+Prints a markdown table (per tick: launches, microseconds, share) and writes
+warp-kernels-<device>-<date>.json under --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import pathlib
+import re
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_cpg import cpg, gait, population, robot, rollout, tables
+import records  # benchmarks/ is the script's folder
+from throughput import workload
+
+
+def kernel_name(raw: str) -> str:
+    """'_cfrc_backward_a1b2c3_cuda_kernel_forward' or '_linesearch__locals__kernel' -> the
+    Python kernel's name."""
+    name = raw.split("__locals__")[0]
+    name = re.sub(r"_cuda_kernel_(forward|backward)$", "", name)
+    return re.sub(r"_[0-9a-f]{6,}$", "", name)
+
+
+class LaunchCounter:
+    """Wraps wp.launch / wp.launch_tiled: counts launches with work (a zero-size launch does
+    nothing) per kernel; with `timed`, also times each (synchronising before and after)."""
+
+    def __init__(self, wp):
+        self.wp, self.timed, self.on = wp, False, False
+        self.count, self.seconds = collections.Counter(), collections.Counter()
+        self._orig = {n: getattr(wp, n) for n in ("launch", "launch_tiled")}
+        for n, f in self._orig.items():
+            setattr(wp, n, self._wrap(f))
+
+    def _wrap(self, launch):
+        def wrapped(kernel, *args, **kwargs):
+            dim = kwargs.get("dim", args[0] if args else None)
+            if not self.on or (dim is not None and int(np.prod(dim)) == 0):
+                return launch(kernel, *args, **kwargs)
+            name = kernel_name(getattr(kernel, "key", str(kernel)))
+            self.count[name] += 1
+            if not self.timed:
+                return launch(kernel, *args, **kwargs)
+            self.wp.synchronize()
+            t0 = time.perf_counter()
+            out = launch(kernel, *args, **kwargs)
+            self.wp.synchronize()
+            self.seconds[name] += time.perf_counter() - t0
+            return out
+        return wrapped
+
+
+def controls(genes: np.ndarray, scenario: rollout.Scenario, idx, stand_ctrl):
+    """A jitted (cpg state, tick) -> (cpg state, ctrl (N, nu)) for the population: the walk's
+    own open-loop controller (rollout.control), vmapped, at 5 cm/s."""
+    kf, xi = tables.kf_xi_for_speed(5.0)
+    params = jax.vmap(lambda g: gait.GaitParams.from_genes(g, xi, kf))(jnp.asarray(genes))
+
+    @jax.jit
+    def step(state, k):
+        return jax.vmap(lambda p, s: rollout.control(p, s, k * scenario.control_dt, stand_ctrl,
+                                                     idx, scenario))(params, state)
+
+    state = jax.tree.map(lambda a: jnp.broadcast_to(a, (len(genes),) + a.shape),
+                         cpg.initial_state())
+    return step, state
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--worlds", type=int, default=12000, help="robots stepped at once (default 12000)")
+    p.add_argument("--warmup", type=float, default=2.0,
+                   help="simulated seconds walked before measuring (default 2)")
+    p.add_argument("--ticks", type=int, default=20, help="control ticks measured (default 20)")
+    p.add_argument("--top", type=int, default=25, help="kernels listed in the table (default 25)")
+    p.add_argument("--out", type=pathlib.Path, default=None, help="folder for the JSON record")
+    args = p.parse_args()
+    if args.worlds < 1 or args.ticks < 1 or args.warmup < 0:
+        p.error("--worlds and --ticks must be positive, --warmup not negative")
+
+    import warp as wp
+    from mujoco.mjx.third_party import mujoco_warp as mjw
+
+    wp.config.quiet = True
+    wp.init()
+    counter = LaunchCounter(wp)
+    scenario = rollout.Scenario()
+    m = robot.load_model(imu=False)  # PopulationEvaluator's models (lean sensors)
+    m_quiet, idx, n_sub = robot.without_sensors(m), robot.RobotIndex.resolve(m), scenario.n_substeps(m)
+    stand = robot.stand_data(m, idx)
+    ctrl_step, state = controls(workload(args.worlds), scenario, idx,
+                                jnp.asarray(stand.ctrl, jnp.float32))
+    device = wp.get_device()
+    with wp.ScopedDevice(device):
+        mw, mq = mjw.put_model(m), mjw.put_model(m_quiet)
+        d = mjw.put_data(m, stand, nworld=args.worlds, naconmax=m.npair * args.worlds,
+                         njmax=population.max_constraint_rows(m))
+
+        def physics_tick():
+            for _ in range(n_sub - 1):
+                mjw.step(mq, d)
+            mjw.step(mw, d)
+
+        k = 0
+
+        def next_controls():
+            nonlocal state, k
+            state, ctrl = ctrl_step(state, k)
+            k += 1
+            wp.copy(d.ctrl, wp.array(np.asarray(ctrl), dtype=float, device=device))
+
+        for _ in range(int(round(args.warmup / scenario.control_dt))):
+            next_controls()
+            physics_tick()
+        wp.synchronize()
+
+        counter.on = True  # launches per tick (and, on the CPU, each one's time)
+        counter.timed = not device.is_cuda
+        if device.is_cuda:
+            wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        t0 = time.perf_counter()
+        for _ in range(args.ticks):
+            next_controls()
+            physics_tick()
+        wp.synchronize()
+        eager_s = (time.perf_counter() - t0) / args.ticks
+        kernel_s = collections.Counter(counter.seconds)
+        if device.is_cuda:
+            for r in wp.timing_end():
+                kernel_s[kernel_name(r.name)] += r.elapsed / 1e3
+        counter.on = False
+
+        graph_s = None
+        if device.is_cuda:  # one tick as a CUDA graph, replayed (controls held)
+            with wp.ScopedCapture() as capture:
+                physics_tick()
+            wp.capture_launch(capture.graph)
+            wp.synchronize()
+            t0 = time.perf_counter()
+            for _ in range(args.ticks):
+                wp.capture_launch(capture.graph)
+            wp.synchronize()
+            graph_s = (time.perf_counter() - t0) / args.ticks
+        overflow = int(np.bitwise_or.reduce(d.overflow.numpy().ravel())) & \
+            rollout.WARP_BUFFER_OVERFLOW_BITS
+        fell = float(np.mean(d.qpos.numpy()[:, 2] < 0.2))
+
+    total = sum(kernel_s.values())
+    rows = [{"kernel": name, "launches_per_tick": counter.count[name] / args.ticks,
+             "us_per_tick": s / args.ticks * 1e6, "share": s / total}
+            for name, s in kernel_s.most_common()]
+    record = records.record(
+        str(device.name if device.is_cuda else "cpu"), worlds=args.worlds,
+        substeps_per_tick=n_sub, ticks=args.ticks,
+        launches_per_tick=sum(counter.count.values()) / args.ticks,
+        kernel_us_per_tick=total / args.ticks * 1e6, eager_us_per_tick=eager_s * 1e6,
+        graph_us_per_tick=None if graph_s is None else graph_s * 1e6,
+        fraction_fallen=fell, buffer_overflow_bits=overflow, rows=rows)
+    graph = "" if graph_s is None else f", as a CUDA graph {graph_s * 1e6:,.0f} us"
+    print(f"{record['device']}, {args.worlds} worlds, {n_sub} substeps per tick: "
+          f"{record['launches_per_tick']:.0f} launches, kernels {total / args.ticks * 1e6:,.0f} us, "
+          f"eager {eager_s * 1e6:,.0f} us{graph} per tick; {fell:.0%} fallen"
+          + (f"; BUFFER OVERFLOW bits {overflow:#x}" if overflow else ""))
+    print("| kernel | launches / tick | us / tick | share |\n|---|---|---|---|")
+    for r in rows[:args.top]:
+        print(f"| {r['kernel']} | {r['launches_per_tick']:g} | {r['us_per_tick']:,.1f} | "
+              f"{r['share']:.1%} |")
+    if args.out:
+        records.write(args.out, records.stem("warp-kernels", record), record)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -22,6 +22,11 @@ warp-kernels-<device>-<date>.json under --out.
 
 from __future__ import annotations
 
+import os
+
+# jax runs only the controller here, on the CPU: leave the GPU's memory to Warp
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
 import argparse
 import collections
 import pathlib
@@ -98,10 +103,19 @@ def main() -> int:
                    help="simulated seconds walked before measuring (default 2)")
     p.add_argument("--ticks", type=int, default=20, help="control ticks measured (default 20)")
     p.add_argument("--top", type=int, default=25, help="kernels listed in the table (default 25)")
+    p.add_argument("--block-dim", action="append", default=[], metavar="NAME=N",
+                   help="override one of MuJoCo-Warp's tiled-kernel block sizes (its BlockDim "
+                        "fields, e.g. update_gradient_cholesky=32); repeatable")
     p.add_argument("--out", type=pathlib.Path, default=None, help="folder for the JSON record")
     args = p.parse_args()
     if args.worlds < 1 or args.ticks < 1 or args.warmup < 0:
         p.error("--worlds and --ticks must be positive, --warmup not negative")
+    block_dim = {}
+    for item in args.block_dim:
+        name, _, value = item.partition("=")
+        if not value.isdigit() or int(value) < 1:
+            p.error(f"--block-dim {item!r}: expected NAME=N with N a positive integer")
+        block_dim[name] = int(value)
 
     import warp as wp
     from mujoco.mjx.third_party import mujoco_warp as mjw
@@ -113,11 +127,18 @@ def main() -> int:
     m = robot.load_model(imu=False)  # PopulationEvaluator's models (lean sensors)
     m_quiet, idx, n_sub = robot.without_sensors(m), robot.RobotIndex.resolve(m), scenario.n_substeps(m)
     stand = robot.stand_data(m, idx)
+    jax.config.update("jax_default_device", jax.devices("cpu")[0])
     ctrl_step, state = controls(workload(args.worlds), scenario, idx,
                                 jnp.asarray(stand.ctrl, jnp.float32))
     device = wp.get_device()
     with wp.ScopedDevice(device):
         mw, mq = mjw.put_model(m), mjw.put_model(m_quiet)
+        for name, value in block_dim.items():
+            if not hasattr(mw.block_dim, name):
+                p.error(f"--block-dim: MuJoCo-Warp has no block size {name!r} "
+                        f"(it has {', '.join(sorted(vars(mw.block_dim)))})")
+            for model in (mw, mq):
+                setattr(model.block_dim, name, value)
         d = mjw.put_data(m, stand, nworld=args.worlds, naconmax=m.npair * args.worlds,
                          njmax=population.max_constraint_rows(m))
 
@@ -175,14 +196,15 @@ def main() -> int:
              "us_per_tick": s / args.ticks * 1e6, "share": s / total}
             for name, s in kernel_s.most_common()]
     record = records.record(
-        str(device.name if device.is_cuda else "cpu"), worlds=args.worlds,
+        str(device.name if device.is_cuda else "cpu"), worlds=args.worlds, block_dim=block_dim,
         substeps_per_tick=n_sub, ticks=args.ticks,
         launches_per_tick=sum(counter.count.values()) / args.ticks,
         kernel_us_per_tick=total / args.ticks * 1e6, eager_us_per_tick=eager_s * 1e6,
         graph_us_per_tick=None if graph_s is None else graph_s * 1e6,
         fraction_fallen=fell, buffer_overflow_bits=overflow, rows=rows)
     graph = "" if graph_s is None else f", as a CUDA graph {graph_s * 1e6:,.0f} us"
-    print(f"{record['device']}, {args.worlds} worlds, {n_sub} substeps per tick: "
+    print(f"{record['device']}, {args.worlds} worlds, {n_sub} substeps per tick"
+          f"{''.join(f', {k}={v}' for k, v in block_dim.items())}: "
           f"{record['launches_per_tick']:.0f} launches, kernels {total / args.ticks * 1e6:,.0f} us, "
           f"eager {eager_s * 1e6:,.0f} us{graph} per tick; {fell:.0%} fallen"
           + (f"; BUFFER OVERFLOW bits {overflow:#x}" if overflow else ""))

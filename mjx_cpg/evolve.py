@@ -75,8 +75,9 @@ def parser() -> argparse.ArgumentParser:
                         "device), 'mujoco' (C MuJoCo on every CPU core); 'auto' (default) picks "
                         "warp on an NVIDIA GPU with warp-lang, else mujoco")
     p.add_argument("--chunk", type=int,
-                   help="robots simulated at once (default: the whole population; halved "
-                        "automatically if the GPU runs out of memory); results do not depend on it")
+                   help="robots simulated at once by MJX (default: the whole population, 32 "
+                        "with --backend jax on the CPU; halved automatically if the GPU runs out "
+                        "of memory); results do not depend on it")
     p.add_argument("--video-seconds", type=float,
                    help="length of the video of each table gait (default 10; 0: no video)")
     p.add_argument("--extrapolate", action="store_true", default=None,

@@ -10,8 +10,8 @@ metrics code vmapped over the population once per tick: the CPU baseline.
 Chunks: a population can be split into equal chunks walked one after another inside the same
 jitted call (`lax.map` over chunks of a vmapped rollout); the last chunk is padded by repeating an
 individual and the padding is dropped, so results do not depend on the chunk size (up to float
-rounding). By default the whole population is one chunk; if the device runs out of memory the
-chunk is halved and the call repeated.
+rounding). By default the whole population is one chunk (MJX-JAX on the CPU: CPU_CHUNK robots, see
+there); if the device runs out of memory the chunk is halved and the call repeated.
 
 Devices: with several devices (GPUs of a host, or of several hosts under jax.distributed), the
 population axis is split over a 1-D mesh ("pop") with `shard_map`: each device walks its share,
@@ -59,6 +59,12 @@ class PopulationResult:
 
 IMPLS = ("warp", "jax", "mujoco")
 
+# MJX-JAX on the CPU walks at most this many robots at once. XLA's CPU runtime (jaxlib 0.10.2)
+# never finishes one vmapped walk of 56 or more robots here (2 cores; 48 finish): every thread
+# waits in block_until_ready, with or without --xla_cpu_multi_thread_eigen=false. Chunks of 32
+# walk as many robot-seconds per second as one batch of 48.
+CPU_CHUNK = 32
+
 
 def default_impl() -> str:
     """'warp' on an NVIDIA GPU with warp-lang installed, else 'jax'."""
@@ -100,6 +106,11 @@ class PopulationEvaluator:
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
             raise ValueError(f"unknown physics implementation {self.impl!r} (use one of {IMPLS})")
+        # MJX: the population is split over `devices` (default: every device jax sees, on every
+        # host), each walking its share in chunks; GA code sees the whole population.
+        self.devices = list(devices or jax.devices()) if self.impl != "mujoco" else []
+        if chunk is None and self.impl == "jax" and self.devices[0].platform == "cpu":
+            chunk = CPU_CHUNK
         self.chunk = chunk
         self.threads = threads or os.cpu_count() or 1
         # lean_sensors: the open-loop controller and the metrics read only the FSRs, so the IMU
@@ -117,9 +128,6 @@ class PopulationEvaluator:
         self.compile_s = 0.0  # seconds the last run spent compiling (0 when cached)
         self.chunk_used = None
         self._cache = {}  # (program, shapes, chunk) -> (compiled, initial data)
-        # MJX: the population is split over `devices` (default: every device jax sees, on every
-        # host), each walking its share in chunks; GA code sees the whole population.
-        self.devices = list(devices or jax.devices()) if self.impl != "mujoco" else []
         self.n_devices = max(1, len(self.devices))
         self.mesh = Mesh(np.array(self.devices), ("pop",)) if self.n_devices > 1 else None
         self._replicated = self.mesh and NamedSharding(self.mesh, PartitionSpec())

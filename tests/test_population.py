@@ -1,5 +1,7 @@
 """Batched population evaluation: vmapped == alone, divergence isolated, chunks, C MuJoCo batch."""
 
+import subprocess
+import sys
 import types
 
 import jax.numpy as jnp
@@ -125,3 +127,16 @@ def test_only_buffer_overflow_bits_flag_a_walk():
 def test_unknown_impl_is_refused():
     with pytest.raises(ValueError, match="unknown physics implementation"):
         population.PopulationEvaluator(SCENARIO, impl="cuda")
+
+
+def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
+    """XLA's CPU runtime hangs on one vmapped walk of 56+ robots (population.CPU_CHUNK): the
+    default chunking must finish it. Run apart, so that a hang fails here instead of stalling."""
+    code = ("import numpy as np; from mjx_cpg import population, rollout, tables;"
+            "ev = population.PopulationEvaluator(rollout.Scenario(duration=0.2), impl='jax');"
+            "g = np.tile(np.asarray(tables.paper_table().entry(1.0).genes, np.float32), (64, 1));"
+            "r = ev.evaluate(g, 1.0); f = np.asarray(r.fitness);"
+            "print(ev.chunk_used, f.shape, bool(np.all(f == f[0])))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=400)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == [str(population.CPU_CHUNK), "(64,)", "True"]

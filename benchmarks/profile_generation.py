@@ -29,10 +29,13 @@ from throughput import workload
 def physics_only(ev: population.PopulationEvaluator, pop: int, n_ticks: int):
     """A jitted function walking `pop` robots `n_ticks` control ticks of physics substeps (sensors
     on the last substep of a tick, as the walk computes them) at their stand controls, each
-    robot's controls offset a little so the worlds differ (as a population's do)."""
+    robot's controls offset a little so the worlds differ (as a population's do); in the
+    evaluator's chunks, the last one padded, as the walk does."""
     mjx = ev._mjx
-    d0 = ev.initial_data(pop)
-    offsets = jnp.linspace(-0.02, 0.02, pop)
+    chunk = min(ev.chunk or pop, pop)
+    n_chunks = -(-pop // chunk)
+    d0 = ev.initial_data(chunk)
+    offsets = jnp.linspace(-0.02, 0.02, n_chunks * chunk).reshape(n_chunks, chunk)
 
     def tick(_, d):
         d = jax.lax.fori_loop(0, ev.n_substeps - 1, lambda _, d: mjx.step(ev._mx_sensorless, d), d)
@@ -42,7 +45,7 @@ def physics_only(ev: population.PopulationEvaluator, pop: int, n_ticks: int):
         d = jax.lax.fori_loop(0, n_ticks, tick, d0.replace(ctrl=d0.ctrl + off))
         return d.qpos[2]
 
-    return jax.jit(lambda o: jax.vmap(one)(o)), offsets
+    return jax.jit(lambda o: jax.lax.map(jax.vmap(one), o)), offsets
 
 
 def timed(fn, *args, repeats: int) -> tuple[float, float]:

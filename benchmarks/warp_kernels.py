@@ -6,7 +6,8 @@
 kernels take that time. The population is the benchmark workload (the paper's 5 cm/s gait with
 every gene perturbed by 1 % of its Table VI range), driven open loop by the package's own
 controller, stepped as `PopulationEvaluator` steps it: the evaluation model (no IMU), sensors on
-the last substep of each control tick only, Warp buffers sized as there. After --warmup seconds
+the last substep of each control tick only (--all-sensors: the full model, sensors at every
+substep), Warp buffers sized as there. After --warmup seconds
 of walking (so feet lift and land and the contact set changes as in a generation), --ticks
 control ticks are measured three ways:
 
@@ -106,6 +107,9 @@ def main() -> int:
     p.add_argument("--block-dim", action="append", default=[], metavar="NAME=N",
                    help="override one of MuJoCo-Warp's tiled-kernel block sizes (its BlockDim "
                         "fields, e.g. update_gradient_cholesky=32); repeatable")
+    p.add_argument("--all-sensors", action="store_true",
+                   help="the model with its IMU, every sensor at every substep (as "
+                        "PopulationEvaluator(lean_sensors=False)): the A/B baseline")
     p.add_argument("--out", type=pathlib.Path, default=None, help="folder for the JSON record")
     args = p.parse_args()
     if args.worlds < 1 or args.ticks < 1 or args.warmup < 0:
@@ -124,8 +128,9 @@ def main() -> int:
     wp.init()
     counter = LaunchCounter(wp)
     scenario = rollout.Scenario()
-    m = robot.load_model(imu=False)  # PopulationEvaluator's models (lean sensors)
-    m_quiet, idx, n_sub = robot.without_sensors(m), robot.RobotIndex.resolve(m), scenario.n_substeps(m)
+    m = robot.load_model(imu=args.all_sensors)  # PopulationEvaluator's models
+    m_quiet = m if args.all_sensors else robot.without_sensors(m)
+    idx, n_sub = robot.RobotIndex.resolve(m), scenario.n_substeps(m)
     stand = robot.stand_data(m, idx)
     jax.config.update("jax_default_device", jax.devices("cpu")[0])
     ctrl_step, state = controls(workload(args.worlds), scenario, idx,
@@ -197,6 +202,7 @@ def main() -> int:
             for name, s in kernel_s.most_common()]
     record = records.record(
         str(device.name if device.is_cuda else "cpu"), worlds=args.worlds, block_dim=block_dim,
+        all_sensors=args.all_sensors,
         substeps_per_tick=n_sub, ticks=args.ticks,
         launches_per_tick=sum(counter.count.values()) / args.ticks,
         kernel_us_per_tick=total / args.ticks * 1e6, eager_us_per_tick=eager_s * 1e6,
@@ -204,6 +210,7 @@ def main() -> int:
         fraction_fallen=fell, buffer_overflow_bits=overflow, rows=rows)
     graph = "" if graph_s is None else f", as a CUDA graph {graph_s * 1e6:,.0f} us"
     print(f"{record['device']}, {args.worlds} worlds, {n_sub} substeps per tick"
+          f"{', all sensors' if args.all_sensors else ''}"
           f"{''.join(f', {k}={v}' for k, v in block_dim.items())}: "
           f"{record['launches_per_tick']:.0f} launches, kernels {total / args.ticks * 1e6:,.0f} us, "
           f"eager {eager_s * 1e6:,.0f} us{graph} per tick; {fell:.0%} fallen"

@@ -117,7 +117,6 @@ class PopulationEvaluator:
         # is left out and sensors are computed on the last substep of a tick only, the one the
         # next tick reads; the walks are the same (False: every sensor at every substep, as
         # mj_step does: the A/B baseline of benchmarks/profile_generation.py).
-        self.lean_sensors = lean_sensors
         self.model = robot.load_model(scene, imu=not lean_sensors)
         if timestep is not None:  # e.g. a finer step for the quality guard (quality.py)
             self.model.opt.timestep = timestep

@@ -9,7 +9,9 @@ population does. Each row times one full evaluation (walk + fitness) after compi
 separately (compile time is reported on its own, never inside a timing). `mujoco` is C MuJoCo on
 every CPU core (`mujoco.batch`) with the same controller and metrics, the baseline a user would
 otherwise pick; `--cpu-population` sets its (smaller) population, since its throughput does not
-depend on population size once every thread is busy.
+depend on population size once every thread is busy. `mujoco-physics` is C MuJoCo's physics
+alone (`mujoco.rollout` on every core, controls precomputed, no metrics): an upper bound of C
+MuJoCo for this work, since `mujoco` pays a jax controller and metrics call every control tick.
 
 Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows)
 and prints a markdown table.
@@ -27,6 +29,7 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
@@ -91,6 +94,71 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
     }
 
 
+def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict:
+    """C MuJoCo physics alone, as fast as it goes: the population's open-loop controls computed
+    first (the package's controller, vmapped over robots and scanned over ticks: the CPG does not
+    read the robot), then every robot stepped by `mujoco.rollout` on `threads` threads, in groups
+    of 8 robots per thread (trajectory memory); no metrics, no fitness. An upper bound of what C
+    MuJoCo could do for this work, against `mujoco`'s tick-by-tick walk with metrics."""
+    import mujoco
+    from mujoco import rollout as c_rollout
+
+    from mjx_cpg import cpg, gait, robot
+
+    scenario = rollout.Scenario(duration=duration)
+    m = robot.load_model(imu=False)
+    idx = robot.RobotIndex.resolve(m)
+    n_sub = scenario.n_substeps(m)
+    d = robot.stand_data(m, idx)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state0, spec)
+    k_f, xi = tables.kf_xi_for_speed(5.0)
+    stand = jnp.asarray(d.ctrl, jnp.float32)
+
+    @jax.jit
+    def controls(genes):  # (n, 10) -> (n, ticks, nu)
+        def one(g):
+            params = gait.GaitParams.from_genes(g, xi, k_f)
+
+            def tick(s, k):
+                return rollout.control(params, s, k * scenario.control_dt, stand, idx, scenario)
+            return jax.lax.scan(tick, cpg.initial_state(), jnp.arange(scenario.n_ticks()))[1]
+        return jax.vmap(one)(genes)
+
+    genes = workload(pop)
+    group = 8 * threads
+    datas = [mujoco.MjData(m) for _ in range(threads)]
+
+    def generation():
+        x0 = None
+        for i in range(0, pop, group):
+            ctrl = np.repeat(np.asarray(controls(genes[i:i + group]), np.float64), n_sub, axis=1)
+            state, _ = runner.rollout(m, datas, np.tile(state0, (len(ctrl), 1)), ctrl)
+            x0 = state[0, -1, 1] if x0 is None else x0  # time, then qpos: robot 0's torso x
+        return x0
+
+    with c_rollout.Rollout(nthread=threads) as runner:
+        t0 = time.perf_counter()
+        generation()  # compiles the controls (each group size once), warms up
+        first = time.perf_counter() - t0
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            x0 = generation()
+            times.append(time.perf_counter() - t0)
+    sec = min(times)
+    return {
+        "backend": "mujoco-c-physics", "population": pop, "duration_s": duration,
+        "seconds_per_generation": sec, "robot_seconds_per_second": pop * duration / sec,
+        "steps_per_second": pop * round(duration / m.opt.timestep) / sec,
+        "peak_memory_bytes": peak_memory("mujoco", []), "devices": None, "compile_s": 0.0,
+        "first_call_s": first, "threads": threads, "chunk": group,
+        "paper_gait_velocity_cm_s": float(100 * (x0 - state0[1]) / duration),
+        "accepted_fraction": None, "fell_fraction": None, "mean_fitness": None,
+    }
+
+
 def markdown(rows: list[dict]) -> str:
     head = ("| backend | devices | population | duration (s) | s / generation | robot-s / s | "
             "steps / s | peak memory (GB) | compile (s) | threads | paper gait (cm/s) |\n"
@@ -109,9 +177,11 @@ def markdown(rows: list[dict]) -> str:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--impls", nargs="+", choices=population.IMPLS,
+    p.add_argument("--impls", nargs="+", choices=population.IMPLS + ("mujoco-physics",),
                    default=[population.default_impl(), "mujoco"],
-                   help="engines to time (default: this machine's MJX default, then C MuJoCo)")
+                   help="engines to time (default: this machine's MJX default, then C MuJoCo); "
+                        "mujoco-physics: C MuJoCo's physics alone with precomputed controls "
+                        "(mujoco.rollout, no metrics), an upper bound of C MuJoCo")
     p.add_argument("--populations", nargs="+", type=int, default=[1000, 4000, 12000],
                    help="population sizes for the MJX engines (default 1000 4000 12000)")
     p.add_argument("--cpu-population", type=int, default=None,
@@ -131,12 +201,15 @@ def main() -> int:
     threads = args.threads or os.cpu_count()
     rows = []
     for impl in args.impls:
-        pops = [args.cpu_population or 64 * threads] if impl == "mujoco" else args.populations
-        for n in [None] if impl == "mujoco" else args.devices:
+        on_cpu = impl.startswith("mujoco")
+        pops = [args.cpu_population or 64 * threads] if on_cpu else args.populations
+        for n in [None] if on_cpu else args.devices:
             for pop in pops:
                 print(f"{impl}: {pop} robots x {args.duration:g} s on "
                       f"{n or jax.device_count()} device(s) ...", file=sys.stderr, flush=True)
-                rows.append(run_row(impl, pop, args.duration, threads, args.repeats, n))
+                rows.append(c_physics_row(pop, args.duration, threads, args.repeats)
+                            if impl == "mujoco-physics"
+                            else run_row(impl, pop, args.duration, threads, args.repeats, n))
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     record = records.record(population.device_name(), host_cpus=os.cpu_count(),
                             platform=platform.platform(), jax=jax.__version__, rows=rows)

@@ -121,7 +121,11 @@ def main() -> int:
             p.error(f"--block-dim {item!r}: expected NAME=N with N a positive integer")
         block_dim[name] = int(value)
 
-    import warp as wp
+    try:
+        import warp as wp
+    except ImportError:
+        p.error("needs warp-lang: pip install -e '.[cuda]' on a GPU machine, or pip install "
+                "warp-lang for its CPU device")
     from mujoco.mjx.third_party import mujoco_warp as mjw
 
     wp.config.quiet = True

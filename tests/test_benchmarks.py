@@ -1,0 +1,46 @@
+"""The benchmark scripts' own logic: records, kernel names, and the C MuJoCo physics-only bound
+walking the same robots as the tick-by-tick C MuJoCo walk."""
+
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import records  # noqa: E402
+import throughput  # noqa: E402
+import warp_kernels  # noqa: E402
+
+
+def test_record_names_device_date_commit_and_command(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["/x/benchmarks/throughput.py", "--duration", "5"])
+    monkeypatch.setenv("MJX_CPG_COMMIT", "abc123")
+    rec = records.record("NVIDIA H100 80GB HBM3", rows=[1])
+    assert rec["command"] == "python benchmarks/throughput.py --duration 5"
+    assert rec["commit"] == "abc123" and rec["rows"] == [1]
+    name = records.stem("throughput", rec)
+    assert name.startswith("throughput-NVIDIA_H100_80GB_HBM3-2")
+    assert " " not in name and ":" not in name
+    path = records.write(tmp_path / "out", name, rec)
+    assert path.read_text().startswith('{\n  "device": "NVIDIA H100 80GB HBM3"')
+
+
+@pytest.mark.parametrize("raw, name", [
+    ("_cfrc_backward_a1b2c3d4_cuda_kernel_forward", "_cfrc_backward"),
+    ("_linesearch_iterative_kernel__locals__kernel", "_linesearch_iterative_kernel"),
+    ("_sensor_touch", "_sensor_touch"),
+])
+def test_kernel_names_lose_hashes_and_suffixes(raw, name):
+    assert warp_kernels.kernel_name(raw) == name
+
+
+def test_c_physics_bound_walks_the_robots_of_the_c_walk():
+    """Precomputed open-loop controls through mujoco.rollout must move the paper gait (robot 0)
+    as the tick-by-tick walk does."""
+    bound = throughput.c_physics_row(pop=2, duration=0.5, threads=1, repeats=1)
+    walk = throughput.run_row("mujoco", 2, 0.5, threads=1, repeats=1)
+    assert bound["backend"] == "mujoco-c-physics" and bound["robot_seconds_per_second"] > 0
+    np.testing.assert_allclose(bound["paper_gait_velocity_cm_s"], walk["paper_gait_velocity_cm_s"],
+                               atol=0.05)

@@ -1,7 +1,7 @@
 """Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
 + fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
-and the full walk with every sensor at every substep (lean_sensors=False, the way before
-2026-12-14), which gives the same walks with more work.
+and the full walk with the model's IMU (lean_sensors=False, the way before 2026-12-14), which
+gives the same walks with more work.
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
@@ -26,10 +26,9 @@ import records  # benchmarks/ is the script's folder
 from throughput import workload
 
 
-def physics_only(ev: population.PopulationEvaluator, pop: int, n_ticks: int):
-    """A jitted function walking `pop` robots `n_ticks` control ticks of physics substeps (sensors
-    on the last substep of a tick, as the walk computes them) at their stand controls, each
-    robot's controls offset a little so the worlds differ (as a population's do); in the
+def physics_only(ev: population.PopulationEvaluator, pop: int, n_steps: int):
+    """A jitted function walking `pop` robots `n_steps` physics steps at their stand controls,
+    each robot's controls offset a little so the worlds differ (as a population's do); in the
     evaluator's chunks, the last one padded, as the walk does."""
     mjx = ev._mjx
     chunk = min(ev.chunk or pop, pop)
@@ -37,12 +36,9 @@ def physics_only(ev: population.PopulationEvaluator, pop: int, n_ticks: int):
     d0 = ev.initial_data(chunk)
     offsets = jnp.linspace(-0.02, 0.02, n_chunks * chunk).reshape(n_chunks, chunk)
 
-    def tick(_, d):
-        d = jax.lax.fori_loop(0, ev.n_substeps - 1, lambda _, d: mjx.step(ev._mx_sensorless, d), d)
-        return mjx.step(ev._mx, d)
-
     def one(off):
-        d = jax.lax.fori_loop(0, n_ticks, tick, d0.replace(ctrl=d0.ctrl + off))
+        d = d0.replace(ctrl=d0.ctrl + off)
+        d = jax.lax.fori_loop(0, n_steps, lambda _, d: mjx.step(ev._mx, d), d)
         return d.qpos[2]
 
     return jax.jit(lambda o: jax.lax.map(jax.vmap(one), o)), offsets
@@ -81,7 +77,7 @@ def main() -> int:
                 repeats=args.repeats)))
         ev = population.PopulationEvaluator(scenario, impl=impl)
         n_steps = scenario.n_ticks() * ev.n_substeps
-        fn, offsets = physics_only(ev, args.population, scenario.n_ticks())
+        fn, offsets = physics_only(ev, args.population, n_steps)
         timings.append(("physics only", *timed(fn, offsets, repeats=args.repeats)))
         for variant, first_s, sec in timings:
             rows.append({"impl": impl, "variant": variant, "population": args.population,

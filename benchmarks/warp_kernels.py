@@ -5,9 +5,8 @@
 `profile_generation.py` says physics is 90 % of a generation; this says which of the physics
 kernels take that time. The population is the benchmark workload (the paper's 5 cm/s gait with
 every gene perturbed by 1 % of its Table VI range), driven open loop by the package's own
-controller, stepped as `PopulationEvaluator` steps it: the evaluation model (no IMU), sensors on
-the last substep of each control tick only (--all-sensors: the full model, sensors at every
-substep), Warp buffers sized as there. After --warmup seconds
+controller, stepped as `PopulationEvaluator` steps it: the evaluation model (no IMU;
+--all-sensors: the full model), Warp buffers sized as there. After --warmup seconds
 of walking (so feet lift and land and the contact set changes as in a generation), --ticks
 control ticks are measured three ways:
 
@@ -108,8 +107,8 @@ def main() -> int:
                    help="override one of MuJoCo-Warp's tiled-kernel block sizes (its BlockDim "
                         "fields, e.g. update_gradient_cholesky=32); repeatable")
     p.add_argument("--all-sensors", action="store_true",
-                   help="the model with its IMU, every sensor at every substep (as "
-                        "PopulationEvaluator(lean_sensors=False)): the A/B baseline")
+                   help="the model with its IMU (as PopulationEvaluator(lean_sensors=False)): "
+                        "the A/B baseline")
     p.add_argument("--out", type=pathlib.Path, default=None, help="folder for the JSON record")
     args = p.parse_args()
     if args.worlds < 1 or args.ticks < 1 or args.warmup < 0:
@@ -132,8 +131,7 @@ def main() -> int:
     wp.init()
     counter = LaunchCounter(wp)
     scenario = rollout.Scenario()
-    m = robot.load_model(imu=args.all_sensors)  # PopulationEvaluator's models
-    m_quiet = m if args.all_sensors else robot.without_sensors(m)
+    m = robot.load_model(imu=args.all_sensors)  # PopulationEvaluator's model
     idx, n_sub = robot.RobotIndex.resolve(m), scenario.n_substeps(m)
     stand = robot.stand_data(m, idx)
     jax.config.update("jax_default_device", jax.devices("cpu")[0])
@@ -141,20 +139,18 @@ def main() -> int:
                                 jnp.asarray(stand.ctrl, jnp.float32))
     device = wp.get_device()
     with wp.ScopedDevice(device):
-        mw, mq = mjw.put_model(m), mjw.put_model(m_quiet)
+        mw = mjw.put_model(m)
         for name, value in block_dim.items():
             if not hasattr(mw.block_dim, name):
                 p.error(f"--block-dim: MuJoCo-Warp has no block size {name!r} "
                         f"(it has {', '.join(sorted(vars(mw.block_dim)))})")
-            for model in (mw, mq):
-                setattr(model.block_dim, name, value)
+            setattr(mw.block_dim, name, value)
         d = mjw.put_data(m, stand, nworld=args.worlds, naconmax=m.npair * args.worlds,
                          njmax=population.max_constraint_rows(m))
 
         def physics_tick():
-            for _ in range(n_sub - 1):
-                mjw.step(mq, d)
-            mjw.step(mw, d)
+            for _ in range(n_sub):
+                mjw.step(mw, d)
 
         k = 0
 

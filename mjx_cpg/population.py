@@ -114,13 +114,11 @@ class PopulationEvaluator:
         self.chunk = chunk
         self.threads = threads or os.cpu_count() or 1
         # lean_sensors: the open-loop controller and the metrics read only the FSRs, so the IMU
-        # is left out and sensors are computed on the last substep of a tick only, the one the
-        # next tick reads; the walks are the same (False: every sensor at every substep, as
-        # mj_step does: the A/B baseline of benchmarks/profile_generation.py).
+        # (whose accelerometer costs every step a pass of mj_rnePostConstraint) is left out; the
+        # walks are the same (False: the full model, the A/B baseline of profile_generation.py).
         self.model = robot.load_model(scene, imu=not lean_sensors)
         if timestep is not None:  # e.g. a finer step for the quality guard (quality.py)
             self.model.opt.timestep = timestep
-        self._model_sensorless = robot.without_sensors(self.model) if lean_sensors else None
         self.idx = robot.RobotIndex.resolve(self.model)
         self.n_substeps = scenario.n_substeps(self.model)
         self.njmax = max_constraint_rows(self.model)
@@ -136,17 +134,12 @@ class PopulationEvaluator:
                        or jax.local_devices())[0]
         if self.impl != "mujoco":
             self._mjx = robot.import_mjx()
-            self._mx = self._put_model(self.model)
-            self._mx_sensorless = (None if self._model_sensorless is None
-                                   else self._put_model(self._model_sensorless))
-
-    def _put_model(self, m: mujoco.MjModel):
-        mx = self._mjx.put_model(m, impl=self.impl, device=self._local)
-        if self.impl == "warp":  # hitting the 5 solver iterations is by design: no printf
-            o = mx.opt
-            quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
-            mx = mx.replace(opt=o.replace(_impl=o._impl.replace(warn_overflow=quiet)))
-        return mx
+            self._mx = self._mjx.put_model(self.model, impl=self.impl, device=self._local)
+            if self.impl == "warp":  # hitting the 5 solver iterations is by design: no printf
+                o = self._mx.opt
+                quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
+                self._mx = self._mx.replace(opt=o.replace(_impl=o._impl.replace(
+                    warn_overflow=quiet)))
 
     def initial_data(self, chunk: int):
         """One robot's mjx.Data at the stand pose (Warp: buffers for `chunk` worlds)."""
@@ -189,8 +182,7 @@ class PopulationEvaluator:
         def one(g, x, k):
             params = gait.GaitParams.from_genes(g, x, k)
             acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
-                                                   self.n_substeps,
-                                                   mx_sensorless=self._mx_sensorless)
+                                                   self.n_substeps)
             return acc, overflow
 
         batch = jax.vmap(one)
@@ -295,14 +287,7 @@ class PopulationEvaluator:
             for k in range(n):
                 s, acc, c = tick(params, s, acc, k, [np.asarray(f) for f in fields], stand_ctrl)
                 ctrl[:] = np.asarray(c)
-                if self._model_sensorless is None:
-                    b.step(nstep=self.n_substeps)
-                else:  # as rollout_mjx: sensors on the last substep only
-                    if self.n_substeps > 1:
-                        b.set_models(self._model_sensorless)
-                        b.step(nstep=self.n_substeps - 1)
-                        b.set_models(None)
-                    b.step()
+                b.step(nstep=self.n_substeps)
             final = jax.vmap(lambda *a: robot.observe(idx, *a))(*map(np.asarray, fields))
             acc = jax.vmap(metrics.update, in_axes=(0, 0, None, None))(
                 acc, final, n * sc.control_dt, sc.control_dt)

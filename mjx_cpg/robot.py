@@ -8,7 +8,6 @@ C MuJoCo and MJX backends share the controller and metric code exactly.
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import functools
 import importlib.resources
@@ -58,14 +57,6 @@ def load_model(scene: str = "scene.xml", imu: bool = True) -> mujoco.MjModel:
     for sensor in [s for s in spec.sensors if s.name in IMU_SENSORS]:
         spec.delete(sensor)
     return spec.compile()
-
-
-def without_sensors(m: mujoco.MjModel) -> mujoco.MjModel:
-    """A copy of m that computes no sensors (mjDSBL_SENSOR): for the physics substeps whose
-    sensor values the next substep overwrites unread."""
-    quiet = copy.copy(m)
-    quiet.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-    return quiet
 
 
 @dataclasses.dataclass(frozen=True)

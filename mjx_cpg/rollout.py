@@ -70,13 +70,8 @@ def buffer_overflow(d) -> jax.Array:
 
 
 def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
-                n_substeps: int, record: bool = False, mx_sensorless=None):
+                n_substeps: int, record: bool = False):
     """Walk one robot from mjx.Data d0.
-
-    mx_sensorless, if given, is mx with sensors disabled (robot.without_sensors): it steps every
-    substep of a tick but the last, whose sensors are the ones the next tick reads (a step's
-    sensors describe the state it started from and are overwritten by the next step), so the
-    walk is the same with less work.
 
     Returns (Metrics, overflow, qpos per tick or None); `overflow` is True if any physics
     buffer overflowed (MJX-Warp), in which case the walk must not be trusted.
@@ -84,23 +79,18 @@ def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scen
     mjx = import_mjx()
 
     stand_ctrl = d0.ctrl
-    mx_first = mx if mx_sensorless is None else mx_sensorless
 
-    def substep(model):
-        def step(_, carry):
-            d, overflow = carry
-            d = mjx.step(model, d)
-            return d, overflow | buffer_overflow(d)
-        return step
+    def substep(_, carry):
+        d, overflow = carry
+        d = mjx.step(mx, d)
+        return d, overflow | buffer_overflow(d)
 
     def tick(carry, k):
         d, s, acc, overflow = carry
         t = k * scenario.control_dt
         acc = metrics.update(acc, observe_mjx(idx, d), t, scenario.control_dt)
         s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
-        d, overflow = jax.lax.fori_loop(0, n_substeps - 1, substep(mx_first),
-                                        (d.replace(ctrl=ctrl), overflow))
-        d, overflow = substep(mx)(n_substeps - 1, (d, overflow))
+        d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow))
         return (d, s, acc, overflow), (d.qpos if record else None)
 
     carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))

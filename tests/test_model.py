@@ -151,14 +151,3 @@ def test_model_without_imu_keeps_the_fsrs_and_the_physics(model):
     assert obs_lean.accel is None and obs_lean.gyro is None
     assert obs_full.accel.shape == (3,) and float(jnp.linalg.norm(obs_full.accel)) > 0.1
 
-
-def test_sensorless_copy_leaves_the_model_alone(model):
-    quiet = robot.without_sensors(model)
-    assert quiet.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
-    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
-    d = robot.stand_data(model, robot.RobotIndex.resolve(model))
-    d.sensordata[:] = -1.0
-    mujoco.mj_step(quiet, d)
-    assert (d.sensordata == -1.0).all()  # nothing computed
-    mujoco.mj_step(model, d)
-    assert (d.sensordata != -1.0).any()

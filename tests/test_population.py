@@ -86,8 +86,8 @@ def test_c_mujoco_batch_agrees_with_mjx_on_the_paper_gaits(genes, batch):
 
 
 def test_lean_sensors_give_exactly_the_walks_of_all_sensors(genes, batch):
-    """Default evaluation: no IMU, sensors on the last substep of a tick only. The same batch
-    with every sensor at every substep (mj_step's way) must give bit-identical walks."""
+    """Default evaluation: the model without its IMU. The same batch with the full model must
+    give bit-identical walks."""
     full = population.PopulationEvaluator(SCENARIO, impl="jax", lean_sensors=False)
     assert full.model.nsensor > population.PopulationEvaluator(SCENARIO, impl="jax").model.nsensor
     r = full.evaluate(genes, SPEED)

@@ -69,14 +69,13 @@ def main() -> int:
     scenario = rollout.Scenario(duration=args.duration)
     for impl in args.impls:
         timings = []
-        for variant, lean in (("full walk", True), ("full walk, all sensors", False)):
+        for variant, lean in (("full walk, all sensors", False), ("full walk", True)):
             ev = population.PopulationEvaluator(scenario, impl=impl, lean_sensors=lean)
             inputs = ev.inputs(genes, 5.0)
             timings.append((variant, *timed(
                 lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
                 repeats=args.repeats)))
-        ev = population.PopulationEvaluator(scenario, impl=impl)
-        n_steps = scenario.n_ticks() * ev.n_substeps
+        n_steps = scenario.n_ticks() * ev.n_substeps  # ev: the lean (default) evaluator
         fn, offsets = physics_only(ev, args.population, n_steps)
         timings.append(("physics only", *timed(fn, offsets, repeats=args.repeats)))
         for variant, first_s, sec in timings:

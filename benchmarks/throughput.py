@@ -131,11 +131,12 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
     datas = [mujoco.MjData(m) for _ in range(threads)]
 
     def generation():
-        x0 = None
+        """Walk every group; returns robot 0's final torso x (state: time, then qpos)."""
         for i in range(0, pop, group):
             ctrl = np.repeat(np.asarray(controls(genes[i:i + group]), np.float64), n_sub, axis=1)
             state, _ = runner.rollout(m, datas, np.tile(state0, (len(ctrl), 1)), ctrl)
-            x0 = state[0, -1, 1] if x0 is None else x0  # time, then qpos: robot 0's torso x
+            if i == 0:
+                x0 = state[0, -1, 1]
         return x0
 
     with c_rollout.Rollout(nthread=threads) as runner:

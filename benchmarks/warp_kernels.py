@@ -12,7 +12,8 @@ control ticks are measured three ways:
 
 * kernels: each launch's own time (CUDA activity timing on a GPU; on the CPU, the launch timed
   with a synchronisation either side), summed per kernel over the ticks;
-* eager: the wall time of a tick launched from Python, kernel by kernel;
+* eager: the wall time of a tick's physics launched from Python, kernel by kernel (the
+  controller and the upload of its controls excluded);
 * graph (GPU only): the wall time of the same tick captured once as a CUDA graph and replayed,
   as MJX launches Warp from XLA; graph time minus kernel time is launch latency and idle GPU.
 
@@ -58,9 +59,8 @@ class LaunchCounter:
     def __init__(self, wp):
         self.wp, self.timed, self.on = wp, False, False
         self.count, self.seconds = collections.Counter(), collections.Counter()
-        self._orig = {n: getattr(wp, n) for n in ("launch", "launch_tiled")}
-        for n, f in self._orig.items():
-            setattr(wp, n, self._wrap(f))
+        for n in ("launch", "launch_tiled"):
+            setattr(wp, n, self._wrap(getattr(wp, n)))
 
     def _wrap(self, launch):
         def wrapped(kernel, *args, **kwargs):
@@ -169,12 +169,14 @@ def main() -> int:
         counter.timed = not device.is_cuda
         if device.is_cuda:
             wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-        t0 = time.perf_counter()
+        eager_s = 0.0  # the physics only: the controller and the controls' upload are not timed
         for _ in range(args.ticks):
             next_controls()
+            wp.synchronize()
+            t0 = time.perf_counter()
             physics_tick()
-        wp.synchronize()
-        eager_s = (time.perf_counter() - t0) / args.ticks
+            wp.synchronize()
+            eager_s += (time.perf_counter() - t0) / args.ticks
         kernel_s = collections.Counter(counter.seconds)
         if device.is_cuda:
             for r in wp.timing_end():

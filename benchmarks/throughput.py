@@ -195,8 +195,9 @@ def main() -> int:
     p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON and .md")
     args = p.parse_args()
-    if args.duration <= 0 or min(args.populations) < 1 or args.repeats < 1:
-        p.error("duration, populations and repeats must be positive")
+    if (args.duration <= 0 or min(args.populations) < 1 or args.repeats < 1
+            or (args.cpu_population is not None and args.cpu_population < 1)):
+        p.error("duration, populations, --cpu-population and repeats must be positive")
     if any(n is not None and not 1 <= n <= jax.device_count() for n in args.devices):
         p.error(f"--devices must be within 1..{jax.device_count()} (the devices jax sees)")
     threads = args.threads or os.cpu_count()

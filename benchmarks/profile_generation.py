@@ -1,7 +1,8 @@
 """Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
 + fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
-and the full walk with the model's IMU (lean_sensors=False, the way before 2026-12-14), which
-gives the same walks with more work.
+the full walk with the model's IMU (lean_sensors=False, the way before 2026-12-14), which
+gives the same walks with more work; and with --unroll, the full walk with more ticks per loop
+iteration.
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
@@ -62,6 +63,9 @@ def main() -> int:
     p.add_argument("--population", type=int, default=12000)
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--unroll", nargs="*", type=int, default=[], metavar="N",
+                   help="also time the full walk with N ticks per loop iteration (substeps "
+                        "unrolled)")
     p.add_argument("--out", type=pathlib.Path, default=None)
     args = p.parse_args()
     rows = []
@@ -69,13 +73,16 @@ def main() -> int:
     scenario = rollout.Scenario(duration=args.duration)
     for impl in args.impls:
         timings = []
-        for variant, lean in (("full walk, all sensors", False), ("full walk", True)):
-            ev = population.PopulationEvaluator(scenario, impl=impl, lean_sensors=lean)
+        variants = [("full walk, all sensors", False, 1), ("full walk", True, 1)]
+        variants += [(f"full walk, unroll {n}", True, n) for n in args.unroll]
+        for variant, lean, unroll in variants:
+            ev = population.PopulationEvaluator(scenario, impl=impl, lean_sensors=lean,
+                                                unroll=unroll)
             inputs = ev.inputs(genes, 5.0)
             timings.append((variant, *timed(
                 lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
                 repeats=args.repeats)))
-        n_steps = scenario.n_ticks() * ev.n_substeps  # ev: the lean (default) evaluator
+        n_steps = scenario.n_ticks() * ev.n_substeps  # ev: a lean evaluator (unroll unused)
         fn, offsets = physics_only(ev, args.population, n_steps)
         timings.append(("physics only", *timed(fn, offsets, repeats=args.repeats)))
         for variant, first_s, sec in timings:

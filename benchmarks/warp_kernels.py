@@ -17,6 +17,11 @@ control ticks are measured three ways:
 * graph (GPU only): the wall time of the same tick captured once as a CUDA graph and replayed,
   as MJX launches Warp from XLA; graph time minus kernel time is launch latency and idle GPU.
 
+Each --variant (GPU only) then replays the same ticks, from the same state after the warm-up and
+with the same controls, as a CUDA graph of a changed model: block sizes, solver options, no
+cameras/lights; it reports the graph time against the unchanged model's and how far the walk
+moved from the unchanged walk (0: the same physics).
+
 Prints a markdown table (per tick: launches, microseconds, share) and writes
 warp-kernels-<device>-<date>.json under --out.
 """
@@ -30,6 +35,8 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 import argparse
 import collections
+import copy
+import dataclasses
 import pathlib
 import re
 import sys
@@ -45,9 +52,9 @@ from throughput import workload
 
 
 def kernel_name(raw: str) -> str:
-    """'_cfrc_backward_a1b2c3_cuda_kernel_forward' or '_linesearch__locals__kernel' -> the
-    Python kernel's name."""
-    name = raw.split("__locals__")[0]
+    """'_cfrc_backward_a1b2c3_cuda_kernel_forward', '_linesearch__locals__kernel' or CUDA
+    activity timing's 'forward kernel _cfrc_backward' -> the Python kernel's name."""
+    name = re.sub(r"^(forward|backward) kernel ", "", raw).split("__locals__")[0]
     name = re.sub(r"_cuda_kernel_(forward|backward)$", "", name)
     return re.sub(r"_[0-9a-f]{6,}$", "", name)
 
@@ -80,6 +87,59 @@ class LaunchCounter:
         return wrapped
 
 
+OPTION_KEYS = ("iterations", "ls_iterations", "integrator")  # int fields of mjw.Option
+VARIANT_HELP = ("a changed model, timed against the unchanged one: comma-separated KEY=N, KEY a "
+                "BlockDim field (e.g. update_gradient_cholesky=32) or one of "
+                f"{', '.join(OPTION_KEYS)} (integrator: 0 Euler, 3 implicitfast), or "
+                "'frictionloss_off' or 'no_camlight'; repeatable")
+
+
+def parse_variant(spec: str, block_dim_fields) -> dict:
+    """'update_gradient_cholesky=32,no_camlight' -> {'update_gradient_cholesky': 32,
+    'no_camlight': True}; ValueError names what is wrong."""
+    out = {}
+    for item in filter(None, spec.split(",")):
+        key, eq, value = item.partition("=")
+        if key in ("frictionloss_off", "no_camlight") and not eq:
+            out[key] = True
+        elif key in OPTION_KEYS or key in block_dim_fields:
+            if not value.isdigit() or (int(value) < 1 and key != "integrator"):
+                raise ValueError(f"{item!r}: expected {key}=N, N a positive integer")
+            out[key] = int(value)
+        else:
+            raise ValueError(f"unknown key {key!r} (MuJoCo-Warp block sizes: "
+                             f"{', '.join(sorted(block_dim_fields))})")
+    if not out:
+        raise ValueError("empty variant")
+    return out
+
+
+def variant_model(mjw, mw, changes: dict):
+    """A shallow copy of MuJoCo-Warp model `mw` with `changes` (parse_variant) applied."""
+    mv, opt = copy.copy(mw), copy.copy(mw.opt)
+    mv.block_dim = dataclasses.replace(
+        mw.block_dim, **{k: v for k, v in changes.items() if hasattr(mw.block_dim, k)})
+    for key in OPTION_KEYS:
+        if key in changes:
+            setattr(opt, key, changes[key])
+    if changes.get("frictionloss_off"):  # no joint has frictionloss: no rows either way
+        opt.disableflags |= int(mjw.DisableBit.FRICTIONLOSS)
+    if changes.get("no_camlight"):  # cameras and lights do not touch the dynamics
+        mv.ncam = mv.nlight = 0
+    mv.opt = opt
+    return mv
+
+
+def warp_arrays(obj, wp):
+    """Every wp.array in a MuJoCo-Warp Data, nested dataclasses included."""
+    for field in dataclasses.fields(obj):
+        value = getattr(obj, field.name)
+        if isinstance(value, wp.array):
+            yield value
+        elif dataclasses.is_dataclass(value):
+            yield from warp_arrays(value, wp)
+
+
 def controls(genes: np.ndarray, scenario: rollout.Scenario, idx, stand_ctrl):
     """A jitted (cpg state, tick) -> (cpg state, ctrl (N, nu)) for the population: the walk's
     own open-loop controller (rollout.control), vmapped, at 5 cm/s."""
@@ -109,6 +169,8 @@ def main() -> int:
     p.add_argument("--all-sensors", action="store_true",
                    help="the model with its IMU (as PopulationEvaluator(lean_sensors=False)): "
                         "the A/B baseline")
+    p.add_argument("--variant", action="append", default=[], metavar="KEY=N[,KEY=N]",
+                   help=VARIANT_HELP)
     p.add_argument("--out", type=pathlib.Path, default=None, help="folder for the JSON record")
     args = p.parse_args()
     if args.worlds < 1 or args.ticks < 1 or args.warmup < 0:
@@ -140,11 +202,16 @@ def main() -> int:
     device = wp.get_device()
     with wp.ScopedDevice(device):
         mw = mjw.put_model(m)
+        mw.opt.warn_overflow = int(mw.opt.warn_overflow) & ~rollout.WARP_ITERATION_BITS  # as MJX
         for name, value in block_dim.items():
             if not hasattr(mw.block_dim, name):
                 p.error(f"--block-dim: MuJoCo-Warp has no block size {name!r} "
                         f"(it has {', '.join(sorted(vars(mw.block_dim)))})")
             setattr(mw.block_dim, name, value)
+        try:
+            variants = [(spec, parse_variant(spec, vars(mw.block_dim))) for spec in args.variant]
+        except ValueError as e:
+            p.error(f"--variant: {e}")
         d = mjw.put_data(m, stand, nworld=args.worlds, naconmax=m.npair * args.worlds,
                          njmax=population.max_constraint_rows(m))
 
@@ -164,6 +231,38 @@ def main() -> int:
             next_controls()
             physics_tick()
         wp.synchronize()
+        saved = ([wp.clone(a) for a in warp_arrays(d, wp)], state, k)
+
+        def restore():
+            nonlocal state, k
+            for a, b in zip(warp_arrays(d, wp), saved[0]):
+                wp.copy(a, b)
+            _, state, k = saved
+
+        def graph_walk(model):
+            """(seconds per tick, final qpos) of --ticks ticks from the saved state, the physics
+            of each tick one CUDA graph replay of `model`'s step (on the CPU: eager steps)."""
+            def tick():
+                for _ in range(n_sub):
+                    mjw.step(model, d)
+
+            restore()
+            next_controls()
+            tick()  # compiles and loads the variant's kernels outside a capture
+            restore()
+            if device.is_cuda:
+                with wp.ScopedCapture() as capture:
+                    tick()
+                tick = lambda: wp.capture_launch(capture.graph)  # noqa: E731
+            seconds = 0.0
+            for _ in range(args.ticks):
+                next_controls()
+                wp.synchronize()
+                t0 = time.perf_counter()
+                tick()
+                wp.synchronize()
+                seconds += time.perf_counter() - t0
+            return seconds / args.ticks, d.qpos.numpy().copy()  # (numpy() is a view on the CPU)
 
         counter.on = True  # launches per tick (and, on the CPU, each one's time)
         counter.timed = not device.is_cuda
@@ -198,6 +297,18 @@ def main() -> int:
             rollout.WARP_BUFFER_OVERFLOW_BITS
         fell = float(np.mean(d.qpos.numpy()[:, 2] < 0.2))
 
+        variant_rows = []
+        if variants:
+            base_s, base_qpos = graph_walk(mw)
+            for spec, changes in variants:
+                t, qpos = graph_walk(variant_model(mjw, mw, changes))
+                variant_rows.append({"variant": spec, "graph_us_per_tick": t * 1e6,
+                                     "speedup": base_s / t,
+                                     "max_qpos_change": float(np.max(np.abs(qpos - base_qpos)))})
+                print(f"variant {spec}: {t * 1e6:,.0f} us per tick (unchanged "
+                      f"{base_s * 1e6:,.0f}), {base_s / t:.3f}x, walk moved by at most "
+                      f"{variant_rows[-1]['max_qpos_change']:.2g}", flush=True)
+
     total = sum(kernel_s.values())
     rows = [{"kernel": name, "launches_per_tick": counter.count[name] / args.ticks,
              "us_per_tick": s / args.ticks * 1e6, "share": s / total}
@@ -209,7 +320,8 @@ def main() -> int:
         launches_per_tick=sum(counter.count.values()) / args.ticks,
         kernel_us_per_tick=total / args.ticks * 1e6, eager_us_per_tick=eager_s * 1e6,
         graph_us_per_tick=None if graph_s is None else graph_s * 1e6,
-        fraction_fallen=fell, buffer_overflow_bits=overflow, rows=rows)
+        fraction_fallen=fell, buffer_overflow_bits=overflow, rows=rows,
+        variants=variant_rows)
     graph = "" if graph_s is None else f", as a CUDA graph {graph_s * 1e6:,.0f} us"
     print(f"{record['device']}, {args.worlds} worlds, {n_sub} substeps per tick"
           f"{', all sensors' if args.all_sensors else ''}"

@@ -101,8 +101,10 @@ class PopulationEvaluator:
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
-                 timestep: float | None = None, devices=None, lean_sensors: bool = True):
+                 timestep: float | None = None, devices=None, lean_sensors: bool = True,
+                 unroll: int = 1):
         self.scenario = scenario
+        self.unroll = unroll  # ticks per loop iteration of the walk (rollout.rollout_mjx)
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
             raise ValueError(f"unknown physics implementation {self.impl!r} (use one of {IMPLS})")
@@ -182,7 +184,7 @@ class PopulationEvaluator:
         def one(g, x, k):
             params = gait.GaitParams.from_genes(g, x, k)
             acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
-                                                   self.n_substeps)
+                                                   self.n_substeps, unroll=self.unroll)
             return acc, overflow
 
         batch = jax.vmap(one)

@@ -31,6 +31,7 @@ def test_record_names_device_date_commit_and_command(tmp_path, monkeypatch):
     ("_cfrc_backward_a1b2c3d4_cuda_kernel_forward", "_cfrc_backward"),
     ("_linesearch_iterative_kernel__locals__kernel", "_linesearch_iterative_kernel"),
     ("_sensor_touch", "_sensor_touch"),
+    ("forward kernel _update_gradient_cholesky", "_update_gradient_cholesky"),  # CUDA timing
 ])
 def test_kernel_names_lose_hashes_and_suffixes(raw, name):
     assert warp_kernels.kernel_name(raw) == name

@@ -1,7 +1,7 @@
 """Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
 + fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
-the full walk with the model's IMU (lean_sensors=False, the way before 2026-12-14), which
-gives the same walks with more work; and with --unroll, the full walk with more ticks per loop
+the full walk with the full model (lean=False: its IMU, cameras and lights, as before
+2026-12-14), which gives the same walks with more work; and with --unroll, the full walk with more ticks per loop
 iteration.
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
@@ -76,7 +76,7 @@ def main() -> int:
         variants = [("full walk, all sensors", False, 1), ("full walk", True, 1)]
         variants += [(f"full walk, unroll {n}", True, n) for n in args.unroll]
         for variant, lean, unroll in variants:
-            ev = population.PopulationEvaluator(scenario, impl=impl, lean_sensors=lean,
+            ev = population.PopulationEvaluator(scenario, impl=impl, lean=lean,
                                                 unroll=unroll)
             inputs = ev.inputs(genes, 5.0)
             timings.append((variant, *timed(

@@ -106,7 +106,7 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
     from mjx_cpg import cpg, gait, robot
 
     scenario = rollout.Scenario(duration=duration)
-    m = robot.load_model(imu=False)
+    m = robot.load_model(lean=True)
     idx = robot.RobotIndex.resolve(m)
     n_sub = scenario.n_substeps(m)
     d = robot.stand_data(m, idx)

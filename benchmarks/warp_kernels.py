@@ -167,8 +167,8 @@ def main() -> int:
                    help="override one of MuJoCo-Warp's tiled-kernel block sizes (its BlockDim "
                         "fields, e.g. update_gradient_cholesky=32); repeatable")
     p.add_argument("--all-sensors", action="store_true",
-                   help="the model with its IMU (as PopulationEvaluator(lean_sensors=False)): "
-                        "the A/B baseline")
+                   help="the full model, with its IMU, cameras and lights (as "
+                        "PopulationEvaluator(lean=False)): the A/B baseline")
     p.add_argument("--variant", action="append", default=[], metavar="KEY=N[,KEY=N]",
                    help=VARIANT_HELP)
     p.add_argument("--out", type=pathlib.Path, default=None, help="folder for the JSON record")
@@ -193,7 +193,7 @@ def main() -> int:
     wp.init()
     counter = LaunchCounter(wp)
     scenario = rollout.Scenario()
-    m = robot.load_model(imu=args.all_sensors)  # PopulationEvaluator's model
+    m = robot.load_model(lean=not args.all_sensors)  # PopulationEvaluator's model
     idx, n_sub = robot.RobotIndex.resolve(m), scenario.n_substeps(m)
     stand = robot.stand_data(m, idx)
     jax.config.update("jax_default_device", jax.devices("cpu")[0])

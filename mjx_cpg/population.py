@@ -101,7 +101,7 @@ class PopulationEvaluator:
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
-                 timestep: float | None = None, devices=None, lean_sensors: bool = True,
+                 timestep: float | None = None, devices=None, lean: bool = True,
                  unroll: int = 1):
         self.scenario = scenario
         self.unroll = unroll  # ticks per loop iteration of the walk (rollout.rollout_mjx)
@@ -115,10 +115,10 @@ class PopulationEvaluator:
             chunk = CPU_CHUNK
         self.chunk = chunk
         self.threads = threads or os.cpu_count() or 1
-        # lean_sensors: the open-loop controller and the metrics read only the FSRs, so the IMU
-        # (whose accelerometer costs every step a pass of mj_rnePostConstraint) is left out; the
-        # walks are the same (False: the full model, the A/B baseline of profile_generation.py).
-        self.model = robot.load_model(scene, imu=not lean_sensors)
+        # lean: the open-loop controller and the metrics read only the FSRs, so the model leaves
+        # out what they never read (robot.load_model(lean=True)); the walks are the same (False:
+        # the full model, the A/B baseline of profile_generation.py).
+        self.model = robot.load_model(scene, lean=lean)
         if timestep is not None:  # e.g. a finer step for the quality guard (quality.py)
             self.model.opt.timestep = timestep
         self.idx = robot.RobotIndex.resolve(self.model)

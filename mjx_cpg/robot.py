@@ -41,22 +41,28 @@ def import_mjx():
     return mjx
 
 
-def load_model(scene: str = "scene.xml", imu: bool = True) -> mujoco.MjModel:
+def load_model(scene: str = "scene.xml", lean: bool = False) -> mujoco.MjModel:
     """A scene of models/ (default: flat ground) compiled by C MuJoCo.
 
-    imu=False leaves out the IMU sensors (IMU_SENSORS), for walks that never read them: the
-    accelerometer alone makes every physics step run an extra pass over the tree
-    (mj_rnePostConstraint). Sensors feed nothing back, so the physics is the same.
+    lean=True: the same physics with less work per step, for walks that read only the FSRs (the
+    GA's evaluation). It leaves out the IMU sensors (IMU_SENSORS: the accelerometer alone makes
+    every step run an extra pass over the tree, mj_rnePostConstraint), the cameras and lights
+    (placed every step) and, where no joint has friction loss, the friction-loss constraint
+    pass. None of these feeds back into the dynamics.
     """
     path = models_dir() / scene
     if not path.is_file():
         raise FileNotFoundError(f"no scene {scene} in {models_dir()}")
-    if imu:
+    if not lean:
         return mujoco.MjModel.from_xml_path(str(path))
     spec = mujoco.MjSpec.from_file(str(path))
-    for sensor in [s for s in spec.sensors if s.name in IMU_SENSORS]:
-        spec.delete(sensor)
-    return spec.compile()
+    for element in ([s for s in spec.sensors if s.name in IMU_SENSORS]
+                    + list(spec.cameras) + list(spec.lights)):
+        spec.delete(element)
+    m = spec.compile()
+    if not (m.dof_frictionloss.any() or m.tendon_frictionloss.any()):
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    return m
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,7 +74,7 @@ class RobotIndex:
     sole_sites: tuple[int, int]  # left, right
     fsr_adr: tuple[int, ...]  # sensordata addresses: L FL, FR, RL, RR, then R (8)
     corner_xy: tuple[tuple[float, float], ...]  # contact-corner x, y in each foot's sole frame (8)
-    accel_adr: int  # -1 where the model has no such sensor (load_model(imu=False))
+    accel_adr: int  # -1 where the model has no such sensor (load_model(lean=True))
     gyro_adr: int
     stand_key: int
 

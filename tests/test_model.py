@@ -132,10 +132,12 @@ def test_holds_stand_for_5s_in_mjx(model):
     stand_check(np.asarray(zs), np.degrees(np.arccos(np.clip(np.asarray(czz), -1, 1))), fsr, weight)
 
 
-def test_model_without_imu_keeps_the_fsrs_and_the_physics(model):
-    lean = robot.load_model(imu=False)
+def test_lean_model_keeps_the_fsrs_and_the_physics(model):
+    lean = robot.load_model(lean=True)
     names = {lean.sensor(k).name for k in range(lean.nsensor)}
     assert not names & set(robot.IMU_SENSORS)
+    assert model.ncam and model.nlight and lean.ncam == lean.nlight == 0
+    assert lean.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
     assert lean.nsensor == model.nsensor - len(robot.IMU_SENSORS)
     idx, lean_idx = robot.RobotIndex.resolve(model), robot.RobotIndex.resolve(lean)
     assert lean_idx.accel_adr == lean_idx.gyro_adr == -1

@@ -85,19 +85,19 @@ def test_c_mujoco_batch_agrees_with_mjx_on_the_paper_gaits(genes, batch):
     np.testing.assert_allclose(r.fitness[0], batch.fitness[0], atol=0.02)
 
 
-def test_lean_sensors_give_exactly_the_walks_of_all_sensors(genes, batch):
-    """Default evaluation: the model without its IMU. The same batch with the full model must
-    give bit-identical walks."""
-    full = population.PopulationEvaluator(SCENARIO, impl="jax", lean_sensors=False)
+def test_lean_model_gives_exactly_the_walks_of_the_full_model(genes, batch):
+    """Default evaluation: the lean model (no IMU, cameras, lights). The same batch with the full
+    model must give bit-identical walks."""
+    full = population.PopulationEvaluator(SCENARIO, impl="jax", lean=False)
     assert full.model.nsensor > population.PopulationEvaluator(SCENARIO, impl="jax").model.nsensor
     r = full.evaluate(genes, SPEED)
     np.testing.assert_array_equal(np.asarray(r.fitness), np.asarray(batch.fitness))
     np.testing.assert_array_equal(np.asarray(r.metrics.last_pos), np.asarray(batch.metrics.last_pos))
 
 
-def test_lean_sensors_give_exactly_the_walks_of_all_sensors_in_c_mujoco(genes):
+def test_lean_model_gives_exactly_the_walks_of_the_full_model_in_c_mujoco(genes):
     short = rollout.Scenario(duration=1.0)
-    lean, full = (population.PopulationEvaluator(short, impl="mujoco", threads=2, lean_sensors=s)
+    lean, full = (population.PopulationEvaluator(short, impl="mujoco", threads=2, lean=s)
                   .evaluate(genes[:3], SPEED) for s in (True, False))
     np.testing.assert_array_equal(np.asarray(lean.metrics.last_pos), np.asarray(full.metrics.last_pos))
     for name in fitness.TERMS:
@@ -140,3 +140,14 @@ def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=400)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == [str(population.CPU_CHUNK), "(64,)", "True"]
+
+
+def test_unrolled_walk_is_the_same_walk(genes):
+    """PopulationEvaluator(unroll=N) puts N ticks (substeps unrolled) in each loop iteration,
+    including a remainder when N does not divide the ticks: the walk must not change."""
+    short = rollout.Scenario(duration=0.5)  # 50 ticks: 3 does not divide them
+    plain, unrolled = (population.PopulationEvaluator(short, impl="jax", unroll=n)
+                       .evaluate(genes[:2], SPEED) for n in (1, 3))
+    np.testing.assert_allclose(np.asarray(unrolled.metrics.last_pos),
+                               np.asarray(plain.metrics.last_pos), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(unrolled.fitness), np.asarray(plain.fitness), atol=1e-6)

@@ -1,8 +1,8 @@
 """Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
 + fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
 the full walk with the full model (lean=False: its IMU, cameras and lights, as before
-2026-12-14), which gives the same walks with more work; and with --unroll, the full walk with more ticks per loop
-iteration.
+2026-12-14), which gives the same walks with more work; and on MJX-Warp, the full walk with
+MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM.
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
@@ -63,9 +63,6 @@ def main() -> int:
     p.add_argument("--population", type=int, default=12000)
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--unroll", nargs="*", type=int, default=[], metavar="N",
-                   help="also time the full walk with N ticks per loop iteration (substeps "
-                        "unrolled)")
     p.add_argument("--out", type=pathlib.Path, default=None)
     args = p.parse_args()
     rows = []
@@ -73,16 +70,17 @@ def main() -> int:
     scenario = rollout.Scenario(duration=args.duration)
     for impl in args.impls:
         timings = []
-        variants = [("full walk, all sensors", False, 1), ("full walk", True, 1)]
-        variants += [(f"full walk, unroll {n}", True, n) for n in args.unroll]
-        for variant, lean, unroll in variants:
+        variants = [("full walk, all sensors", False, None), ("full walk", True, None)]
+        if impl == "warp":
+            variants.append(("full walk, MuJoCo-Warp's block sizes", True, {}))
+        for variant, lean, block_dim in variants:
             ev = population.PopulationEvaluator(scenario, impl=impl, lean=lean,
-                                                unroll=unroll)
+                                                block_dim=block_dim)
             inputs = ev.inputs(genes, 5.0)
             timings.append((variant, *timed(
                 lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
                 repeats=args.repeats)))
-        n_steps = scenario.n_ticks() * ev.n_substeps  # ev: a lean evaluator (unroll unused)
+        n_steps = scenario.n_ticks() * ev.n_substeps  # ev: a lean evaluator
         fn, offsets = physics_only(ev, args.population, n_steps)
         timings.append(("physics only", *timed(fn, offsets, repeats=args.repeats)))
         for variant, first_s, sec in timings:

@@ -65,6 +65,24 @@ IMPLS = ("warp", "jax", "mujoco")
 # walk as many robot-seconds per second as one batch of 48.
 CPU_CHUNK = 32
 
+# MuJoCo-Warp tiled-kernel block sizes changed from its defaults for this robot (27 dofs): the
+# Newton step's dense Cholesky in 32 threads instead of 64 ran a walking tick 1.026x faster on an
+# H200 (benchmarks/NOTES.md, entry 11); every other size tried was slower or no faster.
+WARP_BLOCK_DIM = {"update_gradient_cholesky": 32}
+
+
+def _tuned_warp_model(mx, block_dim: dict):
+    """An MJX-Warp model with `block_dim` (BlockDim field -> threads) applied and the printf for
+    hitting the solver's iteration limits off (5 iterations are by design)."""
+    o, impl = mx.opt, mx._impl
+    quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
+    unknown = sorted(set(block_dim) - {f.name for f in dataclasses.fields(impl.block_dim)})
+    if unknown:
+        raise ValueError(f"MuJoCo-Warp has no block size {', '.join(unknown)}")
+    return mx.replace(opt=o.replace(_impl=o._impl.replace(warn_overflow=quiet)),
+                      _impl=impl.replace(block_dim=dataclasses.replace(impl.block_dim,
+                                                                       **block_dim)))
+
 
 def default_impl() -> str:
     """'warp' on an NVIDIA GPU with warp-lang installed, else 'jax'."""
@@ -97,14 +115,17 @@ def max_constraint_rows(m: mujoco.MjModel) -> int:
 
 
 class PopulationEvaluator:
-    """Compiles and runs the batched evaluation of populations on one scene."""
+    """Compiles and runs the batched evaluation of populations on one scene.
+
+    block_dim: MuJoCo-Warp tiled-kernel block sizes for impl 'warp' (default WARP_BLOCK_DIM;
+    {} keeps MuJoCo-Warp's own); other implementations ignore it.
+    """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
                  timestep: float | None = None, devices=None, lean: bool = True,
-                 unroll: int = 1):
+                 block_dim: dict | None = None):
         self.scenario = scenario
-        self.unroll = unroll  # ticks per loop iteration of the walk (rollout.rollout_mjx)
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
             raise ValueError(f"unknown physics implementation {self.impl!r} (use one of {IMPLS})")
@@ -137,11 +158,9 @@ class PopulationEvaluator:
         if self.impl != "mujoco":
             self._mjx = robot.import_mjx()
             self._mx = self._mjx.put_model(self.model, impl=self.impl, device=self._local)
-            if self.impl == "warp":  # hitting the 5 solver iterations is by design: no printf
-                o = self._mx.opt
-                quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
-                self._mx = self._mx.replace(opt=o.replace(_impl=o._impl.replace(
-                    warn_overflow=quiet)))
+            if self.impl == "warp":
+                self._mx = _tuned_warp_model(self._mx, WARP_BLOCK_DIM if block_dim is None
+                                             else block_dim)
 
     def initial_data(self, chunk: int):
         """One robot's mjx.Data at the stand pose (Warp: buffers for `chunk` worlds)."""
@@ -184,7 +203,7 @@ class PopulationEvaluator:
         def one(g, x, k):
             params = gait.GaitParams.from_genes(g, x, k)
             acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
-                                                   self.n_substeps, unroll=self.unroll)
+                                                   self.n_substeps)
             return acc, overflow
 
         batch = jax.vmap(one)

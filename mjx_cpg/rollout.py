@@ -70,13 +70,11 @@ def buffer_overflow(d) -> jax.Array:
 
 
 def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
-                n_substeps: int, record: bool = False, unroll: int = 1):
+                n_substeps: int, record: bool = False):
     """Walk one robot from mjx.Data d0.
 
     Returns (Metrics, overflow, qpos per tick or None); `overflow` is True if any physics
-    buffer overflowed (MJX-Warp), in which case the walk must not be trusted. `unroll` > 1 puts
-    that many ticks, their substeps unrolled, in each loop iteration (fewer loop turns on a GPU;
-    the same walk).
+    buffer overflowed (MJX-Warp), in which case the walk must not be trusted.
     """
     mjx = import_mjx()
 
@@ -92,13 +90,12 @@ def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scen
         t = k * scenario.control_dt
         acc = metrics.update(acc, observe_mjx(idx, d), t, scenario.control_dt)
         s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
-        d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow),
-                                        unroll=unroll > 1)
+        d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow))
         return (d, s, acc, overflow), (d.qpos if record else None)
 
     carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))
     n = scenario.n_ticks()
-    (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, jnp.arange(n), unroll=unroll)
+    (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, jnp.arange(n))
     acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt, scenario.control_dt)
     return acc, overflow, qpos
 

@@ -141,13 +141,3 @@ def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == [str(population.CPU_CHUNK), "(64,)", "True"]
 
-
-def test_unrolled_walk_is_the_same_walk(genes):
-    """PopulationEvaluator(unroll=N) puts N ticks (substeps unrolled) in each loop iteration,
-    including a remainder when N does not divide the ticks: the walk must not change."""
-    short = rollout.Scenario(duration=0.5)  # 50 ticks: 3 does not divide them
-    plain, unrolled = (population.PopulationEvaluator(short, impl="jax", unroll=n)
-                       .evaluate(genes[:2], SPEED) for n in (1, 3))
-    np.testing.assert_allclose(np.asarray(unrolled.metrics.last_pos),
-                               np.asarray(plain.metrics.last_pos), rtol=0, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(unrolled.fitness), np.asarray(plain.fitness), atol=1e-6)

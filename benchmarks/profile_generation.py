@@ -6,7 +6,7 @@ MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM.
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
-Each variant is compiled first and then timed (best of --repeats); the difference between the
+Each variant (--variants picks them) is compiled first and then timed (best of --repeats); the difference between the
 "full walk" and "physics only" rows is what the controller and the running metrics cost. Prints
 JSON lines and a markdown table; `--out DIR` also writes them as profile-<device>-<date>.json.
 """
@@ -57,12 +57,22 @@ def timed(fn, *args, repeats: int) -> tuple[float, float]:
     return first, best
 
 
+VARIANTS = {  # --variants key -> (row label, PopulationEvaluator arguments)
+    "full-model": ("full walk, full model", {"lean": False}),
+    "walk": ("full walk", {}),
+    "default-blocks": ("full walk, MuJoCo-Warp's block sizes", {"block_dim": {}}),  # warp only
+    "physics": ("physics only", {}),
+}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--impls", nargs="+", choices=("warp", "jax"), default=[population.default_impl()])
     p.add_argument("--population", type=int, default=12000)
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS),
+                   help="rows to time (default: all; default-blocks on warp only)")
     p.add_argument("--out", type=pathlib.Path, default=None)
     args = p.parse_args()
     rows = []
@@ -70,19 +80,20 @@ def main() -> int:
     scenario = rollout.Scenario(duration=args.duration)
     for impl in args.impls:
         timings = []
-        variants = [("full walk, all sensors", False, None), ("full walk", True, None)]
-        if impl == "warp":
-            variants.append(("full walk, MuJoCo-Warp's block sizes", True, {}))
-        for variant, lean, block_dim in variants:
-            ev = population.PopulationEvaluator(scenario, impl=impl, lean=lean,
-                                                block_dim=block_dim)
+        for key in args.variants:
+            if key == "default-blocks" and impl != "warp":
+                continue
+            label, kwargs = VARIANTS[key]
+            ev = population.PopulationEvaluator(scenario, impl=impl, **kwargs)
+            n_steps = scenario.n_ticks() * ev.n_substeps
+            if key == "physics":
+                fn, offsets = physics_only(ev, args.population, n_steps)
+                timings.append((label, *timed(fn, offsets, repeats=args.repeats)))
+                continue
             inputs = ev.inputs(genes, 5.0)
-            timings.append((variant, *timed(
+            timings.append((label, *timed(
                 lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
                 repeats=args.repeats)))
-        n_steps = scenario.n_ticks() * ev.n_substeps  # ev: a lean evaluator
-        fn, offsets = physics_only(ev, args.population, n_steps)
-        timings.append(("physics only", *timed(fn, offsets, repeats=args.repeats)))
         for variant, first_s, sec in timings:
             rows.append({"impl": impl, "variant": variant, "population": args.population,
                          "duration_s": args.duration, "seconds": sec,

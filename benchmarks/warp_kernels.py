@@ -91,7 +91,8 @@ OPTION_KEYS = ("iterations", "ls_iterations", "integrator")  # int fields of mjw
 VARIANT_HELP = ("a changed model, timed against the unchanged one: comma-separated KEY=N, KEY a "
                 "BlockDim field (e.g. update_gradient_cholesky=32) or one of "
                 f"{', '.join(OPTION_KEYS)} (integrator: 0 Euler, 3 implicitfast), or "
-                "'frictionloss_off' or 'no_camlight'; repeatable")
+                "'frictionloss_off' or 'no_camlight' (what the lean model already leaves out: "
+                "use them with --all-sensors); repeatable")
 
 
 def parse_variant(spec: str, block_dim_fields) -> dict:

@@ -140,4 +140,3 @@ def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=400)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == [str(population.CPU_CHUNK), "(64,)", "True"]
-

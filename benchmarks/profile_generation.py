@@ -8,8 +8,8 @@ MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM.
 
 Each variant (--variants picks them) is compiled first and then timed (best of --repeats); the
 difference between the "full walk" and "physics only" rows is what the controller and the
-running metrics cost. Prints
-JSON lines and a markdown table; `--out DIR` also writes them as profile-<device>-<date>.json.
+running metrics cost. Prints JSON lines and a markdown table; `--out DIR` also writes them as
+profile-<device>-<date>.json.
 """
 
 from __future__ import annotations

@@ -17,10 +17,10 @@ control ticks are measured three ways:
 * graph (GPU only): the wall time of the same tick captured once as a CUDA graph and replayed,
   as MJX launches Warp from XLA; graph time minus kernel time is launch latency and idle GPU.
 
-Each --variant (GPU only) then replays the same ticks, from the same state after the warm-up and
-with the same controls, as a CUDA graph of a changed model: block sizes, solver options, no
-cameras/lights; it reports the graph time against the unchanged model's and how far the walk
-moved from the unchanged walk (0: the same physics).
+Each --variant then replays the same ticks, from the same state after the warm-up and with the
+same controls, as CUDA graphs (on the CPU: eager steps) of a changed model: block sizes, solver
+options, no cameras/lights; it reports the time against the unchanged model's and how far the
+walk moved from the unchanged walk (0: the same physics).
 
 Prints a markdown table (per tick: launches, microseconds, share) and writes
 warp-kernels-<device>-<date>.json under --out.

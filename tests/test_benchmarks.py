@@ -45,3 +45,14 @@ def test_c_physics_bound_walks_the_robots_of_the_c_walk():
     assert bound["backend"] == "mujoco-c-physics" and bound["robot_seconds_per_second"] > 0
     np.testing.assert_allclose(bound["paper_gait_velocity_cm_s"], walk["paper_gait_velocity_cm_s"],
                                atol=0.05)
+
+
+def test_variant_specs_parse_and_bad_ones_are_named():
+    fields = {"update_gradient_cholesky", "linesearch_iterative"}
+    assert warp_kernels.parse_variant("update_gradient_cholesky=32,no_camlight,integrator=0",
+                                      fields) == {"update_gradient_cholesky": 32,
+                                                  "no_camlight": True, "integrator": 0}
+    for bad, says in (("nope=3", "unknown key 'nope'"), ("iterations=0", "positive"),
+                      ("linesearch_iterative=x", "positive"), ("", "empty")):
+        with pytest.raises(ValueError, match=says):
+            warp_kernels.parse_variant(bad, fields)

@@ -80,12 +80,14 @@ def main() -> int:
     genes = workload(args.population)
     scenario = rollout.Scenario(duration=args.duration)
     for impl in args.impls:
-        timings = []
+        timings, evaluators = [], {}  # "walk" and "physics" share one evaluator
         for key in args.variants:
             if key == "default-blocks" and impl != "warp":
                 continue
             label, kwargs = VARIANTS[key]
-            ev = population.PopulationEvaluator(scenario, impl=impl, **kwargs)
+            ev = evaluators.get(repr(kwargs)) or population.PopulationEvaluator(
+                scenario, impl=impl, **kwargs)
+            evaluators[repr(kwargs)] = ev
             n_steps = scenario.n_ticks() * ev.n_substeps
             if key == "physics":
                 fn, offsets = physics_only(ev, args.population, n_steps)

@@ -44,6 +44,7 @@ import time
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from mjx_cpg import cpg, gait, population, robot, rollout, tables
@@ -104,7 +105,11 @@ def parse_variant(spec: str, block_dim_fields) -> dict:
         if key in ("frictionloss_off", "no_camlight") and not eq:
             out[key] = True
         elif key in OPTION_KEYS or key in block_dim_fields:
-            if not value.isdigit() or (int(value) < 1 and key != "integrator"):
+            if key == "integrator":
+                if value not in {str(int(v)) for v in mujoco.mjtIntegrator.__members__.values()}:
+                    raise ValueError(f"{item!r}: expected integrator=N, N a mjtIntegrator value "
+                                     "(0 Euler, 1 RK4, 2 implicit, 3 implicitfast, 4 discrete)")
+            elif not value.isdigit() or int(value) < 1:
                 raise ValueError(f"{item!r}: expected {key}=N, N a positive integer")
             out[key] = int(value)
         else:
@@ -216,9 +221,9 @@ def main() -> int:
         d = mjw.put_data(m, stand, nworld=args.worlds, naconmax=m.npair * args.worlds,
                          njmax=population.max_constraint_rows(m))
 
-        def physics_tick():
+        def physics_tick(model=mw):
             for _ in range(n_sub):
-                mjw.step(mw, d)
+                mjw.step(model, d)
 
         k = 0
 
@@ -227,6 +232,18 @@ def main() -> int:
             state, ctrl = ctrl_step(state, k)
             k += 1
             wp.copy(d.ctrl, wp.array(np.asarray(ctrl), dtype=float, device=device))
+
+        def seconds_per_tick(tick) -> float:
+            """Mean wall time of `tick()` over --ticks ticks, each after new controls (untimed)."""
+            seconds = 0.0
+            for _ in range(args.ticks):
+                next_controls()
+                wp.synchronize()
+                t0 = time.perf_counter()
+                tick()
+                wp.synchronize()
+                seconds += time.perf_counter() - t0
+            return seconds / args.ticks
 
         for _ in range(int(round(args.warmup / scenario.control_dt))):
             next_controls()
@@ -243,40 +260,22 @@ def main() -> int:
         def graph_walk(model):
             """(seconds per tick, final qpos) of --ticks ticks from the saved state, the physics
             of each tick one CUDA graph replay of `model`'s step (on the CPU: eager steps)."""
-            def tick():
-                for _ in range(n_sub):
-                    mjw.step(model, d)
-
             restore()
             next_controls()
-            tick()  # compiles and loads the variant's kernels outside a capture
+            physics_tick(model)  # compiles and loads the variant's kernels outside a capture
             restore()
+            tick = lambda: physics_tick(model)  # noqa: E731
             if device.is_cuda:
                 with wp.ScopedCapture() as capture:
                     tick()
                 tick = lambda: wp.capture_launch(capture.graph)  # noqa: E731
-            seconds = 0.0
-            for _ in range(args.ticks):
-                next_controls()
-                wp.synchronize()
-                t0 = time.perf_counter()
-                tick()
-                wp.synchronize()
-                seconds += time.perf_counter() - t0
-            return seconds / args.ticks, d.qpos.numpy().copy()  # (numpy() is a view on the CPU)
+            return seconds_per_tick(tick), d.qpos.numpy().copy()  # (a view on the CPU)
 
         counter.on = True  # launches per tick (and, on the CPU, each one's time)
         counter.timed = not device.is_cuda
         if device.is_cuda:
             wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-        eager_s = 0.0  # the physics only: the controller and the controls' upload are not timed
-        for _ in range(args.ticks):
-            next_controls()
-            wp.synchronize()
-            t0 = time.perf_counter()
-            physics_tick()
-            wp.synchronize()
-            eager_s += (time.perf_counter() - t0) / args.ticks
+        eager_s = seconds_per_tick(physics_tick)  # the controller and controls' upload untimed
         kernel_s = collections.Counter(counter.seconds)
         if device.is_cuda:
             for r in wp.timing_end():

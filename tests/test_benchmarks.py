@@ -53,6 +53,7 @@ def test_variant_specs_parse_and_bad_ones_are_named():
                                       fields) == {"update_gradient_cholesky": 32,
                                                   "no_camlight": True, "integrator": 0}
     for bad, says in (("nope=3", "unknown key 'nope'"), ("iterations=0", "positive"),
-                      ("linesearch_iterative=x", "positive"), ("", "empty")):
+                      ("linesearch_iterative=x", "positive"), ("integrator=9", "mjtIntegrator"),
+                      ("", "empty")):
         with pytest.raises(ValueError, match=says):
             warp_kernels.parse_variant(bad, fields)

@@ -47,12 +47,24 @@ def workload(pop: int, seed: int = 0) -> np.ndarray:
     return genes.astype(np.float32)
 
 
+def warp_mempool_peak(devices) -> int | None:
+    """Warp's own high-water mark on the busiest CUDA device: MuJoCo-Warp's scratch arrays come
+    from Warp's memory pool, not XLA's allocator, so XLA's figure alone would miss them."""
+    if not devices or devices[0].platform != "gpu":
+        return None
+    import warp as wp
+    return max(wp.get_mempool_used_mem_high(f"cuda:{d.local_hardware_id}") for d in devices)
+
+
 def peak_memory(impl: str, devices) -> int | None:
-    """C MuJoCo: the process's peak RSS; MJX: XLA's peak bytes on the busiest device used."""
+    """Process-wide peaks (rows run smallest population first): C MuJoCo the process's peak RSS;
+    MJX XLA's peak bytes on the busiest device used, plus Warp's pool peak for MJX-Warp."""
     if impl == "mujoco":
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     peaks = [(d.memory_stats() or {}).get("peak_bytes_in_use") for d in devices]
-    return max(peaks) if None not in peaks else None
+    if None in peaks:
+        return None
+    return max(peaks) + ((warp_mempool_peak(devices) or 0) if impl == "warp" else 0)
 
 
 def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int,
@@ -82,6 +94,7 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
         "robot_seconds_per_second": pop * duration / sec,
         "steps_per_second": steps / sec,
         "peak_memory_bytes": peak_memory(impl, ev.devices),
+        "warp_mempool_peak_bytes": warp_mempool_peak(ev.devices) if impl == "warp" else None,
         "devices": len(ev.devices) or None,
         "compile_s": compile_s if impl != "mujoco" else 0.0,
         "first_call_s": first,
@@ -176,6 +189,14 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def write_results(out: pathlib.Path, stem: str, record: dict) -> None:
+    """out/<stem>.json (the record) and out/<stem>.md (its rows as a markdown table)."""
+    records.write(out, stem, record)
+    (out / f"{stem}.md").write_text(f"{record['device']}, {record['date']}, commit "
+                                    f"{record['commit']}\n\n`{record['command']}`\n\n"
+                                    f"{markdown(record['rows'])}\n")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--impls", nargs="+", choices=population.IMPLS + ("mujoco-physics",),
@@ -202,6 +223,9 @@ def main() -> int:
         p.error(f"--devices must be within 1..{jax.device_count()} (the devices jax sees)")
     threads = args.threads or os.cpu_count()
     rows = []
+    record = records.record(population.device_name(), host_cpus=os.cpu_count(),
+                            platform=platform.platform(), jax=jax.__version__, rows=rows)
+    stem = records.stem("throughput", record)
     for impl in args.impls:
         on_cpu = impl.startswith("mujoco")
         pops = [args.cpu_population or 64 * threads] if on_cpu else args.populations
@@ -213,14 +237,8 @@ def main() -> int:
                             if impl == "mujoco-physics"
                             else run_row(impl, pop, args.duration, threads, args.repeats, n))
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    record = records.record(population.device_name(), host_cpus=os.cpu_count(),
-                            platform=platform.platform(), jax=jax.__version__, rows=rows)
-    stem = records.stem("throughput", record)
-    records.write(args.out, stem, record)
-    table = markdown(rows)
-    (args.out / f"{stem}.md").write_text(f"{record['device']}, {record['date']}, commit {record['commit']}\n\n"
-                                         f"`{record['command']}`\n\n{table}\n")
-    print(table)
+                write_results(args.out, stem, record)  # after every row: a killed run keeps its rows
+    print(markdown(rows))
     return 0
 
 

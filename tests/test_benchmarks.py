@@ -47,6 +47,17 @@ def test_c_physics_bound_walks_the_robots_of_the_c_walk():
                                atol=0.05)
 
 
+def test_results_written_after_each_row_keep_the_rows(tmp_path):
+    """A run killed after its first row still leaves that row in the JSON and the table."""
+    row = throughput.run_row("mujoco", 2, 0.2, threads=1, repeats=1)
+    assert row["warp_mempool_peak_bytes"] is None and row["peak_memory_bytes"] > 0
+    rec = {"device": "cpu", "date": "d", "commit": "c", "command": "x", "rows": [row]}
+    throughput.write_results(tmp_path, "t", rec)
+    assert (tmp_path / "t.json").read_text().count('"backend": "mujoco-c"') == 1
+    table = (tmp_path / "t.md").read_text().splitlines()
+    assert table[-1].startswith("| mujoco-c |  | 2 | 0.2 |") and len(table) == 7
+
+
 def test_variant_specs_parse_and_bad_ones_are_named():
     fields = {"update_gradient_cholesky", "linesearch_iterative"}
     assert warp_kernels.parse_variant("update_gradient_cholesky=32,no_camlight,integrator=0",

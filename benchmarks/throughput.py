@@ -13,8 +13,8 @@ depend on population size once every thread is busy. `mujoco-physics` is C MuJoC
 alone (`mujoco.rollout` on every core, controls precomputed, no metrics): an upper bound of C
 MuJoCo for this work, since `mujoco` pays a jax controller and metrics call every control tick.
 
-Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows)
-and prints a markdown table.
+Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows),
+the same rows as a markdown table (.md, also printed) and a plot (.png), after every row.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import fitness, population, rollout, tables
+from mjx_cpg import fitness, plots, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
@@ -190,8 +190,11 @@ def markdown(rows: list[dict]) -> str:
 
 
 def write_results(out: pathlib.Path, stem: str, record: dict) -> None:
-    """out/<stem>.json (the record) and out/<stem>.md (its rows as a markdown table)."""
+    """out/<stem>.json (the record), out/<stem>.md (its rows as a markdown table) and
+    out/<stem>.png (robot-seconds per second against population)."""
     records.write(out, stem, record)
+    plots.plot_throughput(record["rows"], f"{record['device']}, {record['date']}, commit "
+                          f"{record['commit']}", out / f"{stem}.png")
     (out / f"{stem}.md").write_text(f"{record['device']}, {record['date']}, commit "
                                     f"{record['commit']}\n\n`{record['command']}`\n\n"
                                     f"{markdown(record['rows'])}\n")

@@ -1,4 +1,5 @@
-"""Figures: the CPG outputs (the paper's Fig. 2), a walk's torso path, fitness over generations."""
+"""Figures: the CPG outputs (the paper's Fig. 2), a walk's torso path, fitness over generations,
+benchmark throughput against population."""
 
 from __future__ import annotations
 
@@ -67,6 +68,28 @@ def plot_fitness(log: list[dict], threshold: float, path) -> None:
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("fitness (max 3)")
     axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_throughput(rows: list[dict], title: str, path) -> None:
+    """Robot-seconds per second against population (log x), one line per backend, device count
+    and walk duration (benchmarks/throughput.py rows): where a GPU saturates, its line flattens."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    key = lambda r: (r["backend"], r.get("devices") or 0, r["duration_s"])  # noqa: E731
+    for backend, n, duration in sorted({key(r) for r in rows}):
+        rs = sorted((r for r in rows if key(r) == (backend, n, duration)),
+                    key=lambda r: r["population"])
+        devices = f", {n} device{'s' if n > 1 else ''}" if n else ""
+        ax.plot([r["population"] for r in rs], [r["robot_seconds_per_second"] for r in rs],
+                "o-", label=f"{backend}{devices}, {duration:g} s walks")
+    ax.set_xscale("log")
+    ax.set_xlabel("population (robots)")
+    ax.set_ylabel("robot-seconds simulated per second")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -56,6 +56,7 @@ def test_results_written_after_each_row_keep_the_rows(tmp_path):
     assert (tmp_path / "t.json").read_text().count('"backend": "mujoco-c"') == 1
     table = (tmp_path / "t.md").read_text().splitlines()
     assert table[-1].startswith("| mujoco-c |  | 2 | 0.2 |") and len(table) == 7
+    assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_variant_specs_parse_and_bad_ones_are_named():

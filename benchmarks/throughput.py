@@ -49,11 +49,15 @@ def workload(pop: int, seed: int = 0) -> np.ndarray:
 
 def warp_mempool_peak(devices) -> int | None:
     """Warp's own high-water mark on the busiest CUDA device: MuJoCo-Warp's scratch arrays come
-    from Warp's memory pool, not XLA's allocator, so XLA's figure alone would miss them."""
+    from Warp's memory pool, not XLA's allocator, so XLA's figure alone would miss them. None
+    off CUDA, or where the device has no memory pool (Warp then allocates outside any pool)."""
     if not devices or devices[0].platform != "gpu":
         return None
     import warp as wp
-    return max(wp.get_mempool_used_mem_high(f"cuda:{d.local_hardware_id}") for d in devices)
+    try:
+        return max(wp.get_mempool_used_mem_high(f"cuda:{d.local_hardware_id}") for d in devices)
+    except RuntimeError:  # "does not support memory pools"
+        return None
 
 
 def peak_memory(impl: str, devices) -> int | None:

@@ -2,7 +2,8 @@
 + fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
 the full walk with the full model (lean=False: its IMU, cameras and lights, as before
 2026-12-14), which gives the same walks with more work; and on MJX-Warp, the full walk with
-MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM.
+MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM; and the full walk with
+its open-loop controls computed before the physics loop (the CPG's share of the loop body).
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
@@ -62,6 +63,8 @@ VARIANTS = {  # --variants key -> (row label, PopulationEvaluator arguments)
     "full-model": ("full walk, full model", {"lean": False}),
     "walk": ("full walk", {}),
     "default-blocks": ("full walk, MuJoCo-Warp's block sizes", {"block_dim": {}}),  # warp only
+    "precomputed-controls": ("full walk, controls computed before it",
+                             {"precompute_controls": True}),
     "physics": ("physics only", {}),
 }
 

@@ -120,7 +120,7 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
     import mujoco
     from mujoco import rollout as c_rollout
 
-    from mjx_cpg import cpg, gait, robot
+    from mjx_cpg import gait, robot
 
     scenario = rollout.Scenario(duration=duration)
     m = robot.load_model(lean=True)
@@ -135,13 +135,8 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
 
     @jax.jit
     def controls(genes):  # (n, 10) -> (n, ticks, nu)
-        def one(g):
-            params = gait.GaitParams.from_genes(g, xi, k_f)
-
-            def tick(s, k):
-                return rollout.control(params, s, k * scenario.control_dt, stand, idx, scenario)
-            return jax.lax.scan(tick, cpg.initial_state(), jnp.arange(scenario.n_ticks()))[1]
-        return jax.vmap(one)(genes)
+        return jax.vmap(lambda g: rollout.open_loop_controls(
+            gait.GaitParams.from_genes(g, xi, k_f), stand, idx, scenario))(genes)
 
     genes = workload(pop)
     group = 8 * threads

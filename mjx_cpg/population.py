@@ -119,13 +119,16 @@ class PopulationEvaluator:
 
     block_dim: MuJoCo-Warp tiled-kernel block sizes for impl 'warp' (default WARP_BLOCK_DIM;
     {} keeps MuJoCo-Warp's own); other implementations ignore it.
+    precompute_controls: MJX walks compute their open-loop controls before the physics loop
+    (rollout.rollout_mjx); the same walks, an A/B for profile_generation.py.
     """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
                  timestep: float | None = None, devices=None, lean: bool = True,
-                 block_dim: dict | None = None):
+                 block_dim: dict | None = None, precompute_controls: bool = False):
         self.scenario = scenario
+        self.precompute_controls = precompute_controls
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
             raise ValueError(f"unknown physics implementation {self.impl!r} (use one of {IMPLS})")
@@ -203,7 +206,8 @@ class PopulationEvaluator:
         def one(g, x, k):
             params = gait.GaitParams.from_genes(g, x, k)
             acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
-                                                   self.n_substeps)
+                                                   self.n_substeps,
+                                                   precompute_controls=self.precompute_controls)
             return acc, overflow
 
         batch = jax.vmap(one)

@@ -53,6 +53,15 @@ def control(params: gait.GaitParams, state: cpg.CPGState, t, stand_ctrl, idx: Ro
     return cpg.step(state, scenario.control_dt, params.k_f), ctrl
 
 
+def open_loop_controls(params: gait.GaitParams, stand_ctrl, idx: RobotIndex,
+                       scenario: Scenario) -> jax.Array:
+    """Every tick's controls (n_ticks, nu) of an open-loop walk, computed before it: the CPG
+    reads no sensor, so the controls do not depend on the physics."""
+    def tick(s, k):
+        return control(params, s, k * scenario.control_dt, stand_ctrl, idx, scenario)
+    return jax.lax.scan(tick, cpg.initial_state(), jnp.arange(scenario.n_ticks()))[1]
+
+
 # MuJoCo Warp's per-world overflow bits that mean a buffer was too small (results then differ
 # silently): NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD, CONTACT_MATCH, NVMAX,
 # EPA_HORIZON, TACTILE. Not ITERATIONS / LS_ITERATIONS: hitting the iteration limit is by design.
@@ -70,32 +79,36 @@ def buffer_overflow(d) -> jax.Array:
 
 
 def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
-                n_substeps: int, record: bool = False):
+                n_substeps: int, record: bool = False, precompute_controls: bool = False):
     """Walk one robot from mjx.Data d0.
 
+    precompute_controls: compute the whole walk's controls first (`open_loop_controls`), so the
+    physics loop's body holds no CPG; the same walk, for timing the controller's share.
     Returns (Metrics, overflow, qpos per tick or None); `overflow` is True if any physics
     buffer overflowed (MJX-Warp), in which case the walk must not be trusted.
     """
     mjx = import_mjx()
 
     stand_ctrl = d0.ctrl
+    n = scenario.n_ticks()
+    ctrls = open_loop_controls(params, stand_ctrl, idx, scenario) if precompute_controls else None
 
     def substep(_, carry):
         d, overflow = carry
         d = mjx.step(mx, d)
         return d, overflow | buffer_overflow(d)
 
-    def tick(carry, k):
-        d, s, acc, overflow = carry
+    def tick(carry, x):
+        (d, s, acc, overflow), (k, ctrl) = carry, x
         t = k * scenario.control_dt
         acc = metrics.update(acc, observe_mjx(idx, d), t, scenario.control_dt)
-        s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
+        if ctrl is None:
+            s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
         d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow))
         return (d, s, acc, overflow), (d.qpos if record else None)
 
     carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))
-    n = scenario.n_ticks()
-    (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, jnp.arange(n))
+    (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, (jnp.arange(n), ctrls))
     acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt, scenario.control_dt)
     return acc, overflow, qpos
 

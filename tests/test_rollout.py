@@ -45,6 +45,24 @@ def test_mjx_matches_c_mujoco_for_one_second(setup):
     assert sj["distance_m"] == pytest.approx(sc["distance_m"], abs=1e-4)
 
 
+def test_precomputed_open_loop_controls_give_the_same_walk(setup):
+    """Controls computed before the physics loop are the in-loop controls: same walk, and the
+    controls really ramp from the stand pose into the gait."""
+    m, idx, params = setup
+    scenario = rollout.Scenario(duration=0.5)
+    d0 = rollout.mjx_initial_data(m, idx)
+    ctrls = rollout.open_loop_controls(params, d0.ctrl, idx, scenario)
+    assert ctrls.shape == (50, m.nu)
+    np.testing.assert_allclose(ctrls[0], d0.ctrl, atol=1e-6)  # ramp starts at the stand pose
+    assert float(jnp.abs(ctrls[-1] - ctrls[0]).max()) > 0.05
+    walks = [jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
+                                       n_substeps=2, record=True, precompute_controls=pre))(
+        mjx.put_model(m), d0, params=params) for pre in (False, True)]
+    (acc_a, _, q_a), (acc_b, _, q_b) = walks
+    np.testing.assert_allclose(q_b, q_a, atol=1e-5)
+    assert metrics.summary(acc_b, 0.5) == pytest.approx(metrics.summary(acc_a, 0.5), abs=1e-5)
+
+
 def test_paper_gait_walks_forward_upright(setup):
     m, idx, params = setup
     acc, _ = rollout.rollout_mujoco(m, idx, params, rollout.Scenario(duration=6.0))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_cpg import evaluate, gait, metrics, robot, rollout, tables
+from mjx_cpg import cpg, evaluate, gait, metrics, robot, rollout, tables
 
 
 @pytest.fixture(scope="module")
@@ -24,6 +24,9 @@ def setup():
 
 def test_mjx_matches_c_mujoco_for_one_second(setup):
     """Same controller, same controls, both physics engines: the walks agree to 0.1 mm / 1e-4 rad.
+    MJX takes its controls precomputed for the whole walk, C MuJoCo tick by tick, so this also
+    checks that each precomputed control lands on its tick (test_population compares MJX's
+    in-loop controls with C MuJoCo).
 
     MJX runs in float32 and C MuJoCo in float64; on this model the two trajectories differ by
     about 2e-6 after 1 s of walking (200 steps with contacts making and breaking), so 1e-4 leaves
@@ -33,7 +36,7 @@ def test_mjx_matches_c_mujoco_for_one_second(setup):
     m, idx, params = setup
     scenario = rollout.Scenario(duration=1.0)
     walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
-                                     n_substeps=2, record=True))
+                                     n_substeps=2, record=True, precompute_controls=True))
     acc_j, _, q_j = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
     acc_c, q_c = rollout.rollout_mujoco(m, idx, params, scenario, record=True)
     q_j = np.asarray(q_j)
@@ -45,22 +48,20 @@ def test_mjx_matches_c_mujoco_for_one_second(setup):
     assert sj["distance_m"] == pytest.approx(sc["distance_m"], abs=1e-4)
 
 
-def test_precomputed_open_loop_controls_give_the_same_walk(setup):
-    """Controls computed before the physics loop are the in-loop controls: same walk, and the
-    controls really ramp from the stand pose into the gait."""
+def test_precomputed_open_loop_controls_are_the_tick_by_tick_controls(setup):
+    """`open_loop_controls` gives, tick for tick, what `control` gives stepped in a loop (the
+    walk above uses them, against C MuJoCo's tick-by-tick controls), ramping from the stand."""
     m, idx, params = setup
-    scenario = rollout.Scenario(duration=0.5)
-    d0 = rollout.mjx_initial_data(m, idx)
-    ctrls = rollout.open_loop_controls(params, d0.ctrl, idx, scenario)
-    assert ctrls.shape == (50, m.nu)
-    np.testing.assert_allclose(ctrls[0], d0.ctrl, atol=1e-6)  # ramp starts at the stand pose
-    assert float(jnp.abs(ctrls[-1] - ctrls[0]).max()) > 0.05
-    walks = [jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
-                                       n_substeps=2, record=True, precompute_controls=pre))(
-        mjx.put_model(m), d0, params=params) for pre in (False, True)]
-    (acc_a, _, q_a), (acc_b, _, q_b) = walks
-    np.testing.assert_allclose(q_b, q_a, atol=1e-5)
-    assert metrics.summary(acc_b, 0.5) == pytest.approx(metrics.summary(acc_a, 0.5), abs=1e-5)
+    scenario = rollout.Scenario(duration=0.3)
+    stand = jnp.asarray(robot.stand_data(m, idx).ctrl, jnp.float32)
+    ctrls = rollout.open_loop_controls(params, stand, idx, scenario)
+    assert ctrls.shape == (30, m.nu)
+    s, step = cpg.initial_state(), jax.jit(rollout.control, static_argnames=("idx", "scenario"))
+    for k in range(30):
+        s, ctrl = step(params, s, k * scenario.control_dt, stand, idx, scenario)
+        np.testing.assert_allclose(ctrls[k], ctrl, atol=1e-6)
+    np.testing.assert_allclose(ctrls[0], stand, atol=1e-6)
+    assert float(jnp.abs(ctrls[-1] - stand).max()) > 0.05
 
 
 def test_paper_gait_walks_forward_upright(setup):

@@ -60,15 +60,13 @@ def warp_mempool_peak(devices) -> int | None:
         return None
 
 
-def peak_memory(impl: str, devices) -> int | None:
+def peak_memory(impl: str, devices, warp_pool: int | None = None) -> int | None:
     """Process-wide peaks (rows run smallest population first): C MuJoCo the process's peak RSS;
-    MJX XLA's peak bytes on the busiest device used, plus Warp's pool peak for MJX-Warp."""
+    MJX XLA's peak bytes on the busiest device used, plus `warp_pool` (warp_mempool_peak)."""
     if impl == "mujoco":
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     peaks = [(d.memory_stats() or {}).get("peak_bytes_in_use") for d in devices]
-    if None in peaks:
-        return None
-    return max(peaks) + ((warp_mempool_peak(devices) or 0) if impl == "warp" else 0)
+    return None if None in peaks else max(peaks) + (warp_pool or 0)
 
 
 def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int,
@@ -90,6 +88,7 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
     sec = min(times)
     steps = pop * round(duration / ev.model.opt.timestep)
     v0 = float(100 * (r.metrics.last_pos[0, 0] - r.metrics.start_pos[0, 0]) / duration)
+    pool = warp_mempool_peak(ev.devices) if impl == "warp" else None
     return {
         "backend": {"warp": "mjx-warp", "jax": "mjx-jax", "mujoco": "mujoco-c"}[impl],
         "population": pop,
@@ -97,8 +96,8 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
         "seconds_per_generation": sec,
         "robot_seconds_per_second": pop * duration / sec,
         "steps_per_second": steps / sec,
-        "peak_memory_bytes": peak_memory(impl, ev.devices),
-        "warp_mempool_peak_bytes": warp_mempool_peak(ev.devices) if impl == "warp" else None,
+        "peak_memory_bytes": peak_memory(impl, ev.devices, pool),
+        "warp_mempool_peak_bytes": pool,
         "devices": len(ev.devices) or None,
         "compile_s": compile_s if impl != "mujoco" else 0.0,
         "first_call_s": first,

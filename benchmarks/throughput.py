@@ -172,9 +172,12 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
 
 
 def markdown(rows: list[dict]) -> str:
+    """The rows as a markdown table. `chunk`: robots per vmapped walk (MJX; mujoco-physics:
+    robots per rollout call); an MJX chunk below the population means the device ran out of
+    memory and the population was walked in parts."""
     head = ("| backend | devices | population | duration (s) | s / generation | robot-s / s | "
-            "steps / s | peak memory (GB) | compile (s) | threads | paper gait (cm/s) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|")
+            "steps / s | peak memory (GB) | compile (s) | threads | chunk | paper gait (cm/s) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         mem = "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}"
@@ -183,7 +186,8 @@ def markdown(rows: list[dict]) -> str:
             f"{r['duration_s']:g} | "
             f"{r['seconds_per_generation']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
             f"{r['steps_per_second']:,.0f} | {mem} | {r['compile_s']:.1f} | "
-            f"{r['threads'] or ''} | {r['paper_gait_velocity_cm_s']:.3f} |")
+            f"{r['threads'] or ''} | {r.get('chunk') or ''} | "
+            f"{r['paper_gait_velocity_cm_s']:.3f} |")
     return "\n".join(lines)
 
 

@@ -59,6 +59,17 @@ def test_results_written_after_each_row_keep_the_rows(tmp_path):
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_table_shows_the_chunk_a_memory_split_left():
+    """An MJX row walked in chunks (the device ran out of memory) says so in its table line."""
+    row = {"backend": "mjx-warp", "devices": 1, "population": 96000, "duration_s": 5.0,
+           "seconds_per_generation": 20.0, "robot_seconds_per_second": 24000.0,
+           "steps_per_second": 4.8e6, "peak_memory_bytes": None, "compile_s": 3.0,
+           "threads": None, "chunk": 48000, "paper_gait_velocity_cm_s": 3.5}
+    head, _, line = throughput.markdown([row]).splitlines()
+    cells = dict(zip(head.split("|"), line.split("|")))
+    assert cells[" chunk "].strip() == "48000" and cells[" population "].strip() == "96000"
+
+
 def test_variant_specs_parse_and_bad_ones_are_named():
     fields = {"update_gradient_cholesky", "linesearch_iterative"}
     assert warp_kernels.parse_variant("update_gradient_cholesky=32,no_camlight,integrator=0",

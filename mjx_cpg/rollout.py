@@ -107,7 +107,8 @@ def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scen
         d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow))
         return (d, s, acc, overflow), (d.qpos if record else None)
 
-    carry0 = (d0, cpg.initial_state(), metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))
+    s0 = None if precompute_controls else cpg.initial_state()  # no CPG in the loop when precomputed
+    carry0 = (d0, s0, metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))
     (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, (jnp.arange(n), ctrls))
     acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt, scenario.control_dt)
     return acc, overflow, qpos

@@ -150,7 +150,8 @@ class PopulationEvaluator:
         self.njmax = max_constraint_rows(self.model)
         self.compile_s = 0.0  # seconds the last run spent compiling (0 when cached)
         self.chunk_used = None
-        self._cache = {}  # (program, shapes, chunk) -> (compiled, initial data)
+        self._cache = {}  # (program, pop, chunk, shapes) -> (compiled, initial data)
+        self._fitted = {}  # (program, pop) -> the chunk that last fitted in device memory
         self.n_devices = max(1, len(self.devices))
         self.mesh = Mesh(np.array(self.devices), ("pop",)) if self.n_devices > 1 else None
         self._replicated = self.mesh and NamedSharding(self.mesh, PartitionSpec())
@@ -223,11 +224,14 @@ class PopulationEvaluator:
         `walk(genes, xi, k_f, speed)` walks and scores `pop` individuals (the batched rollout).
 
         Compiled ahead of time once per program, argument shapes and chunk (`compile_s` records
-        it). If the device runs out of memory the chunk is halved and the call repeated; a result
-        in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
+        it). If the device runs out of memory the chunk is halved and the call repeated: the
+        failed chunk's compiled call and buffers are dropped first (kept, they held the memory
+        a half-size chunk needs), and the chunk that fitted is kept for the next call of the same
+        program and population, so a GA pays for the halving once, not every generation. A
+        result in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
         """
         share = self._share(pop)
-        chunk = min(self.chunk or share, share)
+        chunk = min(self.chunk or share, share, self._fitted.get((program, pop), share))
         if self.mesh is not None:  # global (all hosts) replicated inputs
             args = multihost.replicate(args, self._replicated)
         while True:
@@ -238,8 +242,11 @@ class PopulationEvaluator:
             except jax.errors.JaxRuntimeError as e:
                 if "RESOURCE_EXHAUSTED" not in str(e) or chunk == 1:
                     raise
+                del fn, d0
+                failed = (program, pop, chunk)
+                self._cache = {k: v for k, v in self._cache.items() if k[:3] != failed}
                 chunk = -(-chunk // 2)
-        self.chunk_used = chunk
+        self.chunk_used = self._fitted[program, pop] = chunk
         overflow = np.asarray(result.overflow)
         if overflow.any():
             n = int(overflow.sum())

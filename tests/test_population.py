@@ -3,7 +3,9 @@
 import subprocess
 import sys
 import types
+import typing
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -127,6 +129,42 @@ def test_only_buffer_overflow_bits_flag_a_walk():
 def test_unknown_impl_is_refused():
     with pytest.raises(ValueError, match="unknown physics implementation"):
         population.PopulationEvaluator(SCENARIO, impl="cuda")
+
+
+class _Result(typing.NamedTuple):
+    overflow: jnp.ndarray
+
+
+def test_out_of_memory_halves_the_chunk_once_and_frees_the_failed_one(evaluator):
+    """A chunk above 8 robots 'runs out of memory': the call settles on 8, drops the failed
+    chunks' compiled calls and buffers, and the next call of the same population starts at 8."""
+    def program(walk, x):
+        return x * 2, _Result(overflow=jnp.zeros(x.shape[0], bool))
+
+    tried = []
+    real_compile = evaluator._compile
+
+    def compile_oom_above_8(program, pop, chunk, args):
+        tried.append(chunk)
+        fn, d0 = real_compile(program, pop, chunk, args)
+        if chunk <= 8:
+            return fn, d0
+
+        def oom(*a):
+            raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating")
+        return oom, d0
+
+    evaluator._compile = compile_oom_above_8
+    try:
+        x = jnp.arange(32.0)
+        out, _ = evaluator.run(program, 32, x)
+        assert tried == [32, 16, 8] and evaluator.chunk_used == 8
+        assert np.array_equal(np.asarray(out), 2 * np.arange(32.0))
+        assert {k[2] for k in evaluator._cache if k[0] is program} == {8}
+        evaluator.run(program, 32, x)
+        assert tried == [32, 16, 8, 8]
+    finally:
+        del evaluator._compile
 
 
 def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():

@@ -225,8 +225,8 @@ class PopulationEvaluator:
 
         Compiled ahead of time once per program, argument shapes and chunk (`compile_s` records
         it). If the device runs out of memory the chunk is halved and the call repeated: the
-        failed chunk's compiled call and buffers are dropped first (kept, they held the memory
-        a half-size chunk needs), and the chunk that fitted is kept for the next call of the same
+        failed chunk's compiled call and buffers are dropped first (kept, they can hold memory
+        the half-size chunk needs), and the chunk that fitted is kept for the next call of the same
         program and population, so a GA pays for the halving once, not every generation. A
         result in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
         """

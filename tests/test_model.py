@@ -1,4 +1,4 @@
-"""models/nao.xml against shared/nao-facts.md, and the robot standing in C MuJoCo and in MJX."""
+"""models/nao.xml against docs/nao-facts.md, and the robot standing in C MuJoCo and in MJX."""
 
 import json
 import pathlib

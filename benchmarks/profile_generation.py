@@ -3,7 +3,7 @@
 the full walk with the full model (lean=False: its IMU, cameras and lights, as before
 2026-12-14), which gives the same walks with more work; and on MJX-Warp, the full walk with
 MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM; and the full walk with
-its open-loop controls computed before the physics loop (the CPG's share of the loop body).
+every feedback controller on (the closed loop: IMU and FSRs read every tick).
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
@@ -16,6 +16,7 @@ profile-<device>-<date>.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import sys
@@ -24,7 +25,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from mjx_cpg import population, rollout
+from mjx_cpg import feedback, population, rollout
 import records  # benchmarks/ is the script's folder
 from throughput import workload
 
@@ -63,8 +64,7 @@ VARIANTS = {  # --variants key -> (row label, PopulationEvaluator arguments)
     "full-model": ("full walk, full model", {"lean": False}),
     "walk": ("full walk", {}),
     "default-blocks": ("full walk, MuJoCo-Warp's block sizes", {"block_dim": {}}),  # warp only
-    "precomputed-controls": ("full walk, controls computed before it",
-                             {"precompute_controls": True}),
+    "closed-loop": ("full walk, every feedback controller on", {"scenario": "all"}),
     "physics": ("physics only", {}),
 }
 
@@ -88,15 +88,18 @@ def main() -> int:
             if key == "default-blocks" and impl != "warp":
                 continue
             label, kwargs = VARIANTS[key]
+            kw = dict(kwargs)
+            sc = dataclasses.replace(scenario, feedback=feedback.Switches.parse(
+                kw.pop("scenario", "none")))
             ev = evaluators.get(repr(kwargs)) or population.PopulationEvaluator(
-                scenario, impl=impl, **kwargs)
+                sc, impl=impl, **kw)
             evaluators[repr(kwargs)] = ev
             n_steps = scenario.n_ticks() * ev.n_substeps
             if key == "physics":
                 fn, offsets = physics_only(ev, args.population, n_steps)
                 timings.append((label, *timed(fn, offsets, repeats=args.repeats)))
                 continue
-            inputs = ev.inputs(genes, 5.0)
+            inputs = (ev.individuals(genes, 5.0), jnp.asarray(5.0, jnp.float32))
             timings.append((label, *timed(
                 lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
                 repeats=args.repeats)))

@@ -18,13 +18,28 @@ def commit() -> str | None:
         cwd=pathlib.Path(__file__).parent).stdout.strip() or None
 
 
+def versions() -> dict:
+    """Versions of the libraries a timing depends on (None: not installed)."""
+    from importlib import metadata
+
+    out = {}
+    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "warp-lang", "numpy"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 def record(device: str, **fields) -> dict:
-    """A record of this run: device, UTC date, commit, command, then `fields`."""
+    """A record of this run: device, UTC date, commit, command, library versions, then
+    `fields`."""
     return {"device": device,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "commit": commit(),
             "command": " ".join(["python", f"benchmarks/{pathlib.Path(sys.argv[0]).name}",
                                  *sys.argv[1:]]),
+            "versions": versions(),
             **fields}
 
 

@@ -2,6 +2,7 @@
 
     python benchmarks/throughput.py --impls warp jax mujoco --populations 1000 4000 12000
     python benchmarks/throughput.py --impls warp --populations 12000 48000 --devices 1 2 4 8
+    python benchmarks/throughput.py --impls warp --populations 12000 --feedback none all
 
 Workload: the paper's 5 cm/s gait (Table VII) with every gene perturbed by Gaussian noise of 1 %
 of its Table VI range (seeded), so every robot walks and makes and breaks contacts as a real
@@ -12,6 +13,8 @@ otherwise pick; `--cpu-population` sets its (smaller) population, since its thro
 depend on population size once every thread is busy. `mujoco-physics` is C MuJoCo's physics
 alone (`mujoco.rollout` on every core, controls precomputed, no metrics): an upper bound of C
 MuJoCo for this work, since `mujoco` pays a jax controller and metrics call every control tick.
+`--feedback` times each row once per controller setting (none = open loop, all = the paper's
+five feedback controllers, reading the IMU and FSRs every tick), the cost of the closed loop.
 
 Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows),
 the same rows as a markdown table (.md, also printed) and a plot (.png), after every row.
@@ -33,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import fitness, plots, population, rollout, tables
+from mjx_cpg import feedback, fitness, plots, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
@@ -70,9 +73,10 @@ def peak_memory(impl: str, devices, warp_pool: int | None = None) -> int | None:
 
 
 def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int,
-            n_devices: int | None = None) -> dict:
-    """One timed row; MJX rows spread the population over the first `n_devices` devices."""
-    scenario = rollout.Scenario(duration=duration)
+            n_devices: int | None = None, switches: str = "none") -> dict:
+    """One timed row; MJX rows spread the population over the first `n_devices` devices;
+    `switches`: the feedback controllers that run (feedback.Switches.parse)."""
+    scenario = rollout.Scenario(duration=duration, feedback=feedback.Switches.parse(switches))
     devices = jax.devices()[:n_devices] if impl != "mujoco" else []
     ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads, devices=devices)
     genes = workload(pop)
@@ -91,6 +95,7 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
     pool = warp_mempool_peak(ev.devices) if impl == "warp" else None
     return {
         "backend": {"warp": "mjx-warp", "jax": "mjx-jax", "mujoco": "mujoco-c"}[impl],
+        "feedback": ",".join(scenario.feedback.names()) or "none",
         "population": pop,
         "duration_s": duration,
         "seconds_per_generation": sec,
@@ -119,7 +124,7 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
     import mujoco
     from mujoco import rollout as c_rollout
 
-    from mjx_cpg import gait, robot
+    from mjx_cpg import controller, robot
 
     scenario = rollout.Scenario(duration=duration)
     m = robot.load_model(lean=True)
@@ -130,12 +135,11 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
     state0 = np.empty(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state0, spec)
     k_f, xi = tables.kf_xi_for_speed(5.0)
-    stand = jnp.asarray(d.ctrl, jnp.float32)
 
     @jax.jit
     def controls(genes):  # (n, 10) -> (n, ticks, nu)
-        return jax.vmap(lambda g: rollout.open_loop_controls(
-            gait.GaitParams.from_genes(g, xi, k_f), stand, idx, scenario))(genes)
+        inds = controller.Individual.build(genes, xi, k_f)
+        return jax.vmap(lambda ind: rollout.open_loop_controls(ind, idx, scenario))(inds)
 
     genes = workload(pop)
     group = 8 * threads
@@ -161,7 +165,8 @@ def c_physics_row(pop: int, duration: float, threads: int, repeats: int) -> dict
             times.append(time.perf_counter() - t0)
     sec = min(times)
     return {
-        "backend": "mujoco-c-physics", "population": pop, "duration_s": duration,
+        "backend": "mujoco-c-physics", "feedback": "none", "population": pop,
+        "duration_s": duration,
         "seconds_per_generation": sec, "robot_seconds_per_second": pop * duration / sec,
         "steps_per_second": pop * round(duration / m.opt.timestep) / sec,
         "peak_memory_bytes": peak_memory("mujoco", []), "devices": None, "compile_s": 0.0,
@@ -175,14 +180,15 @@ def markdown(rows: list[dict]) -> str:
     """The rows as a markdown table. `chunk`: robots per vmapped walk (MJX; mujoco-physics:
     robots per rollout call); an MJX chunk below the population means the device ran out of
     memory and the population was walked in parts."""
-    head = ("| backend | devices | population | duration (s) | s / generation | robot-s / s | "
-            "steps / s | peak memory (GB) | compile (s) | threads | chunk | paper gait (cm/s) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|")
+    head = ("| backend | feedback | devices | population | duration (s) | s / generation | "
+            "robot-s / s | steps / s | peak memory (GB) | compile (s) | threads | chunk | "
+            "paper gait (cm/s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         mem = "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}"
         lines.append(
-            f"| {r['backend']} | {r.get('devices') or ''} | {r['population']} | "
+            f"| {r['backend']} | {r.get('feedback', 'none')} | {r.get('devices') or ''} | "
+            f"{r['population']} | "
             f"{r['duration_s']:g} | "
             f"{r['seconds_per_generation']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
             f"{r['steps_per_second']:,.0f} | {mem} | {r['compile_s']:.1f} | "
@@ -218,6 +224,10 @@ def main() -> int:
     p.add_argument("--devices", nargs="+", type=int, default=[None], metavar="N",
                    help="MJX rows on the first N devices, for each N given (e.g. 1 2 4 8 for a "
                         "scaling table; default: all devices jax sees)")
+    p.add_argument("--feedback", nargs="+", default=["none"], metavar="LIST",
+                   help="time every MJX and C MuJoCo row once per feedback setting: none (open "
+                        "loop, default), all, or a comma-separated list of "
+                        + ", ".join(feedback.CONTROLLERS))
     p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON and .md")
     args = p.parse_args()
@@ -226,6 +236,11 @@ def main() -> int:
         p.error("duration, populations, --cpu-population and repeats must be positive")
     if any(n is not None and not 1 <= n <= jax.device_count() for n in args.devices):
         p.error(f"--devices must be within 1..{jax.device_count()} (the devices jax sees)")
+    for f in args.feedback:
+        try:
+            feedback.Switches.parse(f)
+        except ValueError as e:
+            p.error(f"--feedback: {e}")
     threads = args.threads or os.cpu_count()
     rows = []
     record = records.record(population.device_name(), host_cpus=os.cpu_count(),
@@ -236,13 +251,16 @@ def main() -> int:
         pops = [args.cpu_population or 64 * threads] if on_cpu else args.populations
         for n in [None] if on_cpu else args.devices:
             for pop in pops:
-                print(f"{impl}: {pop} robots x {args.duration:g} s on "
-                      f"{n or jax.device_count()} device(s) ...", file=sys.stderr, flush=True)
-                rows.append(c_physics_row(pop, args.duration, threads, args.repeats)
-                            if impl == "mujoco-physics"
-                            else run_row(impl, pop, args.duration, threads, args.repeats, n))
-                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-                write_results(args.out, stem, record)  # after every row: a killed run keeps its rows
+                for fb in ["none"] if impl == "mujoco-physics" else args.feedback:
+                    print(f"{impl}: {pop} robots x {args.duration:g} s on "
+                          f"{n or jax.device_count()} device(s), feedback {fb} ...",
+                          file=sys.stderr, flush=True)
+                    rows.append(c_physics_row(pop, args.duration, threads, args.repeats)
+                                if impl == "mujoco-physics"
+                                else run_row(impl, pop, args.duration, threads, args.repeats, n,
+                                             fb))
+                    print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+                    write_results(args.out, stem, record)  # a killed run keeps its rows
     print(markdown(rows))
     return 0
 

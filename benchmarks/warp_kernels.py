@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_cpg import cpg, gait, population, robot, rollout, tables
+from mjx_cpg import controller, population, robot, rollout, tables
 import records  # benchmarks/ is the script's folder
 from throughput import workload
 
@@ -147,18 +147,23 @@ def warp_arrays(obj, wp):
 
 
 def controls(genes: np.ndarray, scenario: rollout.Scenario, idx, stand_ctrl):
-    """A jitted (cpg state, tick) -> (cpg state, ctrl (N, nu)) for the population: the walk's
-    own open-loop controller (rollout.control), vmapped, at 5 cm/s."""
+    """A jitted (controller state, tick) -> (controller state, ctrl (N, nu)) for the population:
+    the walk's own controller tick (open loop: it reads no sensor), vmapped, at 5 cm/s."""
     kf, xi = tables.kf_xi_for_speed(5.0)
-    params = jax.vmap(lambda g: gait.GaitParams.from_genes(g, xi, kf))(jnp.asarray(genes))
+    inds = controller.Individual.build(genes, xi, kf)
+    nu = len(idx.joint_of_actuator)
+    blind = robot.Sensors(fsr=jnp.zeros(8), accel=None, gyro=None, encoders=jnp.zeros(nu),
+                          corners_body=jnp.zeros((8, 3)))
 
     @jax.jit
     def step(state, k):
-        return jax.vmap(lambda p, s: rollout.control(p, s, k * scenario.control_dt, stand_ctrl,
-                                                     idx, scenario))(params, state)
+        def one(ind, s):
+            s, ctrl, _ = controller.tick(ind, s, blind, k * scenario.control_dt, idx,
+                                         scenario.feedback, scenario.control_dt, scenario.ramp_s)
+            return s, ctrl
+        return jax.vmap(one)(inds, state)
 
-    state = jax.tree.map(lambda a: jnp.broadcast_to(a, (len(genes),) + a.shape),
-                         cpg.initial_state())
+    state = jax.vmap(lambda ind: controller.init(ind, blind))(inds)
     return step, state
 
 

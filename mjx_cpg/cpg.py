@@ -4,8 +4,8 @@
     tau' dv_i/dt = -v_i + y_i,           y_i = max(0, u_i)                (2)
     tau = tau_o K_f,  tau' = tau'_o K_f
 
-Table II is read so that w_ij is the weight from neuron i onto neuron j (DESIGN.md: the literal
-reading turns the network the other way and the paper's gaits walk backwards); the network then
+Table II is read so that w_ij is the weight from neuron i onto neuron j (docs/design.md: the
+literal reading turns the network the other way and the paper's gaits walk backwards); it then
 cycles y1 -> y2 -> y3 -> y4, each 90 degrees behind the one before, with a period of
 1.6066 K_f seconds.
 
@@ -18,6 +18,11 @@ Because K_f scales both time constants, it only rescales time: the limit cycle i
 of states for every K_f, so one fixed initial state on it (`LIMIT_CYCLE_START`, the instant where
 y1 peaks) starts every individual at the same phase.
 
+Phase: the fraction of a period since the peak of y1, in degrees (0..360; y2 peaks near 90, y3
+near 180, y4 near 270). `state_at_phase` gives the state on the limit cycle at a phase, from one
+period tabulated once (`CYCLE_SAMPLES` states, interpolated): the phase-resetting controller
+(section II.E) sets the CPG to it.
+
 `python -m mjx_cpg.cpg --kf 0.741 --seconds 10 --csv cpg.csv --plot cpg.png` writes the outputs
 (CSV header `t,y1,y2,y3,y4`) and a plot like the paper's Fig. 2.
 """
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import pathlib
 import sys
 
@@ -71,6 +77,45 @@ class CPGState:
 def initial_state() -> CPGState:
     """The fixed start on the limit cycle shared by every individual."""
     return CPGState(u=jnp.asarray(LIMIT_CYCLE_START[:4]), v=jnp.asarray(LIMIT_CYCLE_START[4:]))
+
+
+CYCLE_SAMPLES = 720  # states tabulated over one period (0.5 degree apart)
+
+
+@functools.cache
+def cycle_table() -> np.ndarray:
+    """(CYCLE_SAMPLES + 1, 8) states (u, v) over one period at K_f = 1 from LIMIT_CYCLE_START,
+    RK4 in float64 with 8 substeps per sample; the last row closes the cycle (= the first)."""
+    w = WEIGHTS.T
+    h = PERIOD_KF1 / CYCLE_SAMPLES / 8
+
+    def rhs(x):
+        u, v = x[:4], x[4:]
+        y = np.maximum(u, 0.0)
+        return np.concatenate([(-u - w @ y - BETA * v + U_E) / TAU_O, (-v + y) / TAU_PRIME_O])
+
+    x, rows = LIMIT_CYCLE_START.astype(np.float64), []
+    for k in range(CYCLE_SAMPLES * 8):
+        if k % 8 == 0:
+            rows.append(x)
+        k1 = rhs(x)
+        k2 = rhs(x + h / 2 * k1)
+        k3 = rhs(x + h / 2 * k2)
+        k4 = rhs(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    rows.append(LIMIT_CYCLE_START)
+    return np.array(rows)
+
+
+def state_at_phase(phase_deg) -> CPGState:
+    """The limit-cycle state at a phase (degrees after the peak of y1), for any K_f (K_f only
+    rescales time, so the cycle's states are the same)."""
+    table = jnp.asarray(cycle_table(), jnp.result_type(float))
+    x = jnp.mod(jnp.asarray(phase_deg, table.dtype), 360.0) / 360.0 * CYCLE_SAMPLES
+    i = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, CYCLE_SAMPLES - 1)
+    w = x - i
+    s = (1 - w) * table[i] + w * table[i + 1]
+    return CPGState(u=s[:4], v=s[4:])
 
 
 def derivative(state: CPGState, k_f, f) -> CPGState:

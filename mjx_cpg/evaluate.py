@@ -1,21 +1,23 @@
 """`python -m mjx_cpg.evaluate TABLE --speed V`: walk one robot with a table's gait and measure it.
 
-Open loop, flat ground, from the `stand` keyframe. Prints measured velocity, distance, lateral
-deviation, lowest torso height, whether and when it fell, and the largest torso inclination;
-`--json` prints one JSON object instead. `--video` renders the walk offscreen (mp4).
+Flat ground, from the `stand` keyframe; open loop unless `--feedback` switches on the paper's
+controllers. Prints measured velocity, distance, lateral deviation, heading change, lowest torso
+height, whether and when it fell, and the largest torso inclination; `--json` prints one JSON
+object instead. `--trace` writes the controller's signals tick by tick, `--plot` draws them,
+`--video` renders the walk offscreen (mp4).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import cli, fitness
+from mjx_cpg import cli, feedback, fitness
 from mjx_cpg.tables import load_table
 
 BACKENDS = ("mujoco", "mjx")
@@ -36,41 +38,145 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=BACKENDS, default="mujoco",
                    help="physics: 'mujoco' (C MuJoCo on the CPU, default) or 'mjx' (MuJoCo-MJX, "
                         "JAX implementation, on jax's default device)")
+    p.add_argument("--feedback", default="none", metavar="LIST",
+                   help="feedback controllers to run: 'all', 'none' (default: the open loop) or "
+                        "a comma-separated list of " + ", ".join(feedback.CONTROLLERS))
+    p.add_argument("--gains", metavar="FILE",
+                   help="feedback gains (JSON, schema mjx_cpg.gains/1, every field given); "
+                        "default: the table entry's 'feedback' block, else the built-in defaults")
+    p.add_argument("--turn", type=float, metavar="K5",
+                   help="omnidirectional controller: HipYawPitch = K5 (y1 - y3); positive turns "
+                        "counterclockwise (switches on 'turn')")
+    p.add_argument("--xi", type=float, help="stride length xi instead of the table entry's "
+                                            "(0 with --turn: turn in place)")
+    p.add_argument("--kf", type=float, metavar="K", help="frequency gain K_f instead of the "
+                                                          "table entry's")
+    p.add_argument("--trace", metavar="FILE.csv",
+                   help="write per tick: t, y1..y4, theta_hat, F_L, F_R, mu_X, accelerometer x/y/z, "
+                        "the modulated xi and bias1, push signal, push detected, reset")
     p.add_argument("--video", metavar="PATH", help="render the walk offscreen into this .mp4")
-    p.add_argument("--plot", metavar="PATH", help="plot the torso path and distance (PNG)")
+    p.add_argument("--plot", metavar="PATH",
+                   help="plot the torso path and distance, and the controller's signals (PNG)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     return p
 
 
-def evaluate(table_name: str, speed: float, duration: float, backend: str, record: bool):
-    """Returns (results dict, qpos record or None, the C model)."""
+TRACE_COLUMNS = ("t", "y1", "y2", "y3", "y4", "theta_hat", "F_L", "F_R", "mu_X_cm", "accel_x",
+                 "accel_y", "accel_z", "xi", "bias1", "push_signal", "push_detected", "reset")
+
+
+def trace_table(trace, dt: float) -> np.ndarray:
+    """The Record's controller trace as rows of TRACE_COLUMNS."""
+    n = len(trace.xi)
+    return np.column_stack([
+        np.arange(n) * dt, trace.y, trace.theta_hat, trace.f_left, trace.f_right, trace.mu_x_cm,
+        trace.accel, trace.xi, trace.bias1, trace.push_signal, trace.detected, trace.reset,
+    ]).astype(float)
+
+
+@dataclasses.dataclass(frozen=True)
+class Request:
+    """One walk as the command line asks for it."""
+
+    table: str
+    speed: float
+    duration: float = 30.0
+    backend: str = "mujoco"
+    switches: feedback.Switches = feedback.Switches()
+    gains: feedback.Gains | None = None  # None: the entry's feedback block, else the defaults
+    k5: float = 0.0
+    xi: float | None = None
+    k_f: float | None = None
+
+
+def resolve(args) -> Request:
+    """Check the command line before any simulation; every refusal is a one-line UserError."""
+    from mjx_cpg import controller, robot
+
+    if not (args.duration > 0):
+        raise cli.UserError(f"--duration must be positive, got {args.duration:g}")
+    if not np.isfinite(args.speed):
+        raise cli.UserError("--speed must be a number")
+    load_table(args.table).entry(args.speed)  # fail on a bad table before any simulation
+    try:
+        switches = feedback.Switches.parse(args.feedback)
+    except ValueError as e:
+        raise cli.UserError(f"--feedback: {e}") from None
+    gains = None
+    if args.gains:
+        try:
+            gains = feedback.load_gains(args.gains)
+        except ValueError as e:
+            raise cli.UserError(f"--gains: {e}") from None
+    k5 = 0.0
+    if args.turn is not None:
+        idx = robot.RobotIndex.resolve(robot.load_model())
+        limit = controller.max_turn_k5(idx)
+        if not (np.isfinite(args.turn) and abs(args.turn) <= limit):
+            raise cli.UserError(f"--turn {args.turn:g} would drive HipYawPitch past its range "
+                                f"{idx.hip_yaw_pitch_range[0]:.3f}..{idx.hip_yaw_pitch_range[1]:.3f}"
+                                f" rad (|K5| <= {limit:.3f})")
+        k5 = args.turn
+        switches = dataclasses.replace(switches, turn=True)
+    for name, v in (("--xi", args.xi), ("--kf", args.kf)):
+        if v is not None and not np.isfinite(v):
+            raise cli.UserError(f"{name} must be a number")
+    if args.xi is not None and args.xi < 0:
+        raise cli.UserError(f"--xi must be 0 or more, got {args.xi:g}")
+    if args.kf is not None and not (args.kf > 0):
+        raise cli.UserError(f"--kf must be positive, got {args.kf:g}")
+    for path in (args.video, args.plot, args.trace):
+        if path:
+            cli.writable_file(path)
+    return Request(args.table, args.speed, args.duration, args.backend, switches, gains, k5,
+                   args.xi, args.kf)
+
+
+def entry_gains(entry) -> feedback.Gains:
+    """The table entry's `feedback` block if it has one, else the built-in defaults."""
+    block = entry.extra.get("feedback")
+    if block is None:
+        return feedback.gains()
+    try:
+        return feedback.gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s feedback")
+    except ValueError as e:
+        raise cli.UserError(str(e)) from None
+
+
+def evaluate(req: Request):
+    """Walk as asked. Returns (results dict, the walk's Record, the C model)."""
     import functools
 
     import jax
 
-    from mjx_cpg import gait, metrics, robot, rollout
+    from mjx_cpg import controller, metrics, robot, rollout
 
-    entry = load_table(table_name).entry(speed)
-    params = gait.GaitParams.from_genes(jnp.asarray(entry.genes, jnp.float32), entry.xi, entry.K_f)
+    entry = load_table(req.table).entry(req.speed)
+    gains = req.gains if req.gains is not None else entry_gains(entry)
+    xi = entry.xi if req.xi is None else req.xi
+    k_f = entry.K_f if req.k_f is None else req.k_f
+    ind = controller.Individual.build(entry.genes, xi, k_f, req.k5, gains=gains)
     m = robot.load_model()
     idx = robot.RobotIndex.resolve(m)
-    scenario = rollout.Scenario(duration=duration)
+    scenario = rollout.Scenario(duration=req.duration, feedback=req.switches)
     t0 = time.perf_counter()
-    if backend == "mujoco":
-        acc, qpos = rollout.rollout_mujoco(m, idx, params, scenario, record=record)
+    if req.backend == "mujoco":
+        acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
     else:
         mjx = robot.import_mjx()
 
         walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
-                                         n_substeps=scenario.n_substeps(m), record=record))
-        acc, _, qpos = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
-        acc = jax.block_until_ready(acc)
-        qpos = None if qpos is None else np.asarray(qpos)
+                                         n_substeps=scenario.n_substeps(m), record=True))
+        acc, _, rec = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), ind=ind)
+        acc, rec = jax.device_get(jax.block_until_ready((acc, rec)))
     wall = time.perf_counter() - t0
-    result = {"table": table_name, "speed_cm_s_requested": speed, "K_f": entry.K_f,
-              "xi": entry.xi, "duration_s": duration, "backend": backend,
-              **metrics.summary(acc, duration), "wall_s": wall}
-    return result, qpos, m
+    result = {"table": req.table, "speed_cm_s_requested": req.speed, "K_f": k_f, "xi": xi,
+              "k5": req.k5, "duration_s": req.duration, "backend": req.backend,
+              "feedback": list(req.switches.names()),
+              "gains": feedback.gains_to_json(gains),
+              "resets": int(np.asarray(rec.trace.reset).sum()),
+              **metrics.summary(acc, req.duration), "wall_s": wall}
+    return result, rec, m
 
 
 def report(r: dict) -> str:
@@ -78,14 +184,19 @@ def report(r: dict) -> str:
     return "\n".join([
         f"{r['table']} table, {r['speed_cm_s_requested']:g} cm/s (K_f {r['K_f']:.4f}, "
         f"xi {r['xi']:.4f}), {r['duration_s']:g} s on flat ground, backend {r['backend']}",
+        f"  feedback            {', '.join(r['feedback']) or 'none (open loop)'}"
+        + (f", k5 {r['k5']:g}" if r["k5"] else ""),
         f"  velocity            {r['velocity_cm_s']:8.3f} cm/s",
         f"  distance            {r['distance_m']:8.3f} m",
         f"  lateral deviation   {r['lateral_deviation_m']:8.3f} m",
+        f"  heading change      {r['heading_change_deg']:8.2f} deg (counterclockwise +)"
+        + (f", path radius {r['path_radius_m']:.3f} m" if r["path_radius_m"] else ""),
         f"  lowest torso height {r['min_torso_height_m']:8.3f} m",
         f"  max inclination     {r['max_torso_inclination_deg']:8.2f} deg",
         f"  max sustained lean  {r['max_posture_inclination_deg']:8.2f} deg  (moving average; "
         f"the fitness rejects over {fitness.MAX_INCLINATION_DEG:g})",
         f"  fell                {fell}",
+        *([f"  phase resets        {r['resets']:8d}"] if "reset" in r["feedback"] else []),
         *(["  DIVERGED: the simulation produced non-finite states"] if r["diverged"] else []),
         f"  ({r['wall_s']:.1f} s wall clock)",
     ])
@@ -93,26 +204,24 @@ def report(r: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if not (args.duration > 0):
-        raise cli.UserError(f"--duration must be positive, got {args.duration:g}")
-    if not np.isfinite(args.speed):
-        raise cli.UserError("--speed must be a number")
-    load_table(args.table).entry(args.speed)  # fail on a bad table before any simulation
-    for path in (args.video, args.plot):
-        if path:
-            cli.writable_file(path)
-    record = bool(args.video or args.plot)
-    result, qpos, m = evaluate(args.table, args.speed, args.duration, args.backend, record)
+    req = resolve(args)
+    result, rec, m = evaluate(req)
+    dt = 0.01
+    if args.trace:
+        np.savetxt(args.trace, trace_table(rec.trace, dt), delimiter=",",
+                   header=",".join(TRACE_COLUMNS), comments="", fmt="%.6g")
+        result["trace"] = args.trace
     if args.plot:
         from mjx_cpg.plots import plot_walk
 
-        t = np.arange(1, len(qpos) + 1) * 0.01
-        plot_walk(t, qpos[:, :2], args.speed, args.plot)
+        t = np.arange(1, len(rec.qpos) + 1) * dt
+        plot_walk(t, np.asarray(rec.qpos)[:, :2], args.speed, args.plot,
+                  trace=trace_table(rec.trace, dt), columns=TRACE_COLUMNS)
         result["plot"] = args.plot
     if args.video:
         from mjx_cpg.video import write_video
 
-        result["video_frames"] = write_video(m, qpos, 0.01, args.video)
+        result["video_frames"] = write_video(m, np.asarray(rec.qpos), dt, args.video)
         result["video"] = args.video
     print(json.dumps(result) if args.json else report(result))
     return 0

@@ -355,11 +355,12 @@ class Evolution:
         state = ckpt.latest(state) or state
         self._trim_log(speed, repeat, int(state.generation))
         bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
+        template = self.ev.individuals(state.population, speed, xi, k_f)  # genes change per gen
         while not (stop := ga.should_stop(state, self.cfg))[0]:
             g = int(state.generation)
             key = jax.random.fold_in(run_key, g + 1)
             t0 = time.perf_counter()
-            state, result = self.generation(key, state, speed, xi, k_f)
+            state, result = self.generation(key, state, speed, template)
             seconds = time.perf_counter() - t0
             record = self.log_record(speed, repeat, state, result, seconds, self.ev.compile_s)
             self.folder.append_line("log.jsonl", record)
@@ -374,15 +375,15 @@ class Evolution:
                 "passed": bool(float(state.best_fitness) >= self.s["threshold"]),
                 "best_genes": dict(zip(gait.GENES, map(float, best)))}
 
-    def generation(self, key, state, speed, xi, k_f):
-        """Ask, walk and score, tell: one jitted call on MJX; on C MuJoCo the walk is outside."""
-        genes, xi_p, kf_p, v = self.ev.inputs(state.population, speed, xi, k_f)
+    def generation(self, key, state, speed, template):
+        """Ask, walk and score, tell: one jitted call on MJX; on C MuJoCo the walk is outside.
+        `template`: the population's individuals (xi, K_f, ...), whose genes the GA replaces."""
         if self.impl == "mujoco":
             genes = _ask(key, state, self.cfg)
-            result = self.ev.evaluate(genes, speed, xi_p, kf_p)
+            result = self.ev.evaluate(template.with_genes(genes), speed)
             return _tell(state, genes, result.fitness, self.cfg), result
         return self.ev.run(_generation_program(self.cfg), self.cfg.population, key, state,
-                           xi_p, kf_p, v)
+                           template, jnp.asarray(speed, jnp.float32))
 
     def log_record(self, speed, repeat, state, result, seconds, compile_s) -> dict:
         from mjx_cpg import metrics
@@ -459,9 +460,9 @@ def _generation_program(cfg: ga.GAConfig):
     """ask -> batched walk and score -> tell, as one program for PopulationEvaluator.run (one
     object per GA setting, so its compilation is cached)."""
     if cfg not in _PROGRAMS:
-        def program(walk, key, state, xi, k_f, speed):
+        def program(walk, key, state, template, speed):
             genes = ga.ask(key, state, cfg)
-            result = walk(genes, xi, k_f, speed)
+            result = walk(template.with_genes(genes), speed)
             return ga.tell(state, genes, result.fitness, cfg), result
 
         _PROGRAMS[cfg] = program
@@ -518,15 +519,16 @@ class _NoBar:
 def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> tables.ParamTable:
     """Walk each table gait once in C MuJoCo for the evaluation duration (what `evaluate`
     measures), record the result in the table, and render the first `video_seconds` of it."""
-    from mjx_cpg import metrics, robot, rollout, video
+    from mjx_cpg import controller, metrics, robot, rollout, video
 
     m = robot.load_model()
     idx = robot.RobotIndex.resolve(m)
     scenario = rollout.Scenario(duration=s["duration"])
     entries = []
     for e in table.entries:
-        params = gait.GaitParams.from_genes(jnp.asarray(e.genes, jnp.float32), e.xi, e.K_f)
-        acc, qpos = rollout.rollout_mujoco(m, idx, params, scenario, record=True)
+        ind = controller.Individual.build(e.genes, e.xi, e.K_f)
+        acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
+        qpos = rec.qpos
         fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
         q = metrics.summary(acc, s["duration"])
         check = {"check_fitness_c_mujoco": float(fit),

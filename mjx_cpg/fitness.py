@@ -11,11 +11,12 @@
   metrics.ZMP_MARGIN_THRESHOLD_M (1 cm: a quarter of the foot's half width, well above the
   millimetre errors of a measured centre of pressure).
 
-DESIGN.md: the terms are summed, not averaged: the paper's acceptance threshold 2.4 is only
+docs/design.md: the terms are summed, not averaged: the paper's acceptance threshold 2.4 is only
 reachable by a sum, whose best value is 3.0. The widths are ours: a Gaussian relative to the
 request (a quarter of it) tells apart Table IV's speeds, 2 cm/s apart: at 3 cm/s, walking at
 1 or 5 scores 0.03 on the velocity term, and a robot that stands still scores exp(-8) whatever
-the request; passing 2.4 needs about |v - request| < 0.17 request.
+the request; passing 2.4 needs |v - request| < 0.21 request even with a perfect stability
+term and no drift (2 exp(-8 d^2) >= 1.4).
 
 Rejected individuals get FLOOR (below every valid score, which is at least -MAX_DEVIATION_M) and a
 reason, first that applies: diverged (non-finite state), fell, torso inclination (the sustained

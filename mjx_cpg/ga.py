@@ -1,4 +1,4 @@
-"""The genetic algorithm: real-coded, stateless, in JAX (DESIGN.md; the paper's ref. [20] is not
+"""The genetic algorithm: real-coded, stateless, in JAX (docs/design.md; the paper's ref. [20] is not
 described, so the operators are the standard ones).
 
     state = init(key, config)                     # random population in the Table VI box

@@ -8,13 +8,12 @@ Definitions (the paper leaves them open; fitness.py explains how they are scored
 * forward distance / velocity: torso displacement along the world x axis (the robot starts facing
   +x) over the evaluation period; straight-line distance: |displacement| in the floor plane;
   lateral deviation: |y| displacement, the distance from the straight path at the end.
-* ZMP: on flat ground the zero-moment point is the centre of pressure, computed from the eight
-  corner normal forces (the FSRs) at the corners' positions. The support polygon is the convex hull
-  of the corners carrying more than SUPPORT_FORCE_N; the stability margin is the signed distance
-  from the ZMP to the polygon's nearest edge (positive inside), computed exactly by testing every
-  pair of corners for being a hull edge. With fewer than three loaded corners there is no polygon
-  and the margin is NO_SUPPORT_MARGIN_M. The sagittal margin (for the stride controller) is the
-  distance from the ZMP to the nearer of the polygon's front and back extremes along x.
+* ZMP and stability margins: stability.py, from the eight corner forces (the FSRs) at the
+  corners' true positions in the floor plane.
+* heading: the yaw of the torso's x axis, unwrapped tick by tick (heading_change_deg > 0:
+  counterclockwise); path radius: the radius of the circle fitted to the torso's floor path by
+  least squares (Kasa's algebraic fit, from running sums), reported when the heading turned by
+  more than MIN_TURN_DEG_FOR_RADIUS.
 * torso inclination: the angle of the torso's z axis from vertical. `max_tilt` is its largest
   instantaneous value; `max_posture_tilt` is the largest value of its exponential moving average
   (time constant POSTURE_TAU_S), the sustained lean that the paper's 16-degree restriction is about.
@@ -27,26 +26,23 @@ Definitions (the paper leaves them open; fitness.py explains how they are scored
 from __future__ import annotations
 
 import dataclasses
-import itertools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_cpg import stability
 from mjx_cpg.robot import Observation
 
 # A fall: the torso origin below this height (m; it stands at 0.278 m in the stand pose) or the
 # torso's z axis tilted more than FALL_TILT_DEG from vertical.
 FALL_HEIGHT_M = 0.18
 FALL_TILT_DEG = 50.0
-SUPPORT_FORCE_N = 1.0
-NO_SUPPORT_MARGIN_M = -0.05
 ZMP_MARGIN_THRESHOLD_M = 0.01
 SWING_CLEARANCE_M = 0.01
 SWING_PARALLEL_DEG = 10.0
 POSTURE_TAU_S = 0.5
-
-_PAIRS = np.array([(i, j) for i, j in itertools.permutations(range(8), 2)])  # directed edges
+MIN_TURN_DEG_FOR_RADIUS = 10.0
 
 
 @jax.tree_util.register_dataclass
@@ -67,78 +63,67 @@ class Metrics:
     sum_sagittal_margin: jax.Array  # sum of sagittal margins (m)
     n_swing: jax.Array  # foot-samples in swing
     n_swing_good: jax.Array  # of which clear of the floor and parallel to it
+    yaw: jax.Array  # torso heading at the last sample (rad)
+    heading_change: jax.Array  # unwrapped heading change since the start (rad)
+    path_sums: jax.Array  # (9,) sums of x, y, xx, yy, xy, xxx, yyy, xyy, xxy of the floor path
+    #                       relative to the start, for the circle fit
 
 
 def torso_tilt(obs: Observation) -> jax.Array:
     """Angle between the torso's z axis and the world vertical (rad)."""
-    return jnp.arccos(jnp.clip(obs.torso_mat[2, 2], -1.0, 1.0))
+    return jnp.arccos(jnp.clip(obs.truth.torso_mat[2, 2], -1.0, 1.0))
 
 
-def zmp(obs: Observation) -> jax.Array:
-    """Centre of pressure of the foot forces in the floor plane (2,), the ZMP on flat ground."""
-    f = jnp.maximum(obs.fsr, 0.0)
-    return (f @ obs.corners[:, :2]) / jnp.maximum(f.sum(), 1e-9)
+def heading(obs: Observation) -> jax.Array:
+    """Yaw of the torso's x axis in the floor plane (rad)."""
+    r = obs.truth.torso_mat
+    return jnp.arctan2(r[1, 0], r[0, 0])
 
 
-def support_margin(points: jax.Array, active: jax.Array, c: jax.Array) -> jax.Array:
-    """Signed distance (m) from c (2,) to the convex hull of the active points (8, 2)."""
-    i, j = _PAIRS[:, 0], _PAIRS[:, 1]
-    e = points[j] - points[i]  # (56, 2)
-    rel = points[None, :, :] - points[i][:, None, :]  # (56, 8, 2)
-    cross = e[:, None, 0] * rel[..., 1] - e[:, None, 1] * rel[..., 0]
-    # i -> j is a counter-clockwise hull edge when no active point lies to its right
-    edge = jnp.all(jnp.where(active[None, :], cross >= -1e-9, True), 1) & active[i] & active[j]
-    length = jnp.maximum(jnp.linalg.norm(e, axis=1), 1e-9)
-    dist = (e[:, 0] * (c[1] - points[i, 1]) - e[:, 1] * (c[0] - points[i, 0])) / length
-    margin = jnp.min(jnp.where(edge, dist, jnp.inf))
-    return jnp.where(active.sum() >= 3, margin, NO_SUPPORT_MARGIN_M)
+def stability_margins(obs: Observation) -> tuple[jax.Array, jax.Array]:
+    """(stability margin, sagittal margin), m: the FSR forces at the corners' true positions."""
+    return stability.margins(obs.truth.corners[:, :2], obs.sensors.fsr)
 
 
-def sagittal_margin(points: jax.Array, active: jax.Array, c: jax.Array) -> jax.Array:
-    """Distance (m) from c to the nearer of the support's front and back extremes along x."""
-    x = points[:, 0]
-    front = jnp.max(jnp.where(active, x, -jnp.inf))
-    back = jnp.min(jnp.where(active, x, jnp.inf))
-    return jnp.where(active.sum() >= 3, jnp.minimum(front - c[0], c[0] - back), NO_SUPPORT_MARGIN_M)
-
-
-def stability(obs: Observation) -> tuple[jax.Array, jax.Array]:
-    """(stability margin, sagittal margin) of one observation, m."""
-    active = obs.fsr > SUPPORT_FORCE_N
-    c = zmp(obs)
-    pts = obs.corners[:, :2]
-    return support_margin(pts, active, c), sagittal_margin(pts, active, c)
+def _path_terms(xy: jax.Array) -> jax.Array:
+    x, y = xy[0], xy[1]
+    return jnp.stack([x, y, x * x, y * y, x * y, x ** 3, y ** 3, x * y * y, x * x * y])
 
 
 def swing_samples(obs: Observation) -> tuple[jax.Array, jax.Array]:
     """(feet in swing, of which clear and parallel), each 0..2."""
-    load = obs.fsr.reshape(2, 4).sum(1)
-    swing = load < SUPPORT_FORCE_N
-    level = obs.sole_mat[:, 2, 2] >= jnp.cos(jnp.deg2rad(SWING_PARALLEL_DEG))
-    good = swing & (obs.sole_pos[:, 2] >= SWING_CLEARANCE_M) & level
+    load = obs.sensors.fsr.reshape(2, 4).sum(1)
+    swing = load < stability.SUPPORT_FORCE_N
+    level = obs.truth.sole_mat[:, 2, 2] >= jnp.cos(jnp.deg2rad(SWING_PARALLEL_DEG))
+    good = swing & (obs.truth.sole_pos[:, 2] >= SWING_CLEARANCE_M) & level
     return swing.sum(), good.sum()
 
 
 def init(obs: Observation) -> Metrics:
-    z = obs.torso_pos[2]
+    pos = obs.truth.torso_pos
+    z = pos[2]
     zero = jnp.zeros((), z.dtype)
     count = jnp.zeros((), jnp.int32)
     tilt = torso_tilt(obs)
-    return Metrics(start_pos=obs.torso_pos, last_pos=obs.torso_pos, min_height=z, max_tilt=tilt,
+    return Metrics(start_pos=pos, last_pos=pos, min_height=z, max_tilt=tilt,
                    posture_tilt=tilt, max_posture_tilt=tilt,
                    fall_time=jnp.asarray(jnp.inf, z.dtype), diverged=jnp.asarray(False),
                    n=count, n_margin_ok=count, sum_margin=zero,
                    min_margin=jnp.asarray(jnp.inf, z.dtype), sum_sagittal_margin=zero,
-                   n_swing=count, n_swing_good=count)
+                   n_swing=count, n_swing_good=count, yaw=heading(obs), heading_change=zero,
+                   path_sums=jnp.zeros(9, z.dtype))
 
 
 def update(m: Metrics, obs: Observation, t, dt: float) -> Metrics:
-    finite = (jnp.all(jnp.isfinite(obs.torso_pos)) & jnp.all(jnp.isfinite(obs.torso_mat))
-              & jnp.all(jnp.isfinite(obs.fsr)) & jnp.all(jnp.isfinite(obs.corners)))
+    tr = obs.truth
+    finite = (jnp.all(jnp.isfinite(tr.torso_pos)) & jnp.all(jnp.isfinite(tr.torso_mat))
+              & jnp.all(jnp.isfinite(obs.sensors.fsr)) & jnp.all(jnp.isfinite(tr.corners)))
     tilt = torso_tilt(obs)
-    z = obs.torso_pos[2]
+    z = tr.torso_pos[2]
     fell_now = (z < FALL_HEIGHT_M) | (tilt > jnp.deg2rad(FALL_TILT_DEG)) | ~finite
-    margin, sagittal = stability(obs)
+    margin, sagittal = stability_margins(obs)
+    yaw = heading(obs)
+    turn = jnp.mod(yaw - m.yaw + jnp.pi, 2 * jnp.pi) - jnp.pi
     n_swing, n_good = swing_samples(obs)
     posture = m.posture_tilt + (dt / POSTURE_TAU_S) * (tilt - m.posture_tilt)
 
@@ -147,7 +132,7 @@ def update(m: Metrics, obs: Observation, t, dt: float) -> Metrics:
 
     return Metrics(
         start_pos=m.start_pos,
-        last_pos=keep(obs.torso_pos, m.last_pos),
+        last_pos=keep(tr.torso_pos, m.last_pos),
         min_height=keep(jnp.minimum(m.min_height, z), m.min_height),
         max_tilt=keep(jnp.maximum(m.max_tilt, tilt), m.max_tilt),
         posture_tilt=keep(posture, m.posture_tilt),
@@ -162,7 +147,25 @@ def update(m: Metrics, obs: Observation, t, dt: float) -> Metrics:
         sum_sagittal_margin=keep(m.sum_sagittal_margin + sagittal, m.sum_sagittal_margin),
         n_swing=m.n_swing + jnp.where(finite, n_swing, 0),
         n_swing_good=m.n_swing_good + jnp.where(finite, n_good, 0),
+        yaw=keep(yaw, m.yaw),
+        heading_change=keep(m.heading_change + turn, m.heading_change),
+        path_sums=keep(m.path_sums + _path_terms(tr.torso_pos[:2] - m.start_pos[:2]),
+                       m.path_sums),
     )
+
+
+def path_radius(m: Metrics) -> jax.Array:
+    """Radius (m) of the circle fitted to the floor path (Kasa's fit); inf when the heading
+    turned by MIN_TURN_DEG_FOR_RADIUS or less (a straight walk has no radius)."""
+    sx, sy, sxx, syy, sxy, sxxx, syyy, sxyy, sxxy = jnp.moveaxis(m.path_sums, -1, 0)
+    n = jnp.maximum(m.n, 1).astype(sx.dtype)
+    a = jnp.stack([jnp.stack([sxx, sxy, sx], -1), jnp.stack([sxy, syy, sy], -1),
+                   jnp.stack([sx, sy, n], -1)], -2)
+    rhs = -jnp.stack([sxxx + sxyy, sxxy + syyy, sxx + syy], -1)
+    d, e, f = jnp.moveaxis(jnp.linalg.solve(a, rhs[..., None])[..., 0], -1, 0)
+    r = jnp.sqrt(jnp.maximum(d * d / 4 + e * e / 4 - f, 0.0))
+    turned = jnp.abs(m.heading_change) > jnp.deg2rad(MIN_TURN_DEG_FOR_RADIUS)
+    return jnp.where(turned & jnp.isfinite(r), r, jnp.inf)
 
 
 def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
@@ -186,6 +189,8 @@ def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
         "swing_fraction": m.n_swing / (2 * n),
         "swing_good_fraction": m.n_swing_good / jnp.maximum(m.n_swing, 1),
         "diverged": m.diverged,
+        "heading_change_deg": jnp.rad2deg(m.heading_change),
+        "path_radius_m": path_radius(m),
     }
 
 
@@ -196,4 +201,5 @@ def summary(m: Metrics, duration: float) -> dict:
         v = np.asarray(v)
         out[k] = bool(v) if v.dtype == bool else float(v)
     out["fall_time_s"] = out["fall_time_s"] if out["fell"] else None
+    out["path_radius_m"] = out["path_radius_m"] if np.isfinite(out["path_radius_m"]) else None
     return out

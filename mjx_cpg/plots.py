@@ -24,9 +24,14 @@ def plot_cpg(t: np.ndarray, ys: np.ndarray, k_f: float, path) -> None:
     plt.close(fig)
 
 
-def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path) -> None:
-    """Torso path from above and forward distance against the requested speed's line."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path, trace=None,
+              columns=()) -> None:
+    """Torso path from above and forward distance against the requested speed's line; with a
+    controller trace (rows of `columns`), its signals below: pitch estimate, foot loads, sagittal
+    margin, accelerometer, modulated xi and bias1, push detections and phase resets."""
+    rows = 1 if trace is None else 4
+    fig = plt.figure(figsize=(11, 3.6 * rows))
+    ax1, ax2 = fig.add_subplot(rows, 2, 1), fig.add_subplot(rows, 2, 2)
     ax1.plot(torso_xy[:, 0], torso_xy[:, 1])
     ax1.set_xlabel("x (m)")
     ax1.set_ylabel("y (m)")
@@ -37,10 +42,33 @@ def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path) -> N
     ax2.set_xlabel("t (s)")
     ax2.set_ylabel("forward distance (m)")
     ax2.legend()
-    for ax in (ax1, ax2):
+    axes = [ax1, ax2]
+    if trace is not None:
+        col = {name: trace[:, i] for i, name in enumerate(columns)}
+        tt = col["t"]
+        panels = [
+            ("trunk pitch estimate (deg)", [("theta_hat", np.rad2deg(col["theta_hat"]))]),
+            ("foot loads (N)", [("F_L", col["F_L"]), ("F_R", col["F_R"])]),
+            ("sagittal ZMP margin mu_X (cm)", [("mu_X", col["mu_X_cm"])]),
+            ("accelerometer (m/s^2)", [(f"a_{c}", col[f"accel_{c}"]) for c in "xyz"]),
+            ("modulated xi and bias1", [("xi", col["xi"]), ("bias1", col["bias1"])]),
+            ("CPG outputs", [(f"y{i}", col[f"y{i}"]) for i in range(1, 5)]),
+        ]
+        for k, (title, lines) in enumerate(panels):
+            ax = fig.add_subplot(rows, 2, 3 + k, sharex=axes[2] if k else None)
+            for name, y in lines:
+                ax.plot(tt, y, lw=0.8, label=name)
+            for name, style in (("push_detected", "r--"), ("reset", "k:")):
+                for x in tt[col[name] > 0.5]:
+                    ax.axvline(x, color=style[0], ls=style[1:], lw=0.8)
+            ax.set_title(title, fontsize=9)
+            ax.legend(fontsize=7, loc="upper right")
+            axes.append(ax)
+        axes[-1].set_xlabel("t (s)  (red dashes: push detected; black dots: phase reset)")
+    for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 

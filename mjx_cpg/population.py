@@ -1,11 +1,12 @@
 """A whole GA population walked in one batched MJX rollout and scored by the paper's fitness.
 
-`PopulationEvaluator(scenario).evaluate(genes, speed)` runs `rollout.rollout_mjx` (written for one
-robot) under `jax.vmap` for every individual at once, keeping running metrics only, then scores
-them (fitness.py). On NVIDIA GPUs the physics is MJX's Warp implementation (`impl="warp"`),
-elsewhere MJX's JAX implementation (`"jax"`); the rollout code is the same. `impl="mujoco"` walks
-the same population in C MuJoCo on every CPU core (`mujoco.batch`), with the same controller and
-metrics code vmapped over the population once per tick: the CPU baseline.
+`PopulationEvaluator(scenario).evaluate(individuals, speed)` runs `rollout.rollout_mjx` (written
+for one robot) under `jax.vmap` for every individual at once (a `controller.Individual` pytree
+with a leading population axis: genes, xi, K_f, k5, feedback gains, push), keeping running
+metrics only, then scores them (fitness.py). On NVIDIA GPUs the physics is MJX's Warp
+implementation (`impl="warp"`), elsewhere MJX's JAX implementation (`"jax"`); the rollout code is
+the same. `impl="mujoco"` walks the same population in C MuJoCo on every CPU core
+(`rollout.walk_mujoco`, the same control tick): the CPU baseline.
 
 Chunks: a population can be split into equal chunks walked one after another inside the same
 jitted call (`lax.map` over chunks of a vmapped rollout); the last chunk is padded by repeating an
@@ -37,7 +38,7 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mjx_cpg import cpg, fitness, gait, metrics, multihost, robot, rollout
+from mjx_cpg import controller, fitness, metrics, multihost, robot, rollout
 from mjx_cpg.tables import kf_xi_for_speed
 
 
@@ -119,16 +120,13 @@ class PopulationEvaluator:
 
     block_dim: MuJoCo-Warp tiled-kernel block sizes for impl 'warp' (default WARP_BLOCK_DIM;
     {} keeps MuJoCo-Warp's own); other implementations ignore it.
-    precompute_controls: MJX walks compute their open-loop controls before the physics loop
-    (rollout.rollout_mjx); the same walks, an A/B for profile_generation.py.
     """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
                  timestep: float | None = None, devices=None, lean: bool = True,
-                 block_dim: dict | None = None, precompute_controls: bool = False):
+                 block_dim: dict | None = None):
         self.scenario = scenario
-        self.precompute_controls = precompute_controls
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
             raise ValueError(f"unknown physics implementation {self.impl!r} (use one of {IMPLS})")
@@ -139,10 +137,10 @@ class PopulationEvaluator:
             chunk = CPU_CHUNK
         self.chunk = chunk
         self.threads = threads or os.cpu_count() or 1
-        # lean: the open-loop controller and the metrics read only the FSRs, so the model leaves
-        # out what they never read (robot.load_model(lean=True)); the walks are the same (False:
+        # lean: the model leaves out what the walk never reads (robot.load_model(lean=True)),
+        # keeping the IMU when an enabled controller reads it; the walks are the same (False:
         # the full model, the A/B baseline of profile_generation.py).
-        self.model = robot.load_model(scene, lean=lean)
+        self.model = robot.load_model(scene, lean=lean, imu=scenario.feedback.needs_imu)
         if timestep is not None:  # e.g. a finer step for the quality guard (quality.py)
             self.model.opt.timestep = timestep
         self.idx = robot.RobotIndex.resolve(self.model)
@@ -174,25 +172,23 @@ class PopulationEvaluator:
                                       naconmax=max(1, self.model.npair) * chunk, njmax=self.njmax)
         return self._mjx.put_data(self.model, d, impl="jax", device=self._local)
 
-    def walk(self, genes: jax.Array, xi, k_f, speed_cm_s, d0, chunk: int) -> PopulationResult:
-        """Pure, jittable: walk and score genes (P, 10), each device walking its share of the
-        population in chunks of `chunk` robots. The population is padded (by repeating its last
-        individual) to fill every device's chunks and the padding dropped, so results do not
-        depend on the number of devices or the chunk size."""
-        pop = genes.shape[0]
+    def walk(self, inds: controller.Individual, speed_cm_s, d0, chunk: int) -> PopulationResult:
+        """Pure, jittable: walk and score individuals (leading axis P), each device walking its
+        share of the population in chunks of `chunk` robots. The population is padded (by
+        repeating its last individual) to fill every device's chunks and the padding dropped, so
+        results do not depend on the number of devices or the chunk size."""
+        pop = _population(inds)
         per_dev = -(-self._share(pop) // chunk) * chunk
         pad = per_dev * self.n_devices - pop
-        xi, k_f = (jnp.broadcast_to(jnp.asarray(x, genes.dtype), (pop,)) for x in (xi, k_f))
         if pad:
-            genes, xi, k_f = (jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)])
-                              for a in (genes, xi, k_f))
+            inds = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]),
+                                inds)
         local = functools.partial(self._walk_local, chunk=chunk)
         if self.mesh is not None:
-            pop_axis = PartitionSpec("pop")
             local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
-                                  in_specs=(pop_axis, pop_axis, pop_axis, PartitionSpec()),
-                                  out_specs=pop_axis)
-        acc, overflow = local(genes, xi, k_f, d0)
+                                  in_specs=(PartitionSpec("pop"), PartitionSpec()),
+                                  out_specs=PartitionSpec("pop"))
+        acc, overflow = local(inds, d0)
         acc, overflow = jax.tree.map(lambda a: a[:pop], (acc, overflow))
         fit, reason, terms = fitness.score(acc, speed_cm_s, self.scenario.duration)
         return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
@@ -202,26 +198,24 @@ class PopulationEvaluator:
         """Robots per device (before padding to whole chunks)."""
         return -(-pop // self.n_devices)
 
-    def _walk_local(self, genes, xi, k_f, d0, chunk: int):
+    def _walk_local(self, inds: controller.Individual, d0, chunk: int):
         """(Metrics, overflow) of one device's robots, `chunk` at a time (`lax.map`)."""
-        def one(g, x, k):
-            params = gait.GaitParams.from_genes(g, x, k)
-            acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, params, self.scenario,
-                                                   self.n_substeps,
-                                                   precompute_controls=self.precompute_controls)
+        def one(ind):
+            acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, ind, self.scenario,
+                                                   self.n_substeps)
             return acc, overflow
 
         batch = jax.vmap(one)
-        n_chunks = genes.shape[0] // chunk
+        n_chunks = _population(inds) // chunk
         if n_chunks == 1:
-            return batch(genes, xi, k_f)
+            return batch(inds)
         split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
-        out = jax.lax.map(lambda a: batch(*a), (split(genes), split(xi), split(k_f)))
+        out = jax.lax.map(batch, jax.tree.map(split, inds))
         return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
 
     def run(self, program, pop: int, *args):
         """Run `program(walk, *args) -> (out, PopulationResult)` as one jitted call, where
-        `walk(genes, xi, k_f, speed)` walks and scores `pop` individuals (the batched rollout).
+        `walk(individuals, speed)` walks and scores `pop` individuals (the batched rollout).
 
         Compiled ahead of time once per program, argument shapes and chunk (`compile_s` records
         it). If the device runs out of memory the chunk is halved and the call repeated: the
@@ -276,64 +270,35 @@ class PopulationEvaluator:
             self.compile_s = 0.0
         return self._cache[key]
 
-    def evaluate(self, genes, speed_cm_s: float, xi=None, k_f=None,
+    def evaluate(self, population, speed_cm_s: float, xi=None, k_f=None,
                  extrapolate: bool = False) -> PopulationResult:
-        """Walk and score a population; K_f and xi default to Table IV for the speed."""
-        genes, xi, k_f, speed = self.inputs(genes, speed_cm_s, xi, k_f, extrapolate)
+        """Walk and score a population: a batched `controller.Individual`, or genes (P, 10)
+        with K_f and xi (default: Table IV for the speed) and every other input at its default."""
+        inds = (population if isinstance(population, controller.Individual)
+                else self.individuals(population, speed_cm_s, xi, k_f, extrapolate))
+        speed = jnp.asarray(speed_cm_s, jnp.float32)
         if self.impl == "mujoco":
-            return self._evaluate_mujoco(genes, xi, k_f, speed)
-        return self.run(_walk_only, genes.shape[0], genes, xi, k_f, speed)[1]
+            acc, _ = rollout.walk_mujoco(self.model, self.idx, inds, self.scenario, self.threads)
+            fit, reason, terms = fitness.score(acc, speed, self.scenario.duration)
+            return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
+                                    overflow=jnp.zeros(_population(inds), bool))
+        return self.run(_walk_only, _population(inds), inds, speed)[1]
 
     @staticmethod
-    def inputs(genes, speed_cm_s: float, xi=None, k_f=None, extrapolate: bool = False):
-        """float32 (genes (P, 10), xi (P,), K_f (P,), speed); K_f, xi default to Table IV."""
+    def individuals(genes, speed_cm_s: float, xi=None, k_f=None, extrapolate: bool = False,
+                    **inputs) -> controller.Individual:
+        """Individuals for genes (P, 10); K_f and xi default to Table IV for the speed; `inputs`
+        (k5, gains, push) go to `controller.Individual.build`."""
         if xi is None or k_f is None:
             kf_t, xi_t = kf_xi_for_speed(speed_cm_s, extrapolate)
             xi = xi_t if xi is None else xi
             k_f = kf_t if k_f is None else k_f
-        genes = jnp.asarray(genes, jnp.float32)
-        pop = genes.shape[0]
-        xi, k_f = (jnp.broadcast_to(jnp.asarray(x, jnp.float32), (pop,)) for x in (xi, k_f))
-        return genes, xi, k_f, jnp.asarray(speed_cm_s, jnp.float32)
-
-    def _evaluate_mujoco(self, genes, xi, k_f, speed) -> PopulationResult:
-        """The same walks in C MuJoCo (`mujoco.batch`, all threads); controller and metrics are
-        the jax code of `rollout.tick`, vmapped over the population, on the CPU."""
-        from mujoco import batch
-
-        m, idx, sc = self.model, self.idx, self.scenario
-        pop = genes.shape[0]
-        cpu = jax.devices("cpu")[0]
-        b = batch.Batch(m, nsim=pop, nthread=self.threads)
-        fields = [b.bind(n) for n in ("xpos", "xmat", "site_xpos", "site_xmat", "sensordata")]
-        ctrl = b.bind("ctrl")
-        b.reset(keyframe=idx.stand_key)
-        with jax.default_device(cpu):
-            params = gait.GaitParams.from_genes(genes, xi, k_f)
-            tick = _batched_tick(idx, sc)
-            obs = jax.vmap(lambda *a: robot.observe(idx, *a))(*map(np.asarray, fields))
-            acc = jax.vmap(metrics.init)(obs)
-            s = jax.tree.map(lambda a: jnp.broadcast_to(a, (pop,) + a.shape), cpg.initial_state())
-            stand_ctrl = jnp.asarray(m.key(idx.stand_key).ctrl, jnp.float32)
-            n = sc.n_ticks()
-            for k in range(n):
-                s, acc, c = tick(params, s, acc, k, [np.asarray(f) for f in fields], stand_ctrl)
-                ctrl[:] = np.asarray(c)
-                b.step(nstep=self.n_substeps)
-            final = jax.vmap(lambda *a: robot.observe(idx, *a))(*map(np.asarray, fields))
-            acc = jax.vmap(metrics.update, in_axes=(0, 0, None, None))(
-                acc, final, n * sc.control_dt, sc.control_dt)
-            acc = dataclasses.replace(acc, diverged=acc.diverged | rollout.diverged_in_c(b.warning))
-            fit, reason, terms = fitness.score(acc, speed, sc.duration)
-        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
-                                overflow=jnp.zeros(pop, bool))
+        return controller.Individual.build(genes, xi, k_f, **inputs)
 
 
-def _walk_only(walk, genes, xi, k_f, speed):
-    return None, walk(genes, xi, k_f, speed)
+def _population(inds) -> int:
+    return jax.tree.leaves(inds)[0].shape[0]
 
 
-@functools.cache
-def _batched_tick(idx: robot.RobotIndex, scenario: rollout.Scenario):
-    tick = functools.partial(rollout.tick, idx=idx, scenario=scenario)
-    return jax.jit(jax.vmap(tick, in_axes=(0, 0, 0, None, 0, None)))
+def _walk_only(walk, inds, speed):
+    return None, walk(inds, speed)

@@ -3,6 +3,11 @@
 `RobotIndex` is built once per model (static, hashable) and carries every index the rollout
 needs; `observe` reads one robot's `Observation` from arrays of MjData or mjx.Data alike, so the
 C MuJoCo and MJX backends share the controller and metric code exactly.
+
+An observation has two parts that never mix: `Sensors`, what a NAO's firmware gives the
+controller (8 FSRs, accelerometer, gyro, joint encoders and the forward kinematics of the
+encoders), and `Truth`, the simulator's exact torso and sole poses, for metrics and experiments
+only.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ import mujoco
 from mjx_cpg.gait import JOINTS
 
 FSR_NAMES = ("FrontLeft", "FrontRight", "RearLeft", "RearRight")
-IMU_SENSORS = ("accelerometer", "gyro", "orientation")
+IMU_SENSORS = ("accelerometer", "gyro")
+TRUTH_SENSORS = ("orientation",)  # the model's exact torso orientation: no controller reads it
 
 
 def models_dir() -> pathlib.Path:
@@ -41,14 +47,15 @@ def import_mjx():
     return mjx
 
 
-def load_model(scene: str = "scene.xml", lean: bool = False) -> mujoco.MjModel:
+def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False) -> mujoco.MjModel:
     """A scene of models/ (default: flat ground) compiled by C MuJoCo.
 
-    lean=True: the same physics with less work per step, for walks that read only the FSRs (the
-    GA's evaluation). It leaves out the IMU sensors (IMU_SENSORS: the accelerometer alone makes
-    every step run an extra pass over the tree, mj_rnePostConstraint), the cameras and lights
-    (placed every step) and, where no joint has friction loss, the friction-loss constraint
-    pass. None of these feeds back into the dynamics.
+    lean=True: the same physics with less work per step, for batched evaluation. It leaves out
+    the orientation sensor (truth, read by no controller), the IMU sensors unless `imu` (the
+    accelerometer alone makes every step run an extra pass over the tree, mj_rnePostConstraint;
+    the posture and phase-resetting controllers need it), the cameras and lights (placed every
+    step) and, where no joint has friction loss, the friction-loss constraint pass. None of these
+    feeds back into the dynamics.
     """
     path = models_dir() / scene
     if not path.is_file():
@@ -56,7 +63,8 @@ def load_model(scene: str = "scene.xml", lean: bool = False) -> mujoco.MjModel:
     if not lean:
         return mujoco.MjModel.from_xml_path(str(path))
     spec = mujoco.MjSpec.from_file(str(path))
-    for element in ([s for s in spec.sensors if s.name in IMU_SENSORS]
+    dropped = TRUTH_SENSORS + (() if imu else IMU_SENSORS)
+    for element in ([s for s in spec.sensors if s.name in dropped]
                     + list(spec.cameras) + list(spec.lights)):
         spec.delete(element)
     m = spec.compile()
@@ -70,13 +78,17 @@ class RobotIndex:
     """Indices into MjData arrays, resolved from names once (all static ints)."""
 
     joint_of_actuator: tuple[int, ...]  # actuator k is driven by gait.JOINTS[joint_of_actuator[k]]
+    encoder_adr: tuple[int, ...]  # qpos address of the joint each actuator drives (actuator order)
     torso_body: int
+    head_body: int
     sole_sites: tuple[int, int]  # left, right
     fsr_adr: tuple[int, ...]  # sensordata addresses: L FL, FR, RL, RR, then R (8)
     corner_xy: tuple[tuple[float, float], ...]  # contact-corner x, y in each foot's sole frame (8)
     accel_adr: int  # -1 where the model has no such sensor (load_model(lean=True))
     gyro_adr: int
     stand_key: int
+    stand_ctrl: tuple[float, ...]  # the stand keyframe's controls (actuator order)
+    hip_yaw_pitch_range: tuple[float, float]  # rad, of the joint the HipYawPitch motor drives
 
     @classmethod
     def resolve(cls, m: mujoco.MjModel) -> "RobotIndex":
@@ -93,14 +105,23 @@ class RobotIndex:
                 corner_xy.append((float(corner[0]), float(corner[1])))
         return cls(
             joint_of_actuator=tuple(JOINTS.index(n) for n in names),
+            encoder_adr=tuple(int(m.jnt_qposadr[m.actuator_trnid[k, 0]]) for k in range(m.nu)),
             torso_body=int(m.body("torso").id),
+            head_body=int(m.body("Head").id),
             sole_sites=(int(m.site("LSole").id), int(m.site("RSole").id)),
             fsr_adr=tuple(fsr_adr),
             corner_xy=tuple(corner_xy),
             accel_adr=_sensor_adr(m, "accelerometer"),
             gyro_adr=_sensor_adr(m, "gyro"),
             stand_key=int(m.key("stand").id),
+            stand_ctrl=tuple(float(x) for x in m.key("stand").ctrl),
+            hip_yaw_pitch_range=tuple(
+                float(x) for x in m.jnt_range[m.actuator_trnid[m.actuator("HipYawPitch").id, 0]]),
         )
+
+    @property
+    def has_imu(self) -> bool:
+        return self.accel_adr >= 0 and self.gyro_adr >= 0
 
     def ctrl_from_targets(self, targets: jax.Array) -> jax.Array:
         """gait.targets order -> actuator order."""
@@ -117,50 +138,68 @@ def _sensor_adr(m: mujoco.MjModel, name: str) -> int:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class Observation:
-    """What the controller and the metrics see of one robot at one instant (world frame)."""
+class Sensors:
+    """What the controller may read of one robot at one instant: a NAO's own sensors."""
+
+    fsr: jax.Array  # (8,) FSR normal forces, N: L FrontLeft, FrontRight, RearLeft, RearRight, then R
+    accel: jax.Array | None  # (3,) accelerometer, m/s^2, torso frame; None: no IMU in the model
+    gyro: jax.Array | None  # (3,) gyro, rad/s, torso frame; None: no IMU in the model
+    encoders: jax.Array  # (nu,) joint angles, rad, actuator order
+    corners_body: jax.Array  # (8, 3) sole corners in the torso frame (forward kinematics of the
+    #                          encoders: it depends on the joint angles only)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Truth:
+    """The simulator's exact state of one robot (world frame): for metrics, never the controller."""
 
     torso_pos: jax.Array  # (3,)
     torso_mat: jax.Array  # (3, 3) torso orientation
     sole_pos: jax.Array  # (2, 3) left, right sole centres
     sole_mat: jax.Array  # (2, 3, 3)
-    corners: jax.Array  # (8, 3) the sole-corner contact points, in FSR order (L FL..RR, R ...)
-    fsr: jax.Array  # (8,) FSR normal forces, N (the force under each corner)
-    accel: jax.Array | None  # (3,) accelerometer, m/s^2 (IMU frame); None: no IMU in the model
-    gyro: jax.Array | None  # (3,) gyro, rad/s; None: no IMU in the model
+    corners: jax.Array  # (8, 3) the sole-corner contact points, in FSR order
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Observation:
+    sensors: Sensors
+    truth: Truth
 
 
 def _vec3(sensordata, adr: int):
     return None if adr < 0 else sensordata[adr:adr + 3]
 
 
-def observe(idx: RobotIndex, xpos, xmat, site_xpos, site_xmat, sensordata) -> Observation:
+def observe(idx: RobotIndex, xpos, xmat, site_xpos, site_xmat, sensordata, qpos) -> Observation:
     """Observation from the arrays of MjData (numpy) or mjx.Data (jax), unbatched."""
-    xpos, xmat, site_xpos, site_xmat, sensordata = map(
-        jnp.asarray, (xpos, xmat, site_xpos, site_xmat, sensordata))
+    xpos, xmat, site_xpos, site_xmat, sensordata, qpos = map(
+        jnp.asarray, (xpos, xmat, site_xpos, site_xmat, sensordata, qpos))
     soles = jnp.asarray(idx.sole_sites)
     sole_pos, sole_mat = site_xpos[soles], site_xmat[soles].reshape(2, 3, 3)
     local = jnp.asarray(idx.corner_xy, sole_pos.dtype).reshape(2, 4, 2)
     local = jnp.concatenate([local, jnp.zeros_like(local[..., :1])], -1)  # on the sole plane
-    corners = sole_pos[:, None, :] + jnp.einsum("fij,fkj->fki", sole_mat, local)
-    return Observation(
-        torso_pos=xpos[idx.torso_body],
-        torso_mat=xmat[idx.torso_body].reshape(3, 3),
-        sole_pos=sole_pos,
-        sole_mat=sole_mat,
-        corners=corners.reshape(8, 3),
+    corners = (sole_pos[:, None, :] + jnp.einsum("fij,fkj->fki", sole_mat, local)).reshape(8, 3)
+    torso_pos, torso_mat = xpos[idx.torso_body], xmat[idx.torso_body].reshape(3, 3)
+    sensors = Sensors(
         fsr=sensordata[jnp.asarray(idx.fsr_adr)],
         accel=_vec3(sensordata, idx.accel_adr),
         gyro=_vec3(sensordata, idx.gyro_adr),
+        encoders=qpos[jnp.asarray(idx.encoder_adr)],
+        corners_body=(corners - torso_pos) @ torso_mat,  # R^T (p - p_torso), row by row
     )
+    truth = Truth(torso_pos=torso_pos, torso_mat=torso_mat, sole_pos=sole_pos, sole_mat=sole_mat,
+                  corners=corners)
+    return Observation(sensors=sensors, truth=truth)
 
 
-def observe_mjx(idx: RobotIndex, d) -> Observation:
-    return observe(idx, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
+OBSERVED_FIELDS = ("xpos", "xmat", "site_xpos", "site_xmat", "sensordata", "qpos")
 
 
-def observe_mujoco(idx: RobotIndex, d: mujoco.MjData) -> Observation:
-    return observe(idx, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
+def observe_data(idx: RobotIndex, d) -> Observation:
+    """Observation of one mjx.Data or MjData."""
+    return observe(idx, *(getattr(d, f) for f in OBSERVED_FIELDS))
 
 
 def stand_data(m: mujoco.MjModel, idx: RobotIndex) -> mujoco.MjData:
@@ -169,4 +208,3 @@ def stand_data(m: mujoco.MjModel, idx: RobotIndex) -> mujoco.MjData:
     mujoco.mj_resetDataKeyframe(m, d, idx.stand_key)
     mujoco.mj_forward(m, d)
     return d
-

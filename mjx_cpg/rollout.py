@@ -1,28 +1,30 @@
-"""One robot's walk: CPG -> joint targets -> physics -> sensors -> metrics, per control tick.
+"""Walks: sensors -> controller -> pushes -> physics -> metrics, per 10 ms control tick.
 
-The controller (`control`) and the metrics are the same jax code for both backends:
-* `rollout_mjx`: a `lax.scan` over control ticks with MJX physics substeps, written for one robot
-  (vmap it over a population outside); running sums only, plus an optional qpos record.
-* `rollout_mujoco`: the same ticks stepped by C MuJoCo from Python (one jitted controller call
-  per tick), the CPU reference and the oracle for MJX.
+`tick` is that control tick, written once in jax for one robot, and both backends loop over it:
+* `rollout_mjx`: a `lax.scan` over ticks with MJX physics substeps, for one robot (vmap it over a
+  population outside); running metrics in the carry, a record only when asked.
+* `walk_mujoco`: C MuJoCo (`mujoco.batch`, every core) steps any number of robots, the same tick
+  jitted and vmapped over them once per tick. One robot is a batch of one (`rollout_mujoco`).
 
-Start: the `stand` keyframe; the CPG at its fixed limit-cycle state. Over the first `ramp_s`
-seconds the targets blend linearly from the stand pose to the gait (biases and amplitudes), so no
-individual jumps from the standing pose.
+Start: the `stand` keyframe; the CPG at its fixed limit-cycle state; the gait blends in from the
+stand pose over `Scenario.ramp_s`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_cpg import cpg, gait, metrics
-from mjx_cpg.robot import (RobotIndex, import_mjx, observe, observe_mjx, observe_mujoco,
-                           stand_data)
+from mjx_cpg import controller, feedback, metrics, world
+from mjx_cpg.robot import (OBSERVED_FIELDS, RobotIndex, Sensors, import_mjx, observe,
+                           observe_data, stand_data)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +34,7 @@ class Scenario:
     duration: float = 30.0  # s
     control_dt: float = 0.01  # s; NAO's 10 ms servo cycle; the CPG's RK4 step
     ramp_s: float = 1.0  # s of blend from the stand pose into the gait
+    feedback: feedback.Switches = feedback.Switches()  # the controllers that run (all off: open loop)
 
     def n_ticks(self) -> int:
         return int(round(self.duration / self.control_dt))
@@ -44,22 +47,54 @@ class Scenario:
         return int(round(n))
 
 
-def control(params: gait.GaitParams, state: cpg.CPGState, t, stand_ctrl, idx: RobotIndex,
-            scenario: Scenario):
-    """One control tick: targets from the current CPG output, then advance the CPG by one tick."""
-    ramp = jnp.clip(t / scenario.ramp_s, 0.0, 1.0)
-    tgt = idx.ctrl_from_targets(gait.targets(params, state.y))
-    ctrl = stand_ctrl + ramp * (tgt - stand_ctrl)
-    return cpg.step(state, scenario.control_dt, params.k_f), ctrl
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Record:
+    """Per-tick record of a walk (only when asked for): state after the tick and its signals."""
+
+    qpos: jax.Array  # (n, nq)
+    trace: controller.Trace  # leaves (n, ...)
+    push_n: jax.Array  # (n,) push magnitude applied over the tick, N
 
 
-def open_loop_controls(params: gait.GaitParams, stand_ctrl, idx: RobotIndex,
-                       scenario: Scenario) -> jax.Array:
-    """Every tick's controls (n_ticks, nu) of an open-loop walk, computed before it: the CPG
-    reads no sensor, so the controls do not depend on the physics."""
-    def tick(s, k):
-        return control(params, s, k * scenario.control_dt, stand_ctrl, idx, scenario)
-    return jax.lax.scan(tick, cpg.initial_state(), jnp.arange(scenario.n_ticks()))[1]
+def tick(ind: controller.Individual, cs: controller.State, acc: metrics.Metrics, obs, k,
+         idx: RobotIndex, scenario: Scenario):
+    """One control tick of one robot: metrics see the observation, the controller its sensors.
+    Returns (controller state, metrics, controls, head force (3,), Trace)."""
+    t = k * scenario.control_dt
+    acc = metrics.update(acc, obs, t, scenario.control_dt)
+    cs, ctrl, trace = controller.tick(ind, cs, obs.sensors, t, idx, scenario.feedback,
+                                      scenario.control_dt, scenario.ramp_s)
+    force = world.head_force(ind.push, obs.truth, t, scenario.control_dt)
+    return cs, acc, ctrl, force, trace
+
+
+def start(ind: controller.Individual, obs):
+    """(controller state, metrics) at t = 0."""
+    return controller.init(ind, obs.sensors), metrics.init(obs)
+
+
+def finish(acc: metrics.Metrics, obs, scenario: Scenario) -> metrics.Metrics:
+    """The metrics' last sample, at the end of the walk."""
+    n = scenario.n_ticks()
+    return metrics.update(acc, obs, n * scenario.control_dt, scenario.control_dt)
+
+
+def open_loop_controls(ind: controller.Individual, idx: RobotIndex, scenario: Scenario):
+    """Every tick's controls (n_ticks, nu) of an open-loop walk (feedback off), computed before
+    it: they do not depend on the physics, so any sensor reading gives them."""
+    if scenario.feedback.names():
+        raise ValueError("open-loop controls need every feedback controller off")
+    nu = len(idx.joint_of_actuator)
+    blind = Sensors(fsr=jnp.zeros(8), accel=None, gyro=None, encoders=jnp.zeros(nu),
+                    corners_body=jnp.zeros((8, 3)))
+
+    def step(cs, k):
+        cs, ctrl, _ = controller.tick(ind, cs, blind, k * scenario.control_dt, idx,
+                                      scenario.feedback, scenario.control_dt, scenario.ramp_s)
+        return cs, ctrl
+
+    return jax.lax.scan(step, controller.init(ind, blind), jnp.arange(scenario.n_ticks()))[1]
 
 
 # MuJoCo Warp's per-world overflow bits that mean a buffer was too small (results then differ
@@ -78,51 +113,42 @@ def buffer_overflow(d) -> jax.Array:
     return jnp.any((flags & WARP_BUFFER_OVERFLOW_BITS) != 0)
 
 
-def rollout_mjx(mx, d0, idx: RobotIndex, params: gait.GaitParams, scenario: Scenario,
-                n_substeps: int, record: bool = False, precompute_controls: bool = False):
-    """Walk one robot from mjx.Data d0.
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Carry:
+    """The MJX scan's carry: physics, controller, running metrics, overflow flag."""
 
-    precompute_controls: compute the whole walk's controls first (`open_loop_controls`), so the
-    physics loop's body holds no CPG; the same walk, for timing the controller's share.
-    Returns (Metrics, overflow, qpos per tick or None); `overflow` is True if any physics
-    buffer overflowed (MJX-Warp), in which case the walk must not be trusted.
-    """
+    data: Any
+    controller: controller.State
+    metrics: metrics.Metrics
+    overflow: jax.Array
+
+
+def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenario,
+                n_substeps: int, record: bool = False):
+    """Walk one robot from mjx.Data d0. Returns (Metrics, overflow, Record or None); `overflow`
+    is True if any physics buffer overflowed (MJX-Warp): the walk must not be trusted."""
     mjx = import_mjx()
-
-    stand_ctrl = d0.ctrl
-    n = scenario.n_ticks()
-    ctrls = open_loop_controls(params, stand_ctrl, idx, scenario) if precompute_controls else None
+    head = idx.head_body
 
     def substep(_, carry):
         d, overflow = carry
         d = mjx.step(mx, d)
         return d, overflow | buffer_overflow(d)
 
-    def tick(carry, x):
-        (d, s, acc, overflow), (k, ctrl) = carry, x
-        t = k * scenario.control_dt
-        acc = metrics.update(acc, observe_mjx(idx, d), t, scenario.control_dt)
-        if ctrl is None:
-            s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
-        d, overflow = jax.lax.fori_loop(0, n_substeps, substep, (d.replace(ctrl=ctrl), overflow))
-        return (d, s, acc, overflow), (d.qpos if record else None)
+    def body(c: Carry, k):
+        cs, acc, ctrl, force, trace = tick(ind, c.controller, c.metrics, observe_data(idx, c.data),
+                                           k, idx, scenario)
+        xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
+        d, overflow = jax.lax.fori_loop(0, n_substeps, substep,
+                                        (c.data.replace(ctrl=ctrl, xfrc_applied=xfrc), c.overflow))
+        out = Record(qpos=d.qpos, trace=trace, push_n=jnp.linalg.norm(force)) if record else None
+        return Carry(data=d, controller=cs, metrics=acc, overflow=overflow), out
 
-    s0 = None if precompute_controls else cpg.initial_state()  # no CPG in the loop when precomputed
-    carry0 = (d0, s0, metrics.init(observe_mjx(idx, d0)), jnp.asarray(False))
-    (d, _, acc, overflow), qpos = jax.lax.scan(tick, carry0, (jnp.arange(n), ctrls))
-    acc = metrics.update(acc, observe_mjx(idx, d), n * scenario.control_dt, scenario.control_dt)
-    return acc, overflow, qpos
-
-
-def tick(params, s, acc, k, obs_arrays, stand_ctrl, idx: RobotIndex, scenario: Scenario):
-    """Metrics update and control for one tick of a C MuJoCo walk (arrays of MjData)."""
-    t = k * scenario.control_dt
-    acc = metrics.update(acc, observe(idx, *obs_arrays), t, scenario.control_dt)
-    s, ctrl = control(params, s, t, stand_ctrl, idx, scenario)
-    return s, acc, ctrl
-
-
-_tick_jit = jax.jit(tick, static_argnames=("idx", "scenario"))
+    cs, acc = start(ind, observe_data(idx, d0))
+    c, rec = jax.lax.scan(body, Carry(d0, cs, acc, jnp.asarray(False)),
+                          jnp.arange(scenario.n_ticks()))
+    return finish(c.metrics, observe_data(idx, c.data), scenario), c.overflow, rec
 
 
 def diverged_in_c(warnings) -> np.ndarray:
@@ -131,25 +157,65 @@ def diverged_in_c(warnings) -> np.ndarray:
     return np.asarray(warnings)[..., mujoco.mjtWarning.mjWARN_BADQACC, 1] > 0
 
 
-def rollout_mujoco(m: mujoco.MjModel, idx: RobotIndex, params: gait.GaitParams,
+@functools.cache
+def _batched(idx: RobotIndex, scenario: Scenario, record: bool):
+    """Jitted, vmapped start / tick / finish for the C MuJoCo loop (one compile per setting);
+    the tick returns its Trace only for a record (each output costs a transfer every tick)."""
+    obs = lambda arrays: observe(idx, *arrays)  # noqa: E731
+
+    def one_tick(ind, cs, acc, a, k):
+        cs, acc, ctrl, force, trace = tick(ind, cs, acc, obs(a), k, idx, scenario)
+        return cs, acc, ctrl, force, (trace if record else None)
+
+    start_b = jax.jit(jax.vmap(lambda ind, a: start(ind, obs(a))))
+    tick_b = jax.jit(jax.vmap(one_tick, in_axes=(0, 0, 0, 0, None)))
+    finish_b = jax.jit(jax.vmap(lambda acc, a: finish(acc, obs(a), scenario)))
+    return start_b, tick_b, finish_b
+
+
+def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
+                scenario: Scenario, threads: int | None = None, record: bool = False):
+    """Walk a batch of robots (leading axis of `inds`) in C MuJoCo on `threads` cores.
+    Returns (Metrics, Record or None), batched; the controller and metrics run on the CPU."""
+    from mujoco import batch
+
+    pop = jax.tree.leaves(inds)[0].shape[0]
+    n, n_sub = scenario.n_ticks(), scenario.n_substeps(m)
+    b = batch.Batch(m, nsim=pop, nthread=threads or os.cpu_count() or 1)
+    fields = [b.bind(f) for f in OBSERVED_FIELDS]
+    ctrl, xfrc = b.bind("ctrl"), b.bind("xfrc_applied")
+    b.reset(keyframe=idx.stand_key)  # and mj_forward: sensors and poses at t = 0
+    recs = []
+    with jax.default_device(jax.devices("cpu")[0]):
+        start_b, tick_b, finish_b = _batched(idx, scenario, record)
+        arrays = lambda: [np.asarray(f) for f in fields]  # noqa: E731
+        cs, acc = start_b(inds, arrays())
+        for k in range(n):
+            cs, acc, c, force, trace = tick_b(inds, cs, acc, arrays(), k)
+            ctrl[:] = np.asarray(c)
+            xfrc[:, idx.head_body, :3] = np.asarray(force)
+            b.step(nstep=n_sub)
+            if record:
+                recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
+                             jax.device_get(trace), np.linalg.norm(np.asarray(force), axis=-1)))
+        acc = finish_b(acc, arrays())
+    acc = dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(b.warning))
+    rec = None
+    if record:
+        qpos, traces, push = zip(*recs)
+        rec = Record(qpos=np.stack(qpos, 1),
+                     trace=jax.tree.map(lambda *a: np.stack(a, 1), *traces),
+                     push_n=np.stack(push, 1))
+    return acc, rec
+
+
+def rollout_mujoco(m: mujoco.MjModel, idx: RobotIndex, ind: controller.Individual,
                    scenario: Scenario, record: bool = False):
-    """Walk one robot in C MuJoCo. Returns (Metrics, qpos per tick (n, nq) or None)."""
-    d = stand_data(m, idx)
-    n_sub = scenario.n_substeps(m)
-    stand_ctrl = jnp.asarray(d.ctrl, jnp.float32)
-    arrays = lambda: (d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)  # noqa: E731
-    s, acc = cpg.initial_state(), metrics.init(observe_mujoco(idx, d))
-    n = scenario.n_ticks()
-    qpos = np.empty((n, m.nq)) if record else None
-    for k in range(n):
-        s, acc, ctrl = _tick_jit(params, s, acc, k, arrays(), stand_ctrl, idx, scenario)
-        d.ctrl[:] = np.asarray(ctrl)
-        mujoco.mj_step(m, d, nstep=n_sub)
-        if record:
-            qpos[k] = d.qpos
-    acc = metrics.update(acc, observe_mujoco(idx, d), n * scenario.control_dt, scenario.control_dt)
-    warn = np.array([[w.lastinfo, w.number] for w in d.warning])
-    return dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(warn)), qpos
+    """Walk one robot in C MuJoCo: `walk_mujoco` on a batch of one. Returns (Metrics, Record or
+    None), unbatched."""
+    one = jax.tree.map(lambda a: jnp.asarray(a)[None], ind)
+    acc, rec = walk_mujoco(m, idx, one, scenario, threads=1, record=record)
+    return jax.tree.map(lambda a: a[0], (acc, rec))
 
 
 def mjx_initial_data(m: mujoco.MjModel, idx: RobotIndex):

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_cpg import fitness, metrics
+from mjx_cpg import fitness, metrics, stability
 
 T = 30.0
 
@@ -23,7 +23,8 @@ def walk(v_cm_s=5.0, drift_m=0.0, margin_ok=1.0, fell=False, lean_deg=10.0, swin
         fall_time=jnp.array(12.0 if fell else jnp.inf), diverged=jnp.array(nan),
         n=jnp.array(n), n_margin_ok=jnp.array(int(margin_ok * n)), sum_margin=jnp.array(0.02 * n),
         min_margin=jnp.array(0.005), sum_sagittal_margin=jnp.array(0.04 * n),
-        n_swing=jnp.array(n_swing), n_swing_good=jnp.array(int(swing_good * n_swing)))
+        n_swing=jnp.array(n_swing), n_swing_good=jnp.array(int(swing_good * n_swing)),
+        yaw=jnp.array(0.0), heading_change=jnp.array(0.0), path_sums=jnp.zeros(9))
 
 
 def score(**kw):
@@ -99,19 +100,19 @@ def test_support_margin_of_one_foot():
     pts = points(RECT, RECT + [0.0, 1.0])  # the other foot far away and unloaded
     active = jnp.array([True] * 4 + [False] * 4)
     centre = jnp.array([0.025, 0.0055])
-    assert float(metrics.support_margin(pts, active, centre)) == pytest.approx(0.0445, abs=1e-6)
+    assert float(stability.support_margin(pts, active, centre)) == pytest.approx(0.0445, abs=1e-6)
     near_front = jnp.array([0.09, 0.0])
-    assert float(metrics.support_margin(pts, active, near_front)) == pytest.approx(0.01, abs=1e-6)
+    assert float(stability.support_margin(pts, active, near_front)) == pytest.approx(0.01, abs=1e-6)
     outside = jnp.array([0.13, 0.0])
-    assert float(metrics.support_margin(pts, active, outside)) == pytest.approx(-0.03, abs=1e-6)
-    assert float(metrics.sagittal_margin(pts, active, near_front)) == pytest.approx(0.01, abs=1e-6)
+    assert float(stability.support_margin(pts, active, outside)) == pytest.approx(-0.03, abs=1e-6)
+    assert float(stability.sagittal_margin(pts, active, near_front)) == pytest.approx(0.01, abs=1e-6)
 
 
 def test_support_margin_of_two_feet_is_their_hull():
     left, right = RECT + [0.0, 0.05], RECT + [0.10, -0.05]  # right foot a step ahead
     pts, active = points(left, right), jnp.ones(8, bool)
     c = jnp.array([0.075, 0.0])  # between the feet, inside the hull but on neither sole
-    m = float(metrics.support_margin(pts, active, c))
+    m = float(stability.support_margin(pts, active, c))
     assert m > 0
     # the hull of both soles, by hand, and the brute-force distance to its nearest edge
     hull = [(0.10, 0.10), (-0.05, 0.10), (-0.05, 0.011), (0.05, -0.089), (0.20, -0.089),
@@ -127,5 +128,5 @@ def test_support_margin_of_two_feet_is_their_hull():
 def test_no_polygon_with_fewer_than_three_loaded_corners():
     pts = points(RECT, RECT + [0.0, 0.1])
     active = jnp.array([True, True] + [False] * 6)
-    assert float(metrics.support_margin(pts, active, jnp.zeros(2))) == pytest.approx(
-        metrics.NO_SUPPORT_MARGIN_M)
+    assert float(stability.support_margin(pts, active, jnp.zeros(2))) == pytest.approx(
+        stability.NO_SUPPORT_MARGIN_M)

@@ -135,10 +135,12 @@ def test_holds_stand_for_5s_in_mjx(model):
 def test_lean_model_keeps_the_fsrs_and_the_physics(model):
     lean = robot.load_model(lean=True)
     names = {lean.sensor(k).name for k in range(lean.nsensor)}
-    assert not names & set(robot.IMU_SENSORS)
+    assert not names & set(robot.IMU_SENSORS + robot.TRUTH_SENSORS)
     assert model.ncam and model.nlight and lean.ncam == lean.nlight == 0
     assert lean.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
-    assert lean.nsensor == model.nsensor - len(robot.IMU_SENSORS)
+    assert lean.nsensor == model.nsensor - len(robot.IMU_SENSORS + robot.TRUTH_SENSORS)
+    with_imu = robot.load_model(lean=True, imu=True)  # for the posture and reset controllers
+    assert with_imu.nsensor == lean.nsensor + len(robot.IMU_SENSORS)
     idx, lean_idx = robot.RobotIndex.resolve(model), robot.RobotIndex.resolve(lean)
     assert lean_idx.accel_adr == lean_idx.gyro_adr == -1
     datas = []
@@ -146,7 +148,7 @@ def test_lean_model_keeps_the_fsrs_and_the_physics(model):
         d = robot.stand_data(m, i)
         d.ctrl[:] += 0.05  # move every servo: contacts shift, so the FSRs change
         mujoco.mj_step(m, d, nstep=200)
-        datas.append((d, robot.observe_mujoco(i, d)))
+        datas.append((d, robot.observe_data(i, d).sensors))
     (d_full, obs_full), (d_lean, obs_lean) = datas
     np.testing.assert_array_equal(d_full.qpos, d_lean.qpos)
     np.testing.assert_array_equal(obs_full.fsr, obs_lean.fsr)

@@ -7,11 +7,12 @@ import sys
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_cpg import cpg, evaluate, gait, metrics, robot, rollout, tables
+from mjx_cpg import controller, evaluate, metrics, robot, rollout, tables
 
 
 @pytest.fixture(scope="module")
@@ -19,27 +20,28 @@ def setup():
     m = robot.load_model()
     idx = robot.RobotIndex.resolve(m)
     e = tables.paper_table().entry(5.0)
-    return m, idx, gait.GaitParams.from_genes(jnp.asarray(e.genes), e.xi, e.K_f)
+    return m, idx, controller.Individual.build(e.genes, e.xi, e.K_f)
+
+
+def mjx_walk(m, idx, ind, scenario):
+    walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
+                                     n_substeps=scenario.n_substeps(m), record=True))
+    return jax.device_get(walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), ind=ind))
 
 
 def test_mjx_matches_c_mujoco_for_one_second(setup):
-    """Same controller, same controls, both physics engines: the walks agree to 0.1 mm / 1e-4 rad.
-    MJX takes its controls precomputed for the whole walk, C MuJoCo tick by tick, so this also
-    checks that each precomputed control lands on its tick (test_population compares MJX's
-    in-loop controls with C MuJoCo).
+    """Same controller tick, both physics engines: the walks agree to 0.1 mm / 1e-4 rad.
 
     MJX runs in float32 and C MuJoCo in float64; on this model the two trajectories differ by
     about 2e-6 after 1 s of walking (200 steps with contacts making and breaking), so 1e-4 leaves
     a 50x margin while still catching any real modelling difference (a changed contact, solver
     option or sensor moves the torso by millimetres within 1 s).
     """
-    m, idx, params = setup
+    m, idx, ind = setup
     scenario = rollout.Scenario(duration=1.0)
-    walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
-                                     n_substeps=2, record=True, precompute_controls=True))
-    acc_j, _, q_j = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), params=params)
-    acc_c, q_c = rollout.rollout_mujoco(m, idx, params, scenario, record=True)
-    q_j = np.asarray(q_j)
+    acc_j, _, rec_j = mjx_walk(m, idx, ind, scenario)
+    acc_c, rec_c = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
+    q_j, q_c = np.asarray(rec_j.qpos), rec_c.qpos
     assert q_j.shape == q_c.shape == (100, m.nq)
     assert np.abs(q_c - q_c[0]).max() > 0.1  # the robot really moved (the gait ramped in)
     np.testing.assert_allclose(q_j[:, :3], q_c[:, :3], atol=1e-4)  # torso position, m
@@ -48,25 +50,30 @@ def test_mjx_matches_c_mujoco_for_one_second(setup):
     assert sj["distance_m"] == pytest.approx(sc["distance_m"], abs=1e-4)
 
 
-def test_precomputed_open_loop_controls_are_the_tick_by_tick_controls(setup):
-    """`open_loop_controls` gives, tick for tick, what `control` gives stepped in a loop (the
-    walk above uses them, against C MuJoCo's tick-by-tick controls), ramping from the stand."""
-    m, idx, params = setup
-    scenario = rollout.Scenario(duration=0.3)
-    stand = jnp.asarray(robot.stand_data(m, idx).ctrl, jnp.float32)
-    ctrls = rollout.open_loop_controls(params, stand, idx, scenario)
-    assert ctrls.shape == (30, m.nu)
-    s, step = cpg.initial_state(), jax.jit(rollout.control, static_argnames=("idx", "scenario"))
-    for k in range(30):
-        s, ctrl = step(params, s, k * scenario.control_dt, stand, idx, scenario)
-        np.testing.assert_allclose(ctrls[k], ctrl, atol=1e-6)
-    np.testing.assert_allclose(ctrls[0], stand, atol=1e-6)
-    assert float(jnp.abs(ctrls[-1] - stand).max()) > 0.05
+def test_open_loop_controls_are_the_open_loop_walk_bit_for_bit(setup):
+    """Every controller off is the open loop of before the closed loop: the controls computed
+    from the CPG alone (no sensor, `open_loop_controls`), stepped in C MuJoCo, give exactly the
+    walk of the closed-loop tick with every switch off, reading the robot's sensors."""
+    m, idx, ind = setup
+    scenario = rollout.Scenario(duration=1.5)
+    ctrls = np.asarray(jax.jit(rollout.open_loop_controls, static_argnums=(1, 2))(
+        ind, idx, scenario), np.float64)
+    assert ctrls.shape == (150, m.nu)
+    np.testing.assert_allclose(ctrls[0], idx.stand_ctrl, atol=1e-6)  # the ramp starts at stand
+    d = robot.stand_data(m, idx)
+    qpos = []
+    for c in ctrls:
+        d.ctrl[:] = c
+        mujoco.mj_step(m, d, nstep=scenario.n_substeps(m))
+        qpos.append(d.qpos.copy())
+    _, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
+    np.testing.assert_array_equal(rec.qpos, np.array(qpos))
+    assert np.abs(rec.qpos[-1] - rec.qpos[0]).max() > 0.05  # it walked
 
 
 def test_paper_gait_walks_forward_upright(setup):
-    m, idx, params = setup
-    acc, _ = rollout.rollout_mujoco(m, idx, params, rollout.Scenario(duration=6.0))
+    m, idx, ind = setup
+    acc, _ = rollout.rollout_mujoco(m, idx, ind, rollout.Scenario(duration=6.0))
     s = metrics.summary(acc, 6.0)
     assert not s["fell"] and not s["diverged"]
     assert s["velocity_cm_s"] > 1.5  # forward, not backwards (the CPG's direction matters)
@@ -76,10 +83,12 @@ def test_paper_gait_walks_forward_upright(setup):
 def _obs(z=0.28, tilt_deg=0.0, nan=False):
     c, s = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
     pos = np.array([0.1, 0.02, np.nan if nan else z])
-    return robot.Observation(torso_pos=jnp.asarray(pos), torso_mat=jnp.asarray(
+    truth = robot.Truth(torso_pos=jnp.asarray(pos), torso_mat=jnp.asarray(
         [[c, 0, s], [0, 1, 0], [-s, 0, c]]), sole_pos=jnp.zeros((2, 3)),
-        sole_mat=jnp.tile(jnp.eye(3), (2, 1, 1)), corners=jnp.zeros((8, 3)), fsr=jnp.zeros(8), accel=jnp.zeros(3),
-        gyro=jnp.zeros(3))
+        sole_mat=jnp.tile(jnp.eye(3), (2, 1, 1)), corners=jnp.zeros((8, 3)))
+    sensors = robot.Sensors(fsr=jnp.zeros(8), accel=jnp.zeros(3), gyro=jnp.zeros(3),
+                            encoders=jnp.zeros(21), corners_body=jnp.zeros((8, 3)))
+    return robot.Observation(sensors=sensors, truth=truth)
 
 
 def test_metrics_fall_tilt_and_divergence():

@@ -31,8 +31,8 @@ GENERATION = textwrap.dedent("""
                                             devices=jax.devices()[:n])
         s, rec = state, []
         for g in range(2):
-            _, xi, k_f, v = ev.inputs(s.population, 3.0)
-            s, r = ev.run(evolve._generation_program(cfg), 6, jax.random.key(10 + g), s, xi, k_f, v)
+            inds, v = ev.individuals(s.population, 3.0), jax.numpy.float32(3.0)
+            s, r = ev.run(evolve._generation_program(cfg), 6, jax.random.key(10 + g), s, inds, v)
             rec.append({"fitness": np.asarray(r.fitness).tolist(),
                         "reason": np.asarray(r.reason).tolist(),
                         "population": np.asarray(s.population).tolist()})

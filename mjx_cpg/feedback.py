@@ -1,0 +1,330 @@
+"""The paper's feedback controllers (section II.C-E), reading only a NAO's own sensors.
+
+Switches (which controllers run) are static, part of the scenario; gains are traced, one set per
+robot, so a batch can sweep them. The controller state (the attitude estimate, the accelerometer
+baseline, a pending phase reset) travels in the rollout's scan carry.
+
+Conventions: torso frame x forward, y left, z up. Pitch is positive for a forward lean (a
+rotation about +y), roll positive for a lean to the right (about +x). On this NAO a larger
+HipPitch angle turns the torso backwards against the legs, so the posture loop rights a forward
+lean with negative k1, k2 (the paper's formula, its signs left to the robot's conventions).
+
+Attitude estimate (theta_hat, roll_hat): a complementary filter. The gyro's Euler-angle rates are
+integrated each tick and blended with the accelerometer's tilt (the direction of the measured
+specific force) with time constant ATTITUDE_TAU_S: the gyro carries the fast motion, the
+accelerometer removes drift; walking accelerations (about 1 m/s^2) average out over the second.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+
+import jax
+import jax.numpy as jnp
+
+from mjx_cpg import cpg, stability
+from mjx_cpg.robot import Sensors
+
+CONTROLLERS = ("posture", "stepping", "stride", "turn", "reset")
+ATTITUDE_TAU_S = 1.0  # complementary filter: accelerometer weight dt / (tau + dt) per tick
+BASELINE_TAU_S = 0.5  # the accelerometer's walking baseline for push detection (moving average)
+RESET_ARMED_AFTER_S = 2.0  # no push is detected before this (the gait and baseline settle)
+PUSH_DIRECTIONS = ("front", "left", "back", "right")  # sectors of the estimated push azimuth
+BIAS1_RANGE = (-1.7, 0.5)
+GRAVITY = 9.81  # Table VI: the posture loop keeps bias1 inside the GA's box
+GAINS_SCHEMA = "mjx_cpg.gains/1"
+
+
+@dataclasses.dataclass(frozen=True)
+class Switches:
+    """Which controllers run (static: a change recompiles). All off: the open-loop walk."""
+
+    posture: bool = False
+    stepping: bool = False
+    stride: bool = False
+    turn: bool = False
+    reset: bool = False
+
+    @classmethod
+    def parse(cls, text: str) -> "Switches":
+        """'all', 'none' or comma-separated names from CONTROLLERS."""
+        text = text.strip().lower()
+        if text == "all":
+            return cls(**{n: True for n in CONTROLLERS})
+        if text in ("none", ""):
+            return cls()
+        names = [n.strip() for n in text.split(",") if n.strip()]
+        unknown = [n for n in names if n not in CONTROLLERS]
+        if unknown:
+            raise ValueError(f"unknown controller {', '.join(unknown)} (use all, none or a list "
+                             f"from {', '.join(CONTROLLERS)})")
+        return cls(**{n: True for n in names})
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n in CONTROLLERS if getattr(self, n))
+
+    @property
+    def needs_imu(self) -> bool:
+        return self.posture or self.reset
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Gains:
+    """Feedback gains and settings, one set per robot (defaults: see DEFAULT_GAINS)."""
+
+    k1: jax.Array  # posture, proportional: rad of bias1 per rad of pitch error
+    k2: jax.Array  # posture, derivative: rad of bias1 per rad/s
+    theta_ref: jax.Array  # posture: reference trunk pitch, rad (0 = upright)
+    k3: jax.Array  # stepping: neuron input per N of load difference
+    k4: jax.Array  # stride: xi per cm of sagittal margin
+    kappa_cm: jax.Array  # stride: margin below which the stride shrinks (paper: 3 cm)
+    reset_delay_s: jax.Array  # phase resetting: detection -> reset (paper: 40 ms)
+    reset_threshold: jax.Array  # m/s^2 of horizontal acceleration above the walking baseline
+    reset_cooldown_s: jax.Array  # no new detection for this long after one
+    reset_phase_deg: jax.Array  # (4,) target phase for a push from the front, left, back, right
+
+
+# Hand-set on the paper's 5 cm/s gait, C MuJoCo, 20 s on flat ground, one controller at a time
+# (docs/design.md, "Closed loop"): k1 -0.4 lowers the sustained lean from 11.4 to 10.3 degrees
+# (+0.2 raises it to 14.2: the sign check); k3 5e-4 cuts the lateral drift from 0.14 to 0.01 m;
+# the stride loop with kappa 3 cm leaves the flat walk as it is. The detection threshold sits above
+# the walking's own peaks (5.6 m/s^2 at 1..9 cm/s); the target phases are the choice of the sweep
+# in docs/data/phase-sweep-paper-v5/ (`python -m mjx_cpg.phase_sweep`).
+DEFAULT_GAINS = {
+    "k1": -0.4, "k2": -0.02, "theta_ref": 0.0, "k3": 0.0005, "k4": 0.5, "kappa_cm": 3.0,
+    "reset_delay_s": 0.04, "reset_threshold": 6.0, "reset_cooldown_s": 3.0,
+    "reset_phase_deg": (15.0, 180.0, 315.0, 210.0),
+}
+FIELDS = tuple(f.name for f in dataclasses.fields(Gains))
+
+
+def gains(**overrides) -> Gains:
+    """Gains from DEFAULT_GAINS with any field overridden (float32 arrays)."""
+    unknown = sorted(set(overrides) - set(FIELDS))
+    if unknown:
+        raise ValueError(f"unknown gain {', '.join(unknown)}")
+    values = {**DEFAULT_GAINS, **overrides}
+    return Gains(**{k: jnp.asarray(values[k], jnp.float32) for k in FIELDS})
+
+
+def gains_to_json(g: Gains) -> dict:
+    out = {"schema": GAINS_SCHEMA}
+    for k in FIELDS:
+        v = jnp.asarray(getattr(g, k))
+        out[k] = [float(x) for x in v] if v.ndim else float(v)
+    return out
+
+
+def gains_from_json(doc, where: str = "gains") -> Gains:
+    """Gains from a JSON object: every field required, numbers only (ValueError otherwise)."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: expected a JSON object of gains")
+    if "schema" in doc and doc["schema"] != GAINS_SCHEMA:
+        raise ValueError(f'{where}: schema {doc["schema"]!r} is not "{GAINS_SCHEMA}"')
+    missing = [k for k in FIELDS if k not in doc]
+    if missing:
+        raise ValueError(f"{where}: missing field(s) {', '.join(missing)}")
+    values = {}
+    for k in FIELDS:
+        v = doc[k]
+        n = len(PUSH_DIRECTIONS) if k == "reset_phase_deg" else None
+        items = v if n else [v]
+        if (n and (not isinstance(v, list) or len(v) != n)) or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                for x in items):
+            want = f"a list of {n} numbers" if n else "a number"
+            raise ValueError(f"{where}: field {k} must be {want}, got {v!r}")
+        values[k] = tuple(float(x) for x in v) if n else float(v)
+    return gains(**values)
+
+
+def load_gains(path) -> Gains:
+    p = pathlib.Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"no such gains file: {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    return gains_from_json(doc, str(path))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class State:
+    """The controller's memory between ticks (one robot)."""
+
+    pitch: jax.Array  # theta_hat, rad
+    roll: jax.Array  # rad
+    pitch_error: jax.Array  # theta_ref - theta_hat at the last tick (for the derivative)
+    accel_base: jax.Array  # (3,) moving average of the levelled linear acceleration
+    reset_at: jax.Array  # time a pending reset is due (s), +inf if none
+    reset_target: jax.Array  # its target phase (deg)
+    quiet_until: jax.Array  # no detection before this time (s)
+    resets: jax.Array  # resets done (int)
+
+
+def tilt_from_accel(accel: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(pitch, roll) of the specific force's direction, the attitude of a robot at rest."""
+    pitch = jnp.arctan2(-accel[0], jnp.sqrt(accel[1] ** 2 + accel[2] ** 2))
+    roll = jnp.arctan2(accel[1], accel[2])
+    return pitch, roll
+
+
+def init(s: Sensors, g: Gains) -> State:
+    dtype = s.fsr.dtype
+    if s.accel is None:
+        pitch = roll = jnp.zeros((), dtype)
+        base = jnp.zeros(3, dtype)
+    else:
+        pitch, roll = tilt_from_accel(s.accel)
+        base = linear_acceleration(s.accel, pitch, roll)
+    inf = jnp.asarray(jnp.inf, dtype)
+    return State(pitch=pitch, roll=roll, pitch_error=g.theta_ref - pitch, accel_base=base,
+                 reset_at=inf, reset_target=jnp.zeros((), dtype),
+                 quiet_until=jnp.asarray(RESET_ARMED_AFTER_S, dtype),
+                 resets=jnp.zeros((), jnp.int32))
+
+
+def estimate_attitude(st: State, s: Sensors, dt: float) -> tuple[jax.Array, jax.Array]:
+    """Complementary filter: gyro Euler rates integrated, pulled towards the accelerometer tilt."""
+    wx, wy, wz = s.gyro[0], s.gyro[1], s.gyro[2]
+    sr, cr = jnp.sin(st.roll), jnp.cos(st.roll)
+    roll_rate = wx + (wy * sr + wz * cr) * jnp.tan(st.pitch)
+    pitch_rate = wy * cr - wz * sr
+    pitch_a, roll_a = tilt_from_accel(s.accel)
+    w = dt / (ATTITUDE_TAU_S + dt)
+    pitch = (1 - w) * (st.pitch + dt * pitch_rate) + w * pitch_a
+    roll = (1 - w) * (st.roll + dt * roll_rate) + w * roll_a
+    return pitch, roll
+
+
+def posture_bias1(bias1_0, g: Gains, error, error_rate):
+    """II.C.1: bias1 = bias1_0 + k1 (theta - theta_hat) + k2 d(theta - theta_hat)/dt, in
+    Table VI's range."""
+    return jnp.clip(bias1_0 + g.k1 * error + g.k2 * error_rate, *BIAS1_RANGE)
+
+
+def foot_loads(fsr: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(F_L, F_R): the sums of each foot's four FSRs, N."""
+    return fsr[:4].sum(), fsr[4:].sum()
+
+
+def stepping_input(g: Gains, f_left, f_right) -> jax.Array:
+    """II.C.2: f1 = f2 = k3 (-F_L + F_R), f3 = f4 = -f1: the neurons' inputs f_i of eq. (1)."""
+    f1 = g.k3 * (f_right - f_left)
+    return jnp.stack([f1, f1, -f1, -f1])
+
+
+def levelled(points_body: jax.Array, pitch, roll) -> jax.Array:
+    """Body-frame points (n, 3) turned by the estimated roll and pitch into a frame whose z is
+    vertical and whose x is the robot's heading: R_y(pitch) R_x(roll) p."""
+    cp, sp, cr, sr = jnp.cos(pitch), jnp.sin(pitch), jnp.cos(roll), jnp.sin(roll)
+    one, zero = jnp.ones_like(cp), jnp.zeros_like(cp)
+    ry = jnp.stack([jnp.stack([cp, zero, sp]), jnp.stack([zero, one, zero]),
+                    jnp.stack([-sp, zero, cp])])
+    rx = jnp.stack([jnp.stack([one, zero, zero]), jnp.stack([zero, cr, -sr]),
+                    jnp.stack([zero, sr, cr])])
+    return points_body @ (ry @ rx).T
+
+
+def sagittal_margin_cm(s: Sensors, pitch, roll) -> jax.Array:
+    """mu_X: the sagittal ZMP margin from the FSRs at the encoders' corner positions, cm."""
+    pts = levelled(s.corners_body, pitch, roll)[:, :2]
+    return 100.0 * stability.margins(pts, s.fsr)[1]
+
+
+def stride_xi(xi_0, g: Gains, mu_x_cm):
+    """II.C.3: xi = k4 mu_X when mu_X <= kappa, else xi_0; never negative nor above xi_0 (the
+    controller shortens the stride, it does not reverse or lengthen it)."""
+    return jnp.where(mu_x_cm <= g.kappa_cm, jnp.clip(g.k4 * mu_x_cm, 0.0, xi_0), xi_0)
+
+
+def push_direction(deviation: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(azimuth deg in the torso's floor plane, sector index into PUSH_DIRECTIONS) of an
+    acceleration deviation (3,): 0 = forward, 90 = left."""
+    az = jnp.rad2deg(jnp.arctan2(deviation[1], deviation[0]))
+    sector = jnp.mod(jnp.round(az / 90.0), 4).astype(jnp.int32)
+    return az, sector
+
+
+def linear_acceleration(accel: jax.Array, pitch, roll) -> jax.Array:
+    """The IMU's acceleration (3,) in the levelled heading frame: the specific force turned by the
+    estimated attitude, gravity removed. Without levelling, a torso that tilts by a degree reads
+    0.17 m/s^2 of gravity as sideways acceleration, in the direction opposite to the lean."""
+    return levelled(accel[None], pitch, roll)[0] - jnp.asarray([0.0, 0.0, GRAVITY], accel.dtype)
+
+
+def detect_push(st: State, lin_acc: jax.Array, g: Gains, t):
+    """II.E: a push is a rise of the horizontal acceleration above its walking baseline by more
+    than reset_threshold. Returns (detected, rise (m/s^2), deviation (3,))."""
+    dev = lin_acc - st.accel_base
+    rise = jnp.sqrt(dev[0] ** 2 + dev[1] ** 2)
+    armed = (t >= st.quiet_until) & jnp.isinf(st.reset_at)
+    return (rise > g.reset_threshold) & armed, rise, dev
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Effect:
+    """What the controllers do to the gait at one tick (and the signals behind it, for traces)."""
+
+    bias1: jax.Array
+    xi: jax.Array
+    f: jax.Array  # (4,) neuron inputs
+    reset_to: jax.Array | None  # CPG phase to jump to now (deg), or None when no reset is built
+    reset_now: jax.Array  # bool
+    detected: jax.Array  # bool: a push was detected at this tick
+    push_signal: jax.Array  # the horizontal acceleration's rise above its baseline, m/s^2
+    mu_x_cm: jax.Array
+    f_left: jax.Array
+    f_right: jax.Array
+
+
+def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, t, dt: float):
+    """One tick of every enabled controller: (new State, Effect). Disabled controllers leave
+    bias1, xi and f as the open loop has them and cost nothing."""
+    f_left, f_right = foot_loads(s.fsr)
+    pitch, roll = (estimate_attitude(st, s, dt) if s.accel is not None
+                   else (st.pitch, st.roll))
+    error = g.theta_ref - pitch
+    bias1 = posture_bias1(bias1_0, g, error, (error - st.pitch_error) / dt) if sw.posture \
+        else bias1_0
+    mu_x = sagittal_margin_cm(s, pitch, roll)
+    xi = stride_xi(xi_0, g, mu_x) if sw.stride else xi_0
+    f = stepping_input(g, f_left, f_right) if sw.stepping else jnp.zeros(4, s.fsr.dtype)
+    new = dataclasses.replace(st, pitch=pitch, roll=roll, pitch_error=error)
+    detected = reset_now = jnp.asarray(False)
+    reset_to, signal = None, jnp.zeros((), s.fsr.dtype)
+    if sw.reset:
+        reset_now = t >= st.reset_at - 1e-6  # due at this tick (within float rounding)
+        reset_to = st.reset_target
+        lin = linear_acceleration(s.accel, pitch, roll)
+        detected, signal, dev = detect_push(st, lin, g, t)
+        _, sector = push_direction(dev)
+        w = dt / (BASELINE_TAU_S + dt)
+        new = dataclasses.replace(
+            new,
+            accel_base=jnp.where(detected | jnp.isfinite(st.reset_at), st.accel_base,
+                                 (1 - w) * st.accel_base + w * lin),
+            reset_at=jnp.where(detected, t + g.reset_delay_s,
+                               jnp.where(reset_now, jnp.inf, st.reset_at)),
+            reset_target=jnp.where(detected, g.reset_phase_deg[sector], st.reset_target),
+            quiet_until=jnp.where(detected, t + g.reset_cooldown_s, st.quiet_until),
+            resets=st.resets + reset_now.astype(jnp.int32))
+    return new, Effect(bias1=bias1, xi=xi, f=f, reset_to=reset_to, reset_now=reset_now,
+                       detected=detected, push_signal=signal, mu_x_cm=mu_x, f_left=f_left,
+                       f_right=f_right)
+
+
+def apply_reset(state: cpg.CPGState, effect: Effect) -> cpg.CPGState:
+    """The CPG state after a due phase reset (II.E): the limit-cycle state at the target phase."""
+    if effect.reset_to is None:
+        return state
+    target = cpg.state_at_phase(effect.reset_to)
+    return jax.tree.map(lambda a, b: jnp.where(effect.reset_now, b.astype(a.dtype), a),
+                        state, target)

@@ -1,0 +1,269 @@
+"""The feedback controllers (section II.C-E) on hand-made sensor readings, and closed-loop walks
+on both backends."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_cpg import controller, cpg, feedback, metrics, population, robot, rollout, tables
+
+DT = 0.01
+G = 9.81
+
+
+def sensors(fsr=None, accel=(0.0, 0.0, G), gyro=(0.0, 0.0, 0.0), corners=None):
+    """A reading: by default a robot standing level on both feet, 25 N on each."""
+    fsr = np.full(8, 6.25) if fsr is None else np.asarray(fsr, float)
+    if corners is None:  # two soles side by side, x from -0.05 to 0.10 (torso frame)
+        foot = np.array([[0.10, 0.03, -0.3], [0.10, -0.02, -0.3], [-0.05, 0.03, -0.3],
+                         [-0.05, -0.02, -0.3]])
+        corners = np.concatenate([foot + [0, 0.05, 0], foot - [0, 0.05, 0]])
+    f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return robot.Sensors(fsr=f(fsr), accel=f(accel), gyro=f(gyro), encoders=jnp.zeros(21),
+                         corners_body=f(corners))
+
+
+def tilted_gravity(pitch, roll=0.0):
+    """The accelerometer of a robot at rest with that attitude: R^T (0, 0, g)."""
+    return G * np.array([-np.sin(pitch), np.cos(pitch) * np.sin(roll),
+                         np.cos(pitch) * np.cos(roll)])
+
+
+def test_switches_parse_and_refuse_unknown_names():
+    assert feedback.Switches.parse("all").names() == feedback.CONTROLLERS
+    assert feedback.Switches.parse("none") == feedback.Switches()
+    assert feedback.Switches.parse("posture, reset").names() == ("posture", "reset")
+    assert feedback.Switches.parse("stepping").needs_imu is False
+    with pytest.raises(ValueError, match="unknown controller walk"):
+        feedback.Switches.parse("posture,walk")
+
+
+def test_attitude_from_the_accelerometer_and_the_filter_converges():
+    for pitch, roll in ((0.2, 0.0), (-0.1, 0.15)):
+        p, r = feedback.tilt_from_accel(jnp.asarray(tilted_gravity(pitch, roll)))
+        assert float(p) == pytest.approx(pitch, abs=1e-6) and float(r) == pytest.approx(roll,
+                                                                                        abs=1e-6)
+    # a robot held at 0.2 rad that started estimating at 0: the filter follows the accelerometer
+    st = feedback.init(sensors(), feedback.gains())
+    s = sensors(accel=tilted_gravity(0.2))
+    for _ in range(int(5 * feedback.ATTITUDE_TAU_S / DT)):
+        p, r = feedback.estimate_attitude(st, s, DT)
+        st = feedback.State(**{**st.__dict__, "pitch": p, "roll": r})
+    assert float(st.pitch) == pytest.approx(0.2, abs=0.2 * np.exp(-4.5))
+    # the gyro carries fast motion: one tick of 1 rad/s pitch rate moves the estimate ~0.01 rad
+    p, _ = feedback.estimate_attitude(st, sensors(accel=tilted_gravity(0.2), gyro=(0, 1.0, 0)), DT)
+    assert float(p - st.pitch) == pytest.approx(DT / (1 + DT / feedback.ATTITUDE_TAU_S), rel=0.02)
+
+
+def test_posture_rights_a_forward_lean():
+    """A forward lean (theta_hat > theta) raises bias1 with the default gains, and a larger
+    HipPitch turns this NAO's torso backwards (checked on the standing robot in C MuJoCo)."""
+    g = feedback.gains()
+    lean = feedback.posture_bias1(-1.0, g, error=g.theta_ref - 0.2, error_rate=0.0)
+    assert float(lean) == pytest.approx(-1.0 + float(g.k1) * (float(g.theta_ref) - 0.2))
+    assert float(lean) > -1.0
+    falling = feedback.posture_bias1(-1.0, g, error=0.0, error_rate=-1.0)  # leaning on, 1 rad/s
+    assert float(falling) > -1.0
+    assert float(feedback.posture_bias1(0.45, g, -1.0, 0.0)) == feedback.BIAS1_RANGE[1]
+
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    pitch = {}
+    for delta in (0.0, 0.1):
+        d = robot.stand_data(m, idx)
+        for name in ("LHipPitch", "RHipPitch"):
+            d.ctrl[m.actuator(name).id] += delta
+        mujoco.mj_step(m, d, nstep=100)
+        pitch[delta] = float(feedback.tilt_from_accel(jnp.asarray(
+            d.xmat[idx.torso_body].reshape(3, 3).T @ [0, 0, G]))[0])
+    assert pitch[0.1] < pitch[0.0] - 0.03  # hip pitch up: the torso leans back
+
+
+def test_stepping_input_from_the_foot_loads():
+    g = feedback.gains(k3=0.001)
+    fsr = [10.0, 10.0, 5.0, 5.0, 2.0, 3.0, 2.0, 3.0]  # 30 N left, 10 N right
+    f_left, f_right = feedback.foot_loads(jnp.asarray(fsr))
+    assert (float(f_left), float(f_right)) == (30.0, 10.0)
+    f = np.asarray(feedback.stepping_input(g, f_left, f_right))
+    np.testing.assert_allclose(f, [-0.02, -0.02, 0.02, 0.02], rtol=1e-6)
+
+
+def test_stride_keeps_xi_above_kappa_and_scales_it_below():
+    g = feedback.gains(k4=0.5, kappa_cm=3.0)
+    assert float(feedback.stride_xi(1.5, g, 4.0)) == 1.5
+    assert float(feedback.stride_xi(1.5, g, 2.0)) == pytest.approx(1.0)
+    assert float(feedback.stride_xi(1.5, g, -1.0)) == 0.0  # never reversed
+    # mu_X from the FSRs: the load on the front corners puts the ZMP 1 cm behind the front edge
+    front = np.array([1, 1, 0, 0, 1, 1, 0, 0], float) * 9.0 + np.array([0, 0, 1, 1] * 2) * 1.5
+    mu = float(feedback.sagittal_margin_cm(sensors(fsr=front), 0.0, 0.0))
+    x_zmp = (9.0 * 0.10 + 1.5 * -0.05) / 10.5
+    assert mu == pytest.approx(100 * (0.10 - x_zmp), abs=1e-4)
+
+
+def test_phase_reset_lands_on_its_target_after_the_delay_and_not_before():
+    """A spike of 10 m/s^2 forward at tick 300: detected there; the CPG jumps to the front
+    target phase at the first tick at least reset_delay_s later (tick 304), not before."""
+    e = tables.paper_table().entry(5.0)
+    g = feedback.gains(reset_phase_deg=(123.0, 0.0, 0.0, 0.0))
+    ind = controller.Individual.build(e.genes, e.xi, e.K_f, gains=g)
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    sw = feedback.Switches(reset=True)
+    step = jax.jit(lambda st, s, t: controller.tick(ind, st, s, t, idx, sw, DT, 1.0))
+    quiet, push = sensors(), sensors(accel=(10.0, 0.0, G))
+    st = controller.init(ind, quiet)
+    target = np.asarray(cpg.state_at_phase(123.0).y)
+    traces = []
+    for k in range(310):
+        st, _, tr = step(st, push if k == 300 else quiet, k * DT)
+        traces.append(tr)
+    assert [k for k, tr in enumerate(traces) if tr.detected] == [300]
+    assert [k for k, tr in enumerate(traces) if tr.reset] == [304]
+    np.testing.assert_allclose(traces[304].y, target, atol=1e-6)
+    assert np.abs(np.asarray(traces[303].y) - target).max() > 0.01
+    assert int(st.feedback.resets) == 1
+
+
+def test_state_at_phase_is_on_the_limit_cycle():
+    np.testing.assert_allclose(np.concatenate([cpg.state_at_phase(0.0).u, cpg.state_at_phase(
+        0.0).v]), cpg.LIMIT_CYCLE_START, atol=1e-6)
+    for i, phase in enumerate((0.0, 90.0, 180.0, 270.0)):  # each neuron peaks a quarter later
+        assert int(np.argmax(cpg.state_at_phase(phase).y)) == i
+    # a quarter period of free running from phase 0 lands on phase 90
+    s = cpg.initial_state()
+    for _ in range(100):
+        s = cpg.step(s, cpg.PERIOD_KF1 / 4 / 100, 1.0)
+    np.testing.assert_allclose(s.u, cpg.state_at_phase(90.0).u, atol=2e-4)
+
+
+def test_gains_json_round_trip_and_schema_errors(tmp_path):
+    g = feedback.gains(k1=-0.7)
+    doc = feedback.gains_to_json(g)
+    back = feedback.gains_from_json(json.loads(json.dumps(doc)))
+    assert float(back.k1) == pytest.approx(-0.7) and back.reset_phase_deg.shape == (4,)
+    bad = {k: v for k, v in doc.items() if k != "k3"}
+    with pytest.raises(ValueError, match="missing field"):
+        feedback.gains_from_json(bad)
+    with pytest.raises(ValueError, match="field k2 must be a number"):
+        feedback.gains_from_json({**doc, "k2": "fast"})
+    with pytest.raises(ValueError, match="list of 4"):
+        feedback.gains_from_json({**doc, "reset_phase_deg": [1.0, 2.0]})
+
+
+@pytest.fixture(scope="module")
+def turning():
+    """The paper's 5 cm/s gait turning in place (xi = 0) with k5 = +0.5 and -0.5 for 6 s, with
+    the turn, stepping and posture controllers, in C MuJoCo and in MJX (JAX) as one batch each.
+    (Phase resetting is left out: turning in place shakes the torso past its push threshold.)"""
+    e = tables.paper_table().entry(5.0)
+    genes = np.tile(np.asarray(e.genes, np.float32), (2, 1))
+    inds = controller.Individual.build(genes, 0.0, e.K_f, np.array([0.5, -0.5], np.float32))
+    sc = rollout.Scenario(duration=6.0, feedback=feedback.Switches.parse("turn,stepping,posture"))
+    out = {}
+    for impl in ("mujoco", "jax"):
+        ev = population.PopulationEvaluator(sc, impl=impl, threads=2)
+        out[impl] = metrics.derived(ev.evaluate(inds, 5.0).metrics, 6.0)
+    return out
+
+
+@pytest.mark.parametrize("impl", ["mujoco", "jax"])
+def test_positive_k5_turns_counterclockwise_and_negative_clockwise(turning, impl):
+    q = turning[impl]
+    assert not np.asarray(q["fell"]).any()
+    ccw, cw = np.asarray(q["heading_change_deg"])
+    assert ccw > 20 and cw < -20
+
+
+def test_closed_loop_mjx_matches_c_mujoco_for_two_seconds():
+    """Every controller on, both engines, same tick: the walks agree to a millimetre over 2 s
+    (float32 against float64 rounding reaches the controller through the sensors, so the
+    tolerance is looser than the open-loop oracle's), and so do the controller's signals."""
+    e = tables.paper_table().entry(5.0)
+    ind = controller.Individual.build(e.genes, e.xi, e.K_f)
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    sc = rollout.Scenario(duration=2.0, feedback=feedback.Switches.parse("all"))
+    acc_c, rec_c = rollout.rollout_mujoco(m, idx, ind, sc, record=True)
+    walk = jax.jit(lambda ind: rollout.rollout_mjx(
+        robot.import_mjx().put_model(m), rollout.mjx_initial_data(m, idx), idx, ind, sc,
+        sc.n_substeps(m), record=True))
+    acc_j, _, rec_j = jax.device_get(walk(ind))
+    assert np.abs(rec_c.qpos[-1] - rec_c.qpos[0]).max() > 0.05
+    np.testing.assert_allclose(rec_j.qpos[:, :3], rec_c.qpos[:, :3], atol=1e-3)
+    np.testing.assert_allclose(rec_j.trace.theta_hat, rec_c.trace.theta_hat, atol=2e-3)
+    np.testing.assert_allclose(rec_j.trace.bias1, rec_c.trace.bias1, atol=2e-3)
+    assert (np.asarray(rec_j.trace.xi) < e.xi).sum() == (np.asarray(rec_c.trace.xi) < e.xi).sum()
+
+
+def test_evaluate_closed_loop_writes_trace_plot_and_json(tmp_path):
+    trace, plot = tmp_path / "trace.csv", tmp_path / "walk.png"
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", "paper", "--speed", "5",
+                        "--duration", "2", "--feedback", "all", "--turn", "0.5", "--xi", "0",
+                        "--trace", str(trace), "--plot", str(plot), "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["feedback"] == list(feedback.CONTROLLERS) and out["k5"] == 0.5 and out["xi"] == 0
+    assert set(out["gains"]) >= set(feedback.FIELDS) and out["resets"] >= 0
+    assert "heading_change_deg" in out and "path_radius_m" in out
+    rows = np.loadtxt(trace, delimiter=",", skiprows=1)
+    header = trace.read_text().splitlines()[0].split(",")
+    assert header[:6] == ["t", "y1", "y2", "y3", "y4", "theta_hat"] and rows.shape == (200, 17)
+    assert np.all(rows[:, header.index("xi")] == 0.0)
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--feedback", "posture,legs"], "unknown controller legs"),
+    (["--turn", "5"], "past its range"),
+    (["--gains", "GAINS_MISSING"], "missing field"),
+    (["--gains", "GAINS_TEXT"], "must be a number"),
+    (["--gains", "/nonexistent/gains.json"], "no such gains file"),
+    (["--kf", "0"], "--kf must be positive"),
+])
+def test_evaluate_feedback_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
+    doc = feedback.gains_to_json(feedback.gains())
+    (tmp_path / "missing.json").write_text(json.dumps({k: v for k, v in doc.items() if k != "k1"}))
+    (tmp_path / "text.json").write_text(json.dumps({**doc, "k4": "big"}))
+    args = [a.replace("GAINS_MISSING", str(tmp_path / "missing.json"))
+            .replace("GAINS_TEXT", str(tmp_path / "text.json")) for a in args]
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", "paper", "--speed", "5", *args],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_phase_sweep_choice_is_the_middle_of_the_longest_surviving_run():
+    from mjx_cpg import phase_sweep
+
+    phases = np.arange(0.0, 360.0, 30.0)
+    ok = np.zeros(12, bool)
+    ok[[1, 2, 5, 6, 7, 8]] = True
+    assert phase_sweep.choose(phases, ok, np.zeros(12)) == 180.0  # 150..240: the middle
+    ok = np.zeros(12, bool)
+    ok[[11, 0, 1]] = True  # the run wraps round 360
+    assert phase_sweep.choose(phases, ok, np.zeros(12)) == 0.0
+    late = np.arange(12.0)[::-1]
+    assert phase_sweep.choose(phases, np.zeros(12, bool), late) == 0.0  # none: latest fall
+
+
+def test_phase_sweep_command_writes_its_sweep(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.phase_sweep", "--step", "90", "--after",
+                        "3", "--survive", "0.5", "--out", str(tmp_path)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads((tmp_path / "sweep.json").read_text())
+    assert len(out["walks"]) == 4 * 5 and set(out["chosen_phase_deg"]) == set(
+        feedback.PUSH_DIRECTIONS)
+    assert out["event_time_s"] >= 3.0 and out["impulse_Ns"] == pytest.approx(
+        25 * 0.1 * 2 / np.pi, rel=0.05)
+    assert (tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    bad = subprocess.run([sys.executable, "-m", "mjx_cpg.phase_sweep", "--force", "-3"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--force must be positive" in bad.stderr

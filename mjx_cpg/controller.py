@@ -9,7 +9,7 @@ CPG then advances one RK4 step with the feedback inputs. The MJX scan and the C 
 (rollout.py) both call it; it never sees the simulator's true state.
 
 `Individual` is everything one robot's walk varies: gait parameters (genes, xi, K_f, k5),
-feedback gains and its push. It is built once where a population or a command line is turned
+feedback gains, its ground (slope) and its pushes. It is built once where a population or a command line is turned
 into robots, and padded, sharded and chunked as one pytree (`jax.tree.map`).
 """
 
@@ -29,13 +29,15 @@ from mjx_cpg.robot import RobotIndex, Sensors
 class Individual:
     gait: gait.GaitParams
     gains: feedback.Gains
+    ground: world.Ground
     push: world.Push
 
     @classmethod
     def build(cls, genes, xi, k_f, k5=0.0, gains: feedback.Gains | None = None,
-              push: world.Push | None = None) -> "Individual":
-        """Individuals for genes (..., 10) (float32); xi, K_f, k5, the gains and the push
-        broadcast to the batch shape unless given per robot."""
+              push: world.Push | None = None, slope_deg=0.0) -> "Individual":
+        """Individuals for genes (..., 10) (float32); xi, K_f, k5, the gains, the pushes
+        (fields (K,), or (..., K) per robot) and the slope broadcast to the batch shape unless
+        given per robot."""
         genes = jnp.asarray(genes, jnp.float32)
         batch = genes.shape[:-1]
         g = gains if gains is not None else feedback.gains()
@@ -47,8 +49,9 @@ class Individual:
                 tree, per_robot_ndim)
 
         g_nd = feedback.Gains(**{k: (1 if k == "reset_phase_deg" else 0) for k in feedback.FIELDS})
-        p_nd = world.Push(**{f.name: 0 for f in dataclasses.fields(world.Push)})
+        p_nd = world.Push(**{f.name: 1 for f in dataclasses.fields(world.Push)})
         return cls(gait=gait.GaitParams.from_genes(genes, xi, k_f, k5), gains=spread(g, g_nd),
+                   ground=spread(world.ground(slope_deg), world.Ground(slope_deg=0)),
                    push=spread(p, p_nd))
 
     def with_genes(self, genes) -> "Individual":

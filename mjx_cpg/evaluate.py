@@ -1,7 +1,7 @@
 """`python -m mjx_cpg.evaluate TABLE --speed V`: walk one robot with a table's gait and measure it.
 
-Flat ground, from the `stand` keyframe; open loop unless `--feedback` switches on the paper's
-controllers. Prints measured velocity, distance, lateral deviation, heading change, lowest torso
+From the `stand` keyframe, on `--world` (flat, a slope, the paper's workspace), with any
+`--push`es on the head; open loop unless `--feedback` switches on the paper's controllers. Prints measured velocity, distance, lateral deviation, heading change, lowest torso
 height, whether and when it fell, and the largest torso inclination; `--json` prints one JSON
 object instead. `--trace` writes the controller's signals tick by tick, `--plot` draws them,
 `--video` renders the walk offscreen (mp4).
@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from mjx_cpg import cli, feedback, fitness
+from mjx_cpg import cli, feedback, fitness, world
 from mjx_cpg.tables import load_table
 
 BACKENDS = ("mujoco", "mjx")
@@ -38,6 +38,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=BACKENDS, default="mujoco",
                    help="physics: 'mujoco' (C MuJoCo on the CPU, default) or 'mjx' (MuJoCo-MJX, "
                         "JAX implementation, on jax's default device)")
+    p.add_argument("--world", default="flat", metavar="WORLD",
+                   help="flat (default), slope:DEG (a uniform slope, + = ascent, within +/-30 "
+                        "degrees) or workspace (the paper's Fig. 3: flat, 10-degree ascent, flat "
+                        "top, descent, flat; give --duration 60 to cross it)")
+    p.add_argument("--push", action="append", default=[], metavar="F,D,AZ,WHEN",
+                   help="a force on the head: peak FORCE_N, DURATION_S, AZIMUTH_DEG (direction it "
+                        "points in the floor plane: 0 = the robot's forward, 90 = its left), WHEN "
+                        "(seconds, or 'support': the paper's event, left single support with the "
+                        "right foot highest, after 10 s); half-sine, or add ',rectangular'. "
+                        "'paper': the paper's experiment (25 N, 0.1 s, to the left, at the event). "
+                        "Repeatable")
     p.add_argument("--feedback", default="none", metavar="LIST",
                    help="feedback controllers to run: 'all', 'none' (default: the open loop) or "
                         "a comma-separated list of " + ", ".join(feedback.CONTROLLERS))
@@ -87,6 +98,10 @@ class Request:
     k5: float = 0.0
     xi: float | None = None
     k_f: float | None = None
+    world: str = "flat"
+    terrain: str = "flat"
+    slope_deg: float = 0.0
+    pushes: tuple[str, ...] = ()
 
 
 def resolve(args) -> Request:
@@ -125,11 +140,17 @@ def resolve(args) -> Request:
         raise cli.UserError(f"--xi must be 0 or more, got {args.xi:g}")
     if args.kf is not None and not (args.kf > 0):
         raise cli.UserError(f"--kf must be positive, got {args.kf:g}")
+    try:
+        terrain, slope = world.parse_world(args.world)
+        for text in args.push:
+            world.parse_push(text)
+    except ValueError as e:
+        raise cli.UserError(str(e)) from None
     for path in (args.video, args.plot, args.trace):
         if path:
             cli.writable_file(path)
     return Request(args.table, args.speed, args.duration, args.backend, switches, gains, k5,
-                   args.xi, args.kf)
+                   args.xi, args.kf, args.world, terrain, slope, tuple(args.push))
 
 
 def entry_gains(entry) -> feedback.Gains:
@@ -155,10 +176,12 @@ def evaluate(req: Request):
     gains = req.gains if req.gains is not None else entry_gains(entry)
     xi = entry.xi if req.xi is None else req.xi
     k_f = entry.K_f if req.k_f is None else req.k_f
-    ind = controller.Individual.build(entry.genes, xi, k_f, req.k5, gains=gains)
-    m = robot.load_model()
+    push = (world.pushes(*map(world.parse_push, req.pushes)) if req.pushes else None)
+    ind = controller.Individual.build(entry.genes, xi, k_f, req.k5, gains=gains, push=push,
+                                      slope_deg=req.slope_deg)
+    m = robot.load_model(terrain=req.terrain)
     idx = robot.RobotIndex.resolve(m)
-    scenario = rollout.Scenario(duration=req.duration, feedback=req.switches)
+    scenario = rollout.Scenario(duration=req.duration, feedback=req.switches, terrain=req.terrain)
     t0 = time.perf_counter()
     if req.backend == "mujoco":
         acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
@@ -175,7 +198,16 @@ def evaluate(req: Request):
               "feedback": list(req.switches.names()),
               "gains": feedback.gains_to_json(gains),
               "resets": int(np.asarray(rec.trace.reset).sum()),
+              "world": req.world,
+              "pushes": [{"spec": text,
+                          "time_s": float(t) if np.isfinite(t) else None,
+                          "impulse_Ns": float(j)}
+                         for text, t, j in zip(req.pushes, np.asarray(acc.push_onset),
+                                               np.asarray(acc.push_impulse))],
               **metrics.summary(acc, req.duration), "wall_s": wall}
+    if req.terrain == "workspace":
+        result["workspace_crossed"] = bool(
+            not result["fell"] and float(np.asarray(acc.max_x)) >= world.WORKSPACE.finish_x)
     return result, rec, m
 
 
@@ -183,7 +215,7 @@ def report(r: dict) -> str:
     fell = f"yes, at {r['fall_time_s']:.2f} s" if r["fell"] else "no"
     return "\n".join([
         f"{r['table']} table, {r['speed_cm_s_requested']:g} cm/s (K_f {r['K_f']:.4f}, "
-        f"xi {r['xi']:.4f}), {r['duration_s']:g} s on flat ground, backend {r['backend']}",
+        f"xi {r['xi']:.4f}), {r['duration_s']:g} s, world {r['world']}, backend {r['backend']}",
         f"  feedback            {', '.join(r['feedback']) or 'none (open loop)'}"
         + (f", k5 {r['k5']:g}" if r["k5"] else ""),
         f"  velocity            {r['velocity_cm_s']:8.3f} cm/s",
@@ -196,6 +228,12 @@ def report(r: dict) -> str:
         f"  max sustained lean  {r['max_posture_inclination_deg']:8.2f} deg  (moving average; "
         f"the fitness rejects over {fitness.MAX_INCLINATION_DEG:g})",
         f"  fell                {fell}",
+        *[f"  push {p['spec']:14} at {p['time_s']:.2f} s, {p['impulse_Ns']:.3f} N s"
+          if p["time_s"] is not None else f"  push {p['spec']:14} never came"
+          for p in r["pushes"]],
+        *([f"  workspace crossed   {'yes' if r['workspace_crossed'] else 'no'} (farthest x "
+           f"{r['farthest_x_m']:.2f} m of {world.WORKSPACE.finish_x:.2f})"]
+          if "workspace_crossed" in r else []),
         *([f"  phase resets        {r['resets']:8d}"] if "reset" in r["feedback"] else []),
         *(["  DIVERGED: the simulation produced non-finite states"] if r["diverged"] else []),
         f"  ({r['wall_s']:.1f} s wall clock)",
@@ -221,7 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.video:
         from mjx_cpg.video import write_video
 
-        result["video_frames"] = write_video(m, np.asarray(rec.qpos), dt, args.video)
+        result["video_frames"] = write_video(m, np.asarray(rec.qpos), dt, args.video,
+                                             push_force=np.asarray(rec.push_force),
+                                             slope_deg=req.slope_deg, head_body=m.body("Head").id)
         result["video"] = args.video
     print(json.dumps(result) if args.json else report(result))
     return 0

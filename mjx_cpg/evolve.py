@@ -41,10 +41,10 @@ from mjx_cpg import cli, fitness, ga, gait, multihost, tables
 SCHEMA = "mjx_cpg.run/1"
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
-               "backend", "chunk", "extrapolate", "video_seconds")
+               "backend", "chunk", "extrapolate", "video_seconds", "world")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
-            "video_seconds": 10.0}
+            "video_seconds": 10.0, "world": "flat"}
 
 
 def parser() -> argparse.ArgumentParser:
@@ -78,6 +78,9 @@ def parser() -> argparse.ArgumentParser:
                    help="robots simulated at once by MJX (default: the whole population, 32 "
                         "with --backend jax on the CPU; halved automatically if the GPU runs out "
                         "of memory); results do not depend on it")
+    p.add_argument("--world", metavar="WORLD",
+                   help="evolve on this world: flat (default), slope:DEG (a uniform slope, + = "
+                        "ascent, within +/-30 degrees) or workspace (the paper's Fig. 3)")
     p.add_argument("--video-seconds", type=float,
                    help="length of the video of each table gait (default 10; 0: no video)")
     p.add_argument("--extrapolate", action="store_true", default=None,
@@ -143,12 +146,23 @@ def check_settings(s: dict) -> None:
         raise cli.UserError("--threshold must be a number")
     if s["chunk"] is not None and s["chunk"] < 1:
         raise cli.UserError(f"--chunk must be at least 1 (got {s['chunk']})")
+    try:
+        world_of(s)
+    except ValueError as e:
+        raise cli.UserError(f"--world: {e}") from None
     if not (math.isfinite(s["video_seconds"]) and s["video_seconds"] >= 0):
         raise cli.UserError("--video-seconds must be 0 or more")
     from mjx_cpg import rollout
 
     if rollout.Scenario(duration=s["duration"]).n_ticks() < 1:
         raise cli.UserError("--duration is shorter than one 10 ms control tick")
+
+
+def world_of(s: dict) -> tuple[str, float]:
+    """(terrain, slope in degrees) of a run's settings (runs from before --world: flat)."""
+    from mjx_cpg import world
+
+    return world.parse_world(s.get("world", "flat"))
 
 
 def ga_config(s: dict) -> ga.GAConfig:
@@ -225,6 +239,7 @@ class RunFolder:
         try:
             cfg = json.loads((self.path / "config.json").read_text())
             s = cfg["settings"]
+            s.setdefault("world", "flat")  # run folders from before --world
             assert cfg.get("schema") == SCHEMA and all(k in s for k in RUN_OPTIONS)
         except (json.JSONDecodeError, KeyError, AssertionError, TypeError):
             raise cli.UserError(f"--resume {self.path}: config.json is damaged or not an "
@@ -324,7 +339,8 @@ class Evolution:
         self.folder, self.config, self.s = folder, config, config["settings"]
         self.cfg = ga_config(self.s)
         self.impl = config["backend"]
-        self.scenario = rollout.Scenario(duration=self.s["duration"])
+        self.terrain, self.slope = world_of(self.s)
+        self.scenario = rollout.Scenario(duration=self.s["duration"], terrain=self.terrain)
         self.ev = _evaluator(self.scenario, self.impl, self.s["chunk"], devices)
         self.quiet = quiet
         self.root = jax.random.key(self.s["seed"])
@@ -355,7 +371,8 @@ class Evolution:
         state = ckpt.latest(state) or state
         self._trim_log(speed, repeat, int(state.generation))
         bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
-        template = self.ev.individuals(state.population, speed, xi, k_f)  # genes change per gen
+        template = self.ev.individuals(state.population, speed, xi, k_f,
+                                       slope_deg=self.slope)  # the GA changes the genes
         while not (stop := ga.should_stop(state, self.cfg))[0]:
             g = int(state.generation)
             key = jax.random.fold_in(run_key, g + 1)
@@ -521,12 +538,13 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
     measures), record the result in the table, and render the first `video_seconds` of it."""
     from mjx_cpg import controller, metrics, robot, rollout, video
 
-    m = robot.load_model()
+    terrain, slope = world_of(s)
+    m = robot.load_model(terrain=terrain)
     idx = robot.RobotIndex.resolve(m)
-    scenario = rollout.Scenario(duration=s["duration"])
+    scenario = rollout.Scenario(duration=s["duration"], terrain=terrain)
     entries = []
     for e in table.entries:
-        ind = controller.Individual.build(e.genes, e.xi, e.K_f)
+        ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope)
         acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
         qpos = rec.qpos
         fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
@@ -539,7 +557,8 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
             name = f"walk_v{e.speed_cm_s:g}.mp4"
             n = int(round(min(s["video_seconds"], s["duration"]) / scenario.control_dt))
             try:
-                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / name)
+                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / name,
+                                  slope_deg=slope)
                 check["video"] = name
             except cli.UserError as err:  # no OpenGL here: the table is what matters
                 print(f"note: no video ({err})", file=sys.stderr)

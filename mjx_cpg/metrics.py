@@ -31,11 +31,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import stability
+from mjx_cpg import stability, world
 from mjx_cpg.robot import Observation
 
-# A fall: the torso origin below this height (m; it stands at 0.278 m in the stand pose) or the
-# torso's z axis tilted more than FALL_TILT_DEG from vertical.
+# A fall: the torso origin below this height above the ground under it (m, along gravity; it
+# stands at 0.278 m in the stand pose) or the torso's z axis tilted more than FALL_TILT_DEG from
+# the vertical.
 FALL_HEIGHT_M = 0.18
 FALL_TILT_DEG = 50.0
 ZMP_MARGIN_THRESHOLD_M = 0.01
@@ -67,11 +68,14 @@ class Metrics:
     heading_change: jax.Array  # unwrapped heading change since the start (rad)
     path_sums: jax.Array  # (9,) sums of x, y, xx, yy, xy, xxx, yyy, xyy, xxy of the floor path
     #                       relative to the start, for the circle fit
+    max_x: jax.Array  # farthest torso x reached while standing (m; workspace progress)
+    push_onset: jax.Array  # (K,) each push's onset (s), +inf if it never came
+    push_impulse: jax.Array  # (K,) N s each push applied
 
 
-def torso_tilt(obs: Observation) -> jax.Array:
-    """Angle between the torso's z axis and the world vertical (rad)."""
-    return jnp.arccos(jnp.clip(obs.truth.torso_mat[2, 2], -1.0, 1.0))
+def torso_tilt(obs: Observation, gv: world.GroundView) -> jax.Array:
+    """Angle between the torso's z axis and the vertical, against gravity (rad)."""
+    return jnp.arccos(jnp.clip(obs.truth.torso_mat[:, 2] @ gv.up, -1.0, 1.0))
 
 
 def heading(obs: Observation) -> jax.Array:
@@ -90,41 +94,43 @@ def _path_terms(xy: jax.Array) -> jax.Array:
     return jnp.stack([x, y, x * x, y * y, x * y, x ** 3, y ** 3, x * y * y, x * x * y])
 
 
-def swing_samples(obs: Observation) -> tuple[jax.Array, jax.Array]:
-    """(feet in swing, of which clear and parallel), each 0..2."""
+def swing_samples(obs: Observation, gv: world.GroundView) -> tuple[jax.Array, jax.Array]:
+    """(feet in swing, of which clear of the ground under them and parallel to it), each 0..2."""
     load = obs.sensors.fsr.reshape(2, 4).sum(1)
     swing = load < stability.SUPPORT_FORCE_N
-    level = obs.truth.sole_mat[:, 2, 2] >= jnp.cos(jnp.deg2rad(SWING_PARALLEL_DEG))
-    good = swing & (obs.truth.sole_pos[:, 2] >= SWING_CLEARANCE_M) & level
+    level = gv.sole_level_cos >= jnp.cos(jnp.deg2rad(SWING_PARALLEL_DEG))
+    good = swing & (gv.sole_height >= SWING_CLEARANCE_M) & level
     return swing.sum(), good.sum()
 
 
-def init(obs: Observation) -> Metrics:
+def init(obs: Observation, gv: world.GroundView, pushes: world.PushState) -> Metrics:
     pos = obs.truth.torso_pos
-    z = pos[2]
+    z = gv.torso_height
     zero = jnp.zeros((), z.dtype)
     count = jnp.zeros((), jnp.int32)
-    tilt = torso_tilt(obs)
+    tilt = torso_tilt(obs, gv)
     return Metrics(start_pos=pos, last_pos=pos, min_height=z, max_tilt=tilt,
                    posture_tilt=tilt, max_posture_tilt=tilt,
                    fall_time=jnp.asarray(jnp.inf, z.dtype), diverged=jnp.asarray(False),
                    n=count, n_margin_ok=count, sum_margin=zero,
                    min_margin=jnp.asarray(jnp.inf, z.dtype), sum_sagittal_margin=zero,
                    n_swing=count, n_swing_good=count, yaw=heading(obs), heading_change=zero,
-                   path_sums=jnp.zeros(9, z.dtype))
+                   path_sums=jnp.zeros(9, z.dtype), max_x=pos[0], push_onset=pushes.onset,
+                   push_impulse=pushes.impulse)
 
 
-def update(m: Metrics, obs: Observation, t, dt: float) -> Metrics:
+def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.PushState, t,
+           dt: float) -> Metrics:
     tr = obs.truth
     finite = (jnp.all(jnp.isfinite(tr.torso_pos)) & jnp.all(jnp.isfinite(tr.torso_mat))
               & jnp.all(jnp.isfinite(obs.sensors.fsr)) & jnp.all(jnp.isfinite(tr.corners)))
-    tilt = torso_tilt(obs)
-    z = tr.torso_pos[2]
+    tilt = torso_tilt(obs, gv)
+    z = gv.torso_height
     fell_now = (z < FALL_HEIGHT_M) | (tilt > jnp.deg2rad(FALL_TILT_DEG)) | ~finite
     margin, sagittal = stability_margins(obs)
     yaw = heading(obs)
     turn = jnp.mod(yaw - m.yaw + jnp.pi, 2 * jnp.pi) - jnp.pi
-    n_swing, n_good = swing_samples(obs)
+    n_swing, n_good = swing_samples(obs, gv)
     posture = m.posture_tilt + (dt / POSTURE_TAU_S) * (tilt - m.posture_tilt)
 
     def keep(new, old):  # a non-finite sample leaves every running value as it was
@@ -151,6 +157,10 @@ def update(m: Metrics, obs: Observation, t, dt: float) -> Metrics:
         heading_change=keep(m.heading_change + turn, m.heading_change),
         path_sums=keep(m.path_sums + _path_terms(tr.torso_pos[:2] - m.start_pos[:2]),
                        m.path_sums),
+        max_x=jnp.where(finite & ~fell_now & jnp.isinf(m.fall_time),
+                        jnp.maximum(m.max_x, tr.torso_pos[0]), m.max_x),
+        push_onset=pushes.onset,
+        push_impulse=pushes.impulse,
     )
 
 
@@ -191,6 +201,7 @@ def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
         "diverged": m.diverged,
         "heading_change_deg": jnp.rad2deg(m.heading_change),
         "path_radius_m": path_radius(m),
+        "farthest_x_m": m.max_x - m.start_pos[..., 0],
     }
 
 

@@ -2,9 +2,10 @@
 
 The paper leaves the phase-resetting controller's target phase open (section II.E). This sweep
 measures it: the same head push at the paper's event (left single support, right foot at its
-highest, the first after `--after` s; found from the open-loop walk's true foot heights, as an
-experimenter would) for each of four azimuths, against every target phase in `--step` degrees,
-plus the open loop, all walked in one batched C MuJoCo call with only the reset controller on.
+highest, the first after `--after` s: world.support_event, from the true foot heights as an
+experimenter would find it) for each of four azimuths, against every target phase in `--step`
+degrees, plus the open loop, all walked in one batched C MuJoCo call with only the reset
+controller on (before the push every walk is the same, so the event comes at the same time).
 Per azimuth the choice is the middle of the longest run of target phases that survive
 (`--survive` s after the push); where none does, the phase whose fall comes latest.
 
@@ -19,31 +20,14 @@ import json
 import pathlib
 import sys
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from mjx_cpg import cli, feedback
 from mjx_cpg.tables import load_table
 
 AZIMUTHS = (0.0, 90.0, 180.0, 270.0)  # front, left, back, right: feedback.PUSH_DIRECTIONS
-
-
-def support_event(m, idx, rec, after_s: float, dt: float) -> float:
-    """Time (s) of the first tick after `after_s` in left single support (right foot unloaded)
-    with the right sole at a local maximum of its height (true pose: the experimenter's view)."""
-    import mujoco
-
-    d = mujoco.MjData(m)
-    z = []
-    for q in rec.qpos:
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        z.append(d.site_xpos[idx.sole_sites[1], 2])
-    z, right, left = np.array(z), np.asarray(rec.trace.f_right), np.asarray(rec.trace.f_left)
-    for k in range(int(round(after_s / dt)), len(z) - 1):
-        if right[k] < 1.0 and left[k] > 1.0 and z[k] >= z[k - 1] and z[k] > z[k + 1]:
-            return (k + 1) * dt  # the state after tick k, where the next tick starts
-    raise cli.UserError(f"no left single support with the right foot up after {after_s:g} s "
-                        "(did the gait fall?)")
 
 
 def choose(phases: np.ndarray, survived: np.ndarray, fall_after: np.ndarray) -> float:
@@ -68,26 +52,26 @@ def sweep(table: str, speed: float, force: float, duration: float, step: float, 
     m = robot.load_model()
     idx = robot.RobotIndex.resolve(m)
     dt = 0.01
-    ind = controller.Individual.build(entry.genes, entry.xi, entry.K_f)
-    _, rec = rollout.rollout_mujoco(m, idx, ind, rollout.Scenario(duration=after + 3.0),
-                                    record=True)
-    t0 = support_event(m, idx, rec, after, dt)
     phases = np.arange(0.0, 360.0, step)
     rows = [(az, ph) for az in AZIMUTHS for ph in [*phases, None]]  # None: open loop
     n = len(rows)
-    push = world.Push(force_n=np.full(n, force, np.float32), duration_s=np.full(n, duration,
-                                                                                  np.float32),
-                      azimuth_deg=np.array([az for az, _ in rows], np.float32),
-                      start_s=np.full(n, t0, np.float32), rectangular=np.zeros(n, np.float32))
+    push = jax.vmap(lambda az: world.push(force, duration, az, after, at_support=True))(
+        jnp.asarray([az for az, _ in rows], jnp.float32))
     target = np.array([[0.0 if ph is None else ph] * 4 for _, ph in rows], np.float32)
     threshold = np.array([np.inf if ph is None else float(feedback.DEFAULT_GAINS["reset_threshold"])
                           for _, ph in rows], np.float32)
     gains = feedback.gains(reset_phase_deg=target, reset_threshold=threshold)
     inds = controller.Individual.build(np.tile(np.asarray(entry.genes, np.float32), (n, 1)),
                                        entry.xi, entry.K_f, gains=gains, push=push)
-    sc = rollout.Scenario(duration=t0 + survive, feedback=feedback.Switches(reset=True))
+    sc = rollout.Scenario(duration=after + 1.3 * entry.K_f * 1.61 + survive,
+                          feedback=feedback.Switches(reset=True))  # a CPG period, then survive
     acc, recs = rollout.walk_mujoco(m, idx, inds, sc, threads=threads, record=True)
-    fall = np.asarray(acc.fall_time)
+    onsets = np.asarray(acc.push_onset)[:, 0]
+    if not np.isfinite(onsets).all() or np.ptp(onsets) > 1e-6:
+        raise cli.UserError(f"the gait gave no single push instant after {after:g} s (did it "
+                            "fall, or not lift its right foot?)")
+    t0 = float(onsets[0])
+    fall = np.where(np.asarray(acc.fall_time) > t0 + survive, np.inf, np.asarray(acc.fall_time))
     k0 = int(round(t0 / dt))
     walks = []
     for i, (az, ph) in enumerate(rows):
@@ -103,7 +87,7 @@ def sweep(table: str, speed: float, force: float, duration: float, step: float, 
         ok = np.array([w["survived"] for w in mine])
         after_s = np.array([survive if w["survived"] else w["fall_after_push_s"] for w in mine])
         choice[name] = choose(phases, ok, after_s)
-    impulse = float(np.asarray(recs.push_n[0]).sum() * dt)
+    impulse = float(np.asarray(acc.push_impulse)[0, 0])
     return {"table": table, "speed_cm_s": speed, "force_n": force, "duration_s": duration,
             "profile": "half-sine", "impulse_Ns": impulse, "event_time_s": t0,
             "survive_s": survive, "step_deg": step, "reset_delay_s":

@@ -140,7 +140,8 @@ class PopulationEvaluator:
         # lean: the model leaves out what the walk never reads (robot.load_model(lean=True)),
         # keeping the IMU when an enabled controller reads it; the walks are the same (False:
         # the full model, the A/B baseline of profile_generation.py).
-        self.model = robot.load_model(scene, lean=lean, imu=scenario.feedback.needs_imu)
+        self.model = robot.load_model(scene, lean=lean, imu=scenario.feedback.needs_imu,
+                                      terrain=scenario.terrain)
         if timestep is not None:  # e.g. a finer step for the quality guard (quality.py)
             self.model.opt.timestep = timestep
         self.idx = robot.RobotIndex.resolve(self.model)

@@ -47,8 +47,13 @@ def import_mjx():
     return mjx
 
 
-def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False) -> mujoco.MjModel:
+def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False,
+               terrain: str = "flat") -> mujoco.MjModel:
     """A scene of models/ (default: flat ground) compiled by C MuJoCo.
+
+    terrain="workspace" adds the paper's workspace (world.WORKSPACE) to the flat floor: three
+    boxes whose top faces are the ascent, the flat top and the descent, each in contact with the
+    eight sole spheres (explicit pairs, as the floor is).
 
     lean=True: the same physics with less work per step, for batched evaluation. It leaves out
     the orientation sensor (truth, read by no controller), the IMU sensors unless `imu` (the
@@ -60,9 +65,15 @@ def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False) 
     path = models_dir() / scene
     if not path.is_file():
         raise FileNotFoundError(f"no scene {scene} in {models_dir()}")
-    if not lean:
+    if not lean and terrain == "flat":
         return mujoco.MjModel.from_xml_path(str(path))
     spec = mujoco.MjSpec.from_file(str(path))
+    if terrain == "workspace":
+        add_workspace(spec)
+    elif terrain != "flat":
+        raise ValueError(f"unknown terrain {terrain!r}")
+    if not lean:
+        return spec.compile()
     dropped = TRUTH_SENSORS + (() if imu else IMU_SENSORS)
     for element in ([s for s in spec.sensors if s.name in dropped]
                     + list(spec.cameras) + list(spec.lights)):
@@ -71,6 +82,32 @@ def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False) 
     if not (m.dof_frictionloss.any() or m.tendon_frictionloss.any()):
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
     return m
+
+
+def add_workspace(spec: mujoco.MjSpec) -> None:
+    """The workspace's ramps and top as boxes 5 cm thick under their top faces, paired with the
+    sole spheres like the floor (same friction)."""
+    import math
+
+    from mjx_cpg.world import WORKSPACE
+
+    floor_pairs = [p for p in spec.pairs if p.geomname1 == "floor"]
+    thick, half_w = 0.025, WORKSPACE.width / 2
+    (x0, h0), (x1, h1), (x2, h2), (x3, h3) = WORKSPACE.knots
+    for name, (xa, ha), (xb, hb) in (("ascent", (x0, h0), (x1, h1)), ("top", (x1, h1), (x2, h2)),
+                                     ("descent", (x2, h2), (x3, h3))):
+        length = math.hypot(xb - xa, hb - ha)
+        a = math.atan2(hb - ha, xb - xa)  # the face's rise; the box turns by -a about y
+        normal = (-math.sin(a), 0.0, math.cos(a))
+        centre = [(xa + xb) / 2 - thick * normal[0], 0.0, (ha + hb) / 2 - thick * normal[2]]
+        spec.worldbody.add_geom(
+            name=f"workspace_{name}", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[length / 2, half_w, thick], pos=centre,
+            quat=[math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0], rgba=[0.55, 0.45, 0.35, 1],
+            contype=0, conaffinity=0)
+        for p in floor_pairs:
+            spec.add_pair(geomname1=f"workspace_{name}", geomname2=p.geomname2,
+                          condim=p.condim, friction=p.friction)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """Walks: sensors -> controller -> pushes -> physics -> metrics, per 10 ms control tick.
 
-`tick` is that control tick, written once in jax for one robot, and both backends loop over it:
+`tick` is that control tick, written once in jax for one robot, and both backends loop over it
+(the world's gravity, `world.gravity`, is each robot's own: its slope):
 * `rollout_mjx`: a `lax.scan` over ticks with MJX physics substeps, for one robot (vmap it over a
   population outside); running metrics in the carry, a record only when asked.
 * `walk_mujoco`: C MuJoCo (`mujoco.batch`, every core) steps any number of robots, the same tick
@@ -35,6 +36,7 @@ class Scenario:
     control_dt: float = 0.01  # s; NAO's 10 ms servo cycle; the CPG's RK4 step
     ramp_s: float = 1.0  # s of blend from the stand pose into the gait
     feedback: feedback.Switches = feedback.Switches()  # the controllers that run (all off: open loop)
+    terrain: str = "flat"  # world.TERRAINS; slopes are per robot (Individual.ground)
 
     def n_ticks(self) -> int:
         return int(round(self.duration / self.control_dt))
@@ -54,30 +56,45 @@ class Record:
 
     qpos: jax.Array  # (n, nq)
     trace: controller.Trace  # leaves (n, ...)
-    push_n: jax.Array  # (n,) push magnitude applied over the tick, N
+    push_force: jax.Array  # (n, 3) force on the head over the tick, N (world frame)
 
 
-def tick(ind: controller.Individual, cs: controller.State, acc: metrics.Metrics, obs, k,
-         idx: RobotIndex, scenario: Scenario):
-    """One control tick of one robot: metrics see the observation, the controller its sensors.
-    Returns (controller state, metrics, controls, head force (3,), Trace)."""
-    t = k * scenario.control_dt
-    acc = metrics.update(acc, obs, t, scenario.control_dt)
-    cs, ctrl, trace = controller.tick(ind, cs, obs.sensors, t, idx, scenario.feedback,
-                                      scenario.control_dt, scenario.ramp_s)
-    force = world.head_force(ind.push, obs.truth, t, scenario.control_dt)
-    return cs, acc, ctrl, force, trace
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class State:
+    """One robot's walk state besides the physics: controller, pushes, running metrics."""
+
+    controller: controller.State
+    pushes: world.PushState
+    metrics: metrics.Metrics
 
 
-def start(ind: controller.Individual, obs):
-    """(controller state, metrics) at t = 0."""
-    return controller.init(ind, obs.sensors), metrics.init(obs)
+def tick(ind: controller.Individual, st: State, obs, k, idx: RobotIndex, scenario: Scenario):
+    """One control tick of one robot: the metrics see the observation, the controller its
+    sensors, the pushes the true pose. Returns (State, controls, head force (3,), Trace)."""
+    t, dt = k * scenario.control_dt, scenario.control_dt
+    acc = metrics.update(st.metrics, obs, world.view(scenario.terrain, ind.ground, obs.truth),
+                         st.pushes, t, dt)
+    cs, ctrl, trace = controller.tick(ind, st.controller, obs.sensors, t, idx, scenario.feedback,
+                                      dt, scenario.ramp_s)
+    ps, force = world.push_step(ind.push, st.pushes, obs.truth, obs.sensors.fsr, t, dt)
+    return State(controller=cs, pushes=ps, metrics=acc), ctrl, force, trace
 
 
-def finish(acc: metrics.Metrics, obs, scenario: Scenario) -> metrics.Metrics:
+def start(ind: controller.Individual, obs, scenario: Scenario) -> State:
+    """The walk's State at t = 0."""
+    ps = world.push_init(ind.push, obs.truth)
+    gv = world.view(scenario.terrain, ind.ground, obs.truth)
+    return State(controller=controller.init(ind, obs.sensors), pushes=ps,
+                 metrics=metrics.init(obs, gv, ps))
+
+
+def finish(ind: controller.Individual, st: State, obs, scenario: Scenario) -> metrics.Metrics:
     """The metrics' last sample, at the end of the walk."""
     n = scenario.n_ticks()
-    return metrics.update(acc, obs, n * scenario.control_dt, scenario.control_dt)
+    gv = world.view(scenario.terrain, ind.ground, obs.truth)
+    return metrics.update(st.metrics, obs, gv, st.pushes, n * scenario.control_dt,
+                          scenario.control_dt)
 
 
 def open_loop_controls(ind: controller.Individual, idx: RobotIndex, scenario: Scenario):
@@ -116,20 +133,23 @@ def buffer_overflow(d) -> jax.Array:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Carry:
-    """The MJX scan's carry: physics, controller, running metrics, overflow flag."""
+    """The MJX scan's carry: physics, the walk's State, overflow flag."""
 
     data: Any
-    controller: controller.State
-    metrics: metrics.Metrics
+    walk: State
     overflow: jax.Array
 
 
 def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenario,
                 n_substeps: int, record: bool = False):
-    """Walk one robot from mjx.Data d0. Returns (Metrics, overflow, Record or None); `overflow`
-    is True if any physics buffer overflowed (MJX-Warp): the walk must not be trusted."""
+    """Walk one robot from mjx.Data d0 (forward-computed again under the robot's own gravity).
+    Returns (Metrics, overflow, Record or None); `overflow` is True if any physics buffer
+    overflowed (MJX-Warp): the walk must not be trusted."""
     mjx = import_mjx()
     head = idx.head_body
+    mx = mx.replace(opt=mx.opt.replace(gravity=world.gravity(ind.ground).astype(
+        mx.opt.gravity.dtype)))
+    d0 = mjx.forward(mx, d0)
 
     def substep(_, carry):
         d, overflow = carry
@@ -137,18 +157,16 @@ def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: S
         return d, overflow | buffer_overflow(d)
 
     def body(c: Carry, k):
-        cs, acc, ctrl, force, trace = tick(ind, c.controller, c.metrics, observe_data(idx, c.data),
-                                           k, idx, scenario)
+        st, ctrl, force, trace = tick(ind, c.walk, observe_data(idx, c.data), k, idx, scenario)
         xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
         d, overflow = jax.lax.fori_loop(0, n_substeps, substep,
                                         (c.data.replace(ctrl=ctrl, xfrc_applied=xfrc), c.overflow))
-        out = Record(qpos=d.qpos, trace=trace, push_n=jnp.linalg.norm(force)) if record else None
-        return Carry(data=d, controller=cs, metrics=acc, overflow=overflow), out
+        out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None
+        return Carry(data=d, walk=st, overflow=overflow), out
 
-    cs, acc = start(ind, observe_data(idx, d0))
-    c, rec = jax.lax.scan(body, Carry(d0, cs, acc, jnp.asarray(False)),
-                          jnp.arange(scenario.n_ticks()))
-    return finish(c.metrics, observe_data(idx, c.data), scenario), c.overflow, rec
+    c, rec = jax.lax.scan(body, Carry(d0, start(ind, observe_data(idx, d0), scenario),
+                                      jnp.asarray(False)), jnp.arange(scenario.n_ticks()))
+    return finish(ind, c.walk, observe_data(idx, c.data), scenario), c.overflow, rec
 
 
 def diverged_in_c(warnings) -> np.ndarray:
@@ -163,13 +181,13 @@ def _batched(idx: RobotIndex, scenario: Scenario, record: bool):
     the tick returns its Trace only for a record (each output costs a transfer every tick)."""
     obs = lambda arrays: observe(idx, *arrays)  # noqa: E731
 
-    def one_tick(ind, cs, acc, a, k):
-        cs, acc, ctrl, force, trace = tick(ind, cs, acc, obs(a), k, idx, scenario)
-        return cs, acc, ctrl, force, (trace if record else None)
+    def one_tick(ind, st, a, k):
+        st, ctrl, force, trace = tick(ind, st, obs(a), k, idx, scenario)
+        return st, ctrl, force, (trace if record else None)
 
-    start_b = jax.jit(jax.vmap(lambda ind, a: start(ind, obs(a))))
-    tick_b = jax.jit(jax.vmap(one_tick, in_axes=(0, 0, 0, 0, None)))
-    finish_b = jax.jit(jax.vmap(lambda acc, a: finish(acc, obs(a), scenario)))
+    start_b = jax.jit(jax.vmap(lambda ind, a: start(ind, obs(a), scenario)))
+    tick_b = jax.jit(jax.vmap(one_tick, in_axes=(0, 0, 0, None)))
+    finish_b = jax.jit(jax.vmap(lambda ind, st, a: finish(ind, st, obs(a), scenario)))
     return start_b, tick_b, finish_b
 
 
@@ -184,28 +202,29 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
     b = batch.Batch(m, nsim=pop, nthread=threads or os.cpu_count() or 1)
     fields = [b.bind(f) for f in OBSERVED_FIELDS]
     ctrl, xfrc = b.bind("ctrl"), b.bind("xfrc_applied")
+    b.expand("opt.gravity")[:] = world.gravity(inds.ground, xp=np)
     b.reset(keyframe=idx.stand_key)  # and mj_forward: sensors and poses at t = 0
     recs = []
     with jax.default_device(jax.devices("cpu")[0]):
         start_b, tick_b, finish_b = _batched(idx, scenario, record)
         arrays = lambda: [np.asarray(f) for f in fields]  # noqa: E731
-        cs, acc = start_b(inds, arrays())
+        st = start_b(inds, arrays())
         for k in range(n):
-            cs, acc, c, force, trace = tick_b(inds, cs, acc, arrays(), k)
+            st, c, force, trace = tick_b(inds, st, arrays(), k)
             ctrl[:] = np.asarray(c)
             xfrc[:, idx.head_body, :3] = np.asarray(force)
             b.step(nstep=n_sub)
             if record:
                 recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
-                             jax.device_get(trace), np.linalg.norm(np.asarray(force), axis=-1)))
-        acc = finish_b(acc, arrays())
+                             jax.device_get(trace), np.asarray(force)))
+        acc = finish_b(inds, st, arrays())
     acc = dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(b.warning))
     rec = None
     if record:
-        qpos, traces, push = zip(*recs)
+        qpos, traces, force = zip(*recs)
         rec = Record(qpos=np.stack(qpos, 1),
                      trace=jax.tree.map(lambda *a: np.stack(a, 1), *traces),
-                     push_n=np.stack(push, 1))
+                     push_force=np.stack(force, 1))
     return acc, rec
 
 

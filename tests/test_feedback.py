@@ -267,3 +267,24 @@ def test_phase_sweep_command_writes_its_sweep(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "mjx_cpg.phase_sweep", "--force", "-3"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--force must be positive" in bad.stderr
+
+
+def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):
+    """evaluate uses a table entry's `feedback` block (tables without one still load), and
+    --gains overrides it."""
+    from mjx_cpg import evaluate
+
+    entry = tables.paper_table().entry(5.0)
+    doc = tables.to_json(tables.ParamTable((entry,)))
+    doc["speeds"][0]["feedback"] = feedback.gains_to_json(feedback.gains(k1=-0.9))
+    path = tmp_path / "table.json"
+    path.write_text(json.dumps(doc))
+    loaded = tables.load_table(str(path)).entry(5.0)
+    assert float(evaluate.entry_gains(loaded).k1) == pytest.approx(-0.9)
+    assert float(evaluate.entry_gains(entry).k1) == feedback.DEFAULT_GAINS["k1"]
+    doc["speeds"][0]["feedback"] = {"k1": 1.0}
+    path.write_text(json.dumps(doc))
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", str(path), "--speed", "5",
+                        "--feedback", "posture", "--duration", "0.1"], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "missing field" in r.stderr and "Traceback" not in r.stderr

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_cpg import controller, evaluate, metrics, robot, rollout, tables
+from mjx_cpg import controller, evaluate, metrics, robot, rollout, tables, world
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +80,10 @@ def test_paper_gait_walks_forward_upright(setup):
     assert s["max_torso_inclination_deg"] < 16.0
 
 
+PUSHES = world.PushState(onset=jnp.full(1, jnp.inf), right_z=jnp.zeros(2),
+                         impulse=jnp.zeros(1))
+
+
 def _obs(z=0.28, tilt_deg=0.0, nan=False):
     c, s = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
     pos = np.array([0.1, 0.02, np.nan if nan else z])
@@ -91,18 +95,26 @@ def _obs(z=0.28, tilt_deg=0.0, nan=False):
     return robot.Observation(sensors=sensors, truth=truth)
 
 
+def _update(acc, obs, t):
+    return metrics.update(acc, obs, world.view("flat", world.ground(), obs.truth), PUSHES, t, 0.01)
+
+
+def _init(obs):
+    return metrics.init(obs, world.view("flat", world.ground(), obs.truth), PUSHES)
+
+
 def test_metrics_fall_tilt_and_divergence():
-    acc = metrics.init(_obs())
-    acc = metrics.update(acc, _obs(tilt_deg=20.0), 0.5, 0.01)
+    acc = _init(_obs())
+    acc = _update(acc, _obs(tilt_deg=20.0), 0.5)
     assert not np.isfinite(acc.fall_time) and np.degrees(acc.max_tilt) == pytest.approx(20, abs=1e-3)
-    acc = metrics.update(acc, _obs(z=0.1), 1.5, 0.01)
-    acc = metrics.update(acc, _obs(z=0.05), 2.0, 0.01)
+    acc = _update(acc, _obs(z=0.1), 1.5)
+    acc = _update(acc, _obs(z=0.05), 2.0)
     assert float(acc.fall_time) == 1.5 and float(acc.min_height) == pytest.approx(0.05)
-    acc = metrics.update(acc, _obs(nan=True), 2.5, 0.01)
+    acc = _update(acc, _obs(nan=True), 2.5)
     s = metrics.summary(acc, 3.0)
     assert s["diverged"] and s["fell"] and s["fall_time_s"] == 1.5
     assert np.isfinite(s["min_torso_height_m"]) and np.isfinite(s["velocity_cm_s"])
-    acc = metrics.update(metrics.init(_obs()), _obs(tilt_deg=60.0), 0.7, 0.01)
+    acc = _update(_init(_obs()), _obs(tilt_deg=60.0), 0.7)
     assert float(acc.fall_time) == pytest.approx(0.7)
 
 

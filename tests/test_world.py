@@ -1,0 +1,185 @@
+"""Worlds: slopes by rotated gravity against the geometric slope, the workspace, pushes."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_cpg import controller, feedback, metrics, population, robot, rollout, tables, world
+
+PAPER5 = tables.paper_table().entry(5.0)
+
+
+def walk_c(seconds, slope=0.0, push=None, record=False, terrain="flat"):
+    m = robot.load_model(terrain=terrain)
+    idx = robot.RobotIndex.resolve(m)
+    ind = controller.Individual.build(PAPER5.genes, PAPER5.xi, PAPER5.K_f, push=push,
+                                      slope_deg=slope)
+    sc = rollout.Scenario(duration=seconds, terrain=terrain)
+    return rollout.rollout_mujoco(m, idx, ind, sc, record=record)
+
+
+def test_standing_on_a_slope_weighs_the_same_and_leans_the_same_against_gravity():
+    """The stand pose on a 10-degree ascent (rotated gravity), its ankles turned by the slope so
+    that the body stands as it does on flat ground: the FSRs carry the weight (the normal load,
+    weight x cos 10: friction carries the rest), and the inclination measured against gravity
+    is the flat ground's (against the slope's normal it would be 10 degrees off)."""
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    weight = m.body_subtreemass[1] * world.GRAVITY
+    out = {}
+    for slope in (0.0, 10.0):
+        g = world.ground(slope)
+        m.opt.gravity[:] = world.gravity(g, xp=np)
+        d = robot.stand_data(m, idx)
+        for name in ("LAnklePitch", "RAnklePitch"):
+            d.ctrl[m.actuator(name).id] -= np.radians(slope)
+        mujoco.mj_step(m, d, nstep=300)
+        obs = robot.observe_data(idx, d)
+        tilt = metrics.torso_tilt(obs, world.view("flat", g, obs.truth))
+        out[slope] = (float(obs.sensors.fsr.sum()), float(np.degrees(tilt)))
+        assert out[slope][0] == pytest.approx(weight * np.cos(np.radians(slope)), rel=0.03)
+    assert out[10.0][1] == pytest.approx(out[0.0][1], abs=1.0)
+
+
+def test_rotated_gravity_is_the_geometric_slope():
+    """The same 2 s walk on a 10-degree slope two ways in C MuJoCo: gravity rotated on the flat
+    scene, and the floor tilted under normal gravity (world.tilted_scene, the robot's start pose
+    turned with it): the same trajectory in the slope's frame."""
+    slope = 10.0
+    _, rec = walk_c(2.0, slope, record=True)
+    tilted = world.tilted_scene(slope)
+    idx = robot.RobotIndex.resolve(tilted)
+    d = robot.stand_data(tilted, idx)
+    d.qpos[:] = world.to_tilted(d.qpos, slope)
+    mujoco.mj_forward(tilted, d)
+    q = []
+    for c in np.asarray(rec_controls(slope)):
+        d.ctrl[:] = c
+        mujoco.mj_step(tilted, d, nstep=2)
+        q.append(d.qpos.copy())
+    expected = world.to_tilted(rec.qpos, slope)
+    assert np.abs(expected[-1, :3] - expected[0, :3]).max() > 0.02  # it walked
+    np.testing.assert_allclose(np.array(q)[:, :3], expected[:, :3], atol=2e-3)
+
+
+def rec_controls(slope):
+    """The open-loop controls of the paper's gait (they do not depend on the ground)."""
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    ind = controller.Individual.build(PAPER5.genes, PAPER5.xi, PAPER5.K_f, slope_deg=slope)
+    return rollout.open_loop_controls(ind, idx, rollout.Scenario(duration=2.0))
+
+
+def test_a_batched_slope_sweep_equals_the_walks_one_by_one():
+    slopes = np.array([-6.0, 0.0, 6.0], np.float32)
+    genes = np.tile(np.asarray(PAPER5.genes, np.float32), (3, 1))
+    sc = rollout.Scenario(duration=2.0)
+    ev = population.PopulationEvaluator(sc, impl="jax")
+    batch = ev.evaluate(controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f,
+                                                    slope_deg=slopes), 5.0)
+    for i, s in enumerate(slopes):
+        alone = ev.evaluate(controller.Individual.build(genes[:1], PAPER5.xi, PAPER5.K_f,
+                                                        slope_deg=s), 5.0)
+        np.testing.assert_allclose(alone.metrics.last_pos[0], batch.metrics.last_pos[i],
+                                   atol=1e-3)
+    x = np.asarray(batch.metrics.last_pos[:, 0] - batch.metrics.start_pos[:, 0])
+    assert x[0] > x[1] > x[2]  # downhill goes farther than flat, uphill less
+    c = population.PopulationEvaluator(sc, impl="mujoco", threads=2).evaluate(
+        controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, slope_deg=slopes), 5.0)
+    np.testing.assert_allclose(c.metrics.last_pos, batch.metrics.last_pos, atol=2e-3)
+
+
+def test_the_same_push_changes_the_torso_velocity_alike_in_mjx_and_c_mujoco():
+    """A 30 N rectangular push to the left for 0.1 s at 1.5 s (3 N s on a 5.3 kg robot): the
+    torso's sideways velocity over the push changes alike in both engines (within 10 %)."""
+    push = world.push(30.0, 0.1, 90.0, 1.5, "rectangular")
+    _, rec_c = walk_c(1.7, push=push, record=True)
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    ind = controller.Individual.build(PAPER5.genes, PAPER5.xi, PAPER5.K_f, push=push)
+    sc = rollout.Scenario(duration=1.7)
+    walk = jax.jit(lambda ind: rollout.rollout_mjx(
+        robot.import_mjx().put_model(m), rollout.mjx_initial_data(m, idx), idx, ind, sc,
+        sc.n_substeps(m), record=True))
+    _, _, rec_j = jax.device_get(walk(ind))
+
+    def dy(q):  # change of sideways torso velocity over the push (ticks 149..160)
+        v = np.diff(q[:, 1]) / 0.01
+        return v[159] - v[148]
+
+    np.testing.assert_allclose(np.linalg.norm(rec_c.push_force, axis=1).sum() * 0.01, 3.0, rtol=1e-5)
+    a, b = dy(rec_c.qpos), dy(np.asarray(rec_j.qpos))
+    assert a > 0.1 and b == pytest.approx(a, rel=0.1)
+
+
+def test_support_push_comes_in_left_single_support_with_the_right_foot_up():
+    push = world.push(0.0, 0.1, 0.0, 3.0, at_support=True)  # 0 N: only its onset matters
+    acc, rec = walk_c(5.0, push=push, record=True)
+    t = float(acc.push_onset[0])
+    assert 3.0 <= t <= 3.0 + 1.3 * PAPER5.K_f * 1.61  # within one CPG period
+    k = int(round(t / 0.01))
+    assert rec.trace.f_right[k] < 1.0 and rec.trace.f_left[k] > 20.0
+    m = robot.load_model()
+    d = mujoco.MjData(m)
+    z = []
+    for q in rec.qpos[k - 30:k + 30]:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        z.append(d.site_xpos[m.site("RSole").id, 2])
+    assert np.argmax(z) in (28, 29, 30)  # the right sole's highest point, within a tick
+
+
+def test_workspace_surface_height_is_the_built_terrain():
+    m = robot.load_model(terrain="workspace")
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    (x0, _), (x1, h), (x2, _), (x3, _) = world.WORKSPACE.knots
+    assert h == pytest.approx((x1 - x0) * np.tan(np.radians(10.0)))
+    for x in (0.1, x0 + 0.05, (x0 + x1) / 2, x1 + 0.1, (x2 + x3) / 2, x3 + 0.2):
+        geom = np.array([-1], np.int32)
+        dist = mujoco.mj_ray(m, d, np.array([x, 0.4, 1.0]), np.array([0.0, 0.0, -1.0]), None, 1,
+                             -1, geom)
+        assert 1.0 - dist == pytest.approx(float(world.surface_height("workspace", x)), abs=1e-6)
+    assert float(world.surface_height("workspace", -0.5)) == 0.0
+
+
+def test_parse_world_and_push():
+    assert world.parse_world("slope:-12.5") == ("flat", -12.5)
+    assert world.parse_world("workspace") == ("workspace", 0.0)
+    p = world.parse_push("20,0.2,270,support,rectangular")
+    assert float(p.force_n[0]) == 20 and float(p.at_support[0]) == 1.0
+    assert float(p.rectangular[0]) == 1.0 and float(p.start_s[0]) == 10.0
+    assert float(world.parse_push("paper").force_n[0]) == world.PAPER_PUSH["force_n"]
+    assert float(world.push_magnitude(world.push(10.0, 0.2), jnp.zeros(1), 0.1)[0]) == \
+        pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--world", "slope:31"], "limited to +/-30"),
+    (["--world", "moon"], "unknown world 'moon'"),
+    (["--push", "20,0.1,0"], "expected FORCE_N,DURATION_S,AZIMUTH_DEG,WHEN"),
+    (["--push", "20,fast,0,3"], "must be numbers"),
+    (["--push=-5,0.1,0,3"], "force must be >= 0"),
+])
+def test_world_bad_input_is_one_line_and_exit_2(args, message):
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", "paper", "--speed", "5", *args],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_evaluate_reports_the_world_and_its_pushes():
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", "paper", "--speed", "5",
+                        "--duration", "2.5", "--world", "slope:5", "--push", "10,0.2,0,1.5",
+                        "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["world"] == "slope:5"
+    (p,) = out["pushes"]
+    assert p["time_s"] == pytest.approx(1.5) and p["impulse_Ns"] == pytest.approx(
+        10 * 0.2 * 2 / np.pi, rel=0.02)

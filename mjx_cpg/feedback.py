@@ -89,8 +89,9 @@ class Gains:
 
 
 # Hand-set on the paper's 5 cm/s gait, C MuJoCo, 20 s on flat ground, one controller at a time
-# (docs/design.md, "Closed loop"): k1 -0.4 lowers the sustained lean from 11.4 to 10.3 degrees
-# (+0.2 raises it to 14.2: the sign check); k3 5e-4 cuts the lateral drift from 0.14 to 0.01 m;
+# (docs/design.md, "Closed loop"): k1 -0.4 lowers the largest sustained lean from 11.4 degrees
+# to the stand pose's 10.3 (+0.2 raises it to 14.2: the sign check); k3 5e-4 cuts the lateral
+# drift from 0.14 to 0.01 m;
 # the stride loop with kappa 3 cm leaves the flat walk as it is. The detection threshold sits above
 # the walking's own peaks (5.6 m/s^2 at 1..9 cm/s); the target phases are the choice of the sweep
 # in docs/data/phase-sweep-paper-v5/ (`python -m mjx_cpg.phase_sweep`).

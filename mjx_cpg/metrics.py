@@ -10,6 +10,8 @@ Definitions (the paper leaves them open; fitness.py explains how they are scored
   lateral deviation: |y| displacement, the distance from the straight path at the end.
 * ZMP and stability margins: stability.py, from the eight corner forces (the FSRs) at the
   corners' true positions in the floor plane.
+* distance along the path (turning walks): the length of the torso's floor path smoothed by a
+  PATH_TAU_S moving average, which removes the sideways sway of each step.
 * heading: the yaw of the torso's x axis, unwrapped tick by tick (heading_change_deg > 0:
   counterclockwise); path radius: the radius of the circle fitted to the torso's floor path by
   least squares (Kasa's algebraic fit, from running sums), reported when the heading turned by
@@ -44,6 +46,7 @@ SWING_CLEARANCE_M = 0.01
 SWING_PARALLEL_DEG = 10.0
 POSTURE_TAU_S = 0.5
 MIN_TURN_DEG_FOR_RADIUS = 10.0
+PATH_TAU_S = 1.0  # smoothing of the path whose length is measured: removes the sideways sway
 
 
 @jax.tree_util.register_dataclass
@@ -69,6 +72,8 @@ class Metrics:
     path_sums: jax.Array  # (9,) sums of x, y, xx, yy, xy, xxx, yyy, xyy, xxy of the floor path
     #                       relative to the start, for the circle fit
     max_x: jax.Array  # farthest torso x reached while standing (m; workspace progress)
+    smooth_xy: jax.Array  # (2,) the torso's floor position, moving average over PATH_TAU_S
+    path_length: jax.Array  # length of that smoothed path (m): the distance along the path
     push_onset: jax.Array  # (K,) each push's onset (s), +inf if it never came
     push_impulse: jax.Array  # (K,) N s each push applied
 
@@ -115,7 +120,8 @@ def init(obs: Observation, gv: world.GroundView, pushes: world.PushState) -> Met
                    n=count, n_margin_ok=count, sum_margin=zero,
                    min_margin=jnp.asarray(jnp.inf, z.dtype), sum_sagittal_margin=zero,
                    n_swing=count, n_swing_good=count, yaw=heading(obs), heading_change=zero,
-                   path_sums=jnp.zeros(9, z.dtype), max_x=pos[0], push_onset=pushes.onset,
+                   path_sums=jnp.zeros(9, z.dtype), max_x=pos[0], smooth_xy=pos[:2],
+                   path_length=zero, push_onset=pushes.onset,
                    push_impulse=pushes.impulse)
 
 
@@ -130,6 +136,7 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
     margin, sagittal = stability_margins(obs)
     yaw = heading(obs)
     turn = jnp.mod(yaw - m.yaw + jnp.pi, 2 * jnp.pi) - jnp.pi
+    smooth = m.smooth_xy + (dt / PATH_TAU_S) * (tr.torso_pos[:2] - m.smooth_xy)
     n_swing, n_good = swing_samples(obs, gv)
     posture = m.posture_tilt + (dt / POSTURE_TAU_S) * (tilt - m.posture_tilt)
 
@@ -159,6 +166,8 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
                        m.path_sums),
         max_x=jnp.where(finite & ~fell_now & jnp.isinf(m.fall_time),
                         jnp.maximum(m.max_x, tr.torso_pos[0]), m.max_x),
+        smooth_xy=keep(smooth, m.smooth_xy),
+        path_length=keep(m.path_length + jnp.linalg.norm(smooth - m.smooth_xy), m.path_length),
         push_onset=pushes.onset,
         push_impulse=pushes.impulse,
     )
@@ -202,6 +211,7 @@ def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
         "heading_change_deg": jnp.rad2deg(m.heading_change),
         "path_radius_m": path_radius(m),
         "farthest_x_m": m.max_x - m.start_pos[..., 0],
+        "path_length_m": m.path_length,
     }
 
 

@@ -25,7 +25,8 @@ def walk(v_cm_s=5.0, drift_m=0.0, margin_ok=1.0, fell=False, lean_deg=10.0, swin
         min_margin=jnp.array(0.005), sum_sagittal_margin=jnp.array(0.04 * n),
         n_swing=jnp.array(n_swing), n_swing_good=jnp.array(int(swing_good * n_swing)),
         yaw=jnp.array(0.0), heading_change=jnp.array(0.0), path_sums=jnp.zeros(9),
-        max_x=last[0], push_onset=jnp.full(1, jnp.inf), push_impulse=jnp.zeros(1))
+        max_x=last[0], smooth_xy=last[:2], path_length=jnp.array(v_cm_s / 100 * T),
+        push_onset=jnp.full(1, jnp.inf), push_impulse=jnp.zeros(1))
 
 
 def score(**kw):

@@ -1,5 +1,6 @@
 """Rollouts: MJX against C MuJoCo (oracle), metrics, and the evaluate command."""
 
+import dataclasses
 import functools
 import json
 import subprocess
@@ -116,6 +117,32 @@ def test_metrics_fall_tilt_and_divergence():
     assert np.isfinite(s["min_torso_height_m"]) and np.isfinite(s["velocity_cm_s"])
     acc = _update(_init(_obs()), _obs(tilt_deg=60.0), 0.7)
     assert float(acc.fall_time) == pytest.approx(0.7)
+
+
+def test_path_length_follows_a_swaying_arc_not_its_sway():
+    """A torso going round a quarter circle of 1 m radius in 30 s while swaying 2 cm sideways
+    every 1.2 s: the path length is the arc's (pi/2 m, less the smoothing's lag), not the
+    sway's, and the circle fit finds the radius."""
+    def at(t):
+        a = (np.pi / 2) * t / 30.0
+        sway = 0.02 * np.sin(2 * np.pi * t / 1.2)
+        r = 1.0 + sway
+        o = _obs()
+        yaw = np.array([[np.cos(a + np.pi / 2), -np.sin(a + np.pi / 2), 0],
+                        [np.sin(a + np.pi / 2), np.cos(a + np.pi / 2), 0], [0, 0, 1]])
+        truth = dataclasses.replace(o.truth, torso_pos=jnp.asarray([r * np.cos(a) - 1.0,
+                                                                   r * np.sin(a), 0.28]),
+                                    torso_mat=jnp.asarray(yaw))
+        return robot.Observation(sensors=o.sensors, truth=truth)
+
+    acc = _init(at(0.0))
+    step = jax.jit(_update)
+    for k in range(1, 3001):
+        acc = step(acc, at(k * 0.01), k * 0.01)
+    q = metrics.summary(acc, 30.0)
+    assert q["path_length_m"] == pytest.approx(np.pi / 2, rel=0.06)
+    assert q["heading_change_deg"] == pytest.approx(90.0, abs=0.5)
+    assert q["path_radius_m"] == pytest.approx(1.0, rel=0.03)
 
 
 def test_evaluate_json_output(capsys, tmp_path):

@@ -1,7 +1,8 @@
 """`python -m mjx_cpg.evaluate TABLE --speed V`: walk one robot with a table's gait and measure it.
 
 From the `stand` keyframe, on `--world` (flat, a slope, the paper's workspace), with any
-`--push`es on the head; open loop unless `--feedback` switches on the paper's controllers. Prints measured velocity, distance, lateral deviation, heading change, lowest torso
+`--push`es on the head; open loop unless `--feedback` switches on the paper's controllers.
+Prints measured velocity, distance, lateral deviation, heading change and path, lowest torso
 height, whether and when it fell, and the largest torso inclination; `--json` prints one JSON
 object instead. `--trace` writes the controller's signals tick by tick, `--plot` draws them,
 `--video` renders the walk offscreen (mp4).
@@ -223,6 +224,7 @@ def report(r: dict) -> str:
         f"  lateral deviation   {r['lateral_deviation_m']:8.3f} m",
         f"  heading change      {r['heading_change_deg']:8.2f} deg (counterclockwise +)"
         + (f", path radius {r['path_radius_m']:.3f} m" if r["path_radius_m"] else ""),
+        f"  path length         {r['path_length_m']:8.3f} m (sway smoothed out)",
         f"  lowest torso height {r['min_torso_height_m']:8.3f} m",
         f"  max inclination     {r['max_torso_inclination_deg']:8.2f} deg",
         f"  max sustained lean  {r['max_posture_inclination_deg']:8.2f} deg  (moving average; "

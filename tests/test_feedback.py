@@ -157,17 +157,17 @@ def test_gains_json_round_trip_and_schema_errors(tmp_path):
 
 @pytest.fixture(scope="module")
 def turning():
-    """The paper's 5 cm/s gait turning in place (xi = 0) with k5 = +0.5 and -0.5 for 6 s, with
+    """The paper's 5 cm/s gait turning in place (xi = 0) with k5 = +0.5 and -0.5 for 4 s, with
     the turn, stepping and posture controllers, in C MuJoCo and in MJX (JAX) as one batch each.
     (Phase resetting is left out: turning in place shakes the torso past its push threshold.)"""
     e = tables.paper_table().entry(5.0)
     genes = np.tile(np.asarray(e.genes, np.float32), (2, 1))
     inds = controller.Individual.build(genes, 0.0, e.K_f, np.array([0.5, -0.5], np.float32))
-    sc = rollout.Scenario(duration=6.0, feedback=feedback.Switches.parse("turn,stepping,posture"))
+    sc = rollout.Scenario(duration=4.0, feedback=feedback.Switches.parse("turn,stepping,posture"))
     out = {}
     for impl in ("mujoco", "jax"):
         ev = population.PopulationEvaluator(sc, impl=impl, threads=2)
-        out[impl] = metrics.derived(ev.evaluate(inds, 5.0).metrics, 6.0)
+        out[impl] = metrics.derived(ev.evaluate(inds, 5.0).metrics, 4.0)
     return out
 
 

@@ -76,22 +76,21 @@ def rec_controls(slope):
 
 
 def test_a_batched_slope_sweep_equals_the_walks_one_by_one():
+    """Three slopes in one MJX batch (per-robot gravity) and in one C MuJoCo batch give the
+    walks of three C MuJoCo walks one by one."""
     slopes = np.array([-6.0, 0.0, 6.0], np.float32)
     genes = np.tile(np.asarray(PAPER5.genes, np.float32), (3, 1))
     sc = rollout.Scenario(duration=2.0)
-    ev = population.PopulationEvaluator(sc, impl="jax")
-    batch = ev.evaluate(controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f,
-                                                    slope_deg=slopes), 5.0)
+    inds = controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, slope_deg=slopes)
+    mjx_batch = population.PopulationEvaluator(sc, impl="jax").evaluate(inds, 5.0).metrics
+    c_batch = population.PopulationEvaluator(sc, impl="mujoco", threads=2).evaluate(
+        inds, 5.0).metrics
     for i, s in enumerate(slopes):
-        alone = ev.evaluate(controller.Individual.build(genes[:1], PAPER5.xi, PAPER5.K_f,
-                                                        slope_deg=s), 5.0)
-        np.testing.assert_allclose(alone.metrics.last_pos[0], batch.metrics.last_pos[i],
-                                   atol=1e-3)
-    x = np.asarray(batch.metrics.last_pos[:, 0] - batch.metrics.start_pos[:, 0])
+        alone, _ = walk_c(2.0, float(s))
+        np.testing.assert_array_equal(alone.last_pos, c_batch.last_pos[i])
+        np.testing.assert_allclose(mjx_batch.last_pos[i], alone.last_pos, atol=2e-3)
+    x = np.asarray(c_batch.last_pos[:, 0] - c_batch.start_pos[:, 0])
     assert x[0] > x[1] > x[2]  # downhill goes farther than flat, uphill less
-    c = population.PopulationEvaluator(sc, impl="mujoco", threads=2).evaluate(
-        controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, slope_deg=slopes), 5.0)
-    np.testing.assert_allclose(c.metrics.last_pos, batch.metrics.last_pos, atol=2e-3)
 
 
 def test_the_same_push_changes_the_torso_velocity_alike_in_mjx_and_c_mujoco():

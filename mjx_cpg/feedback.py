@@ -210,11 +210,6 @@ def posture_bias1(bias1_0, g: Gains, error, error_rate):
     return jnp.clip(bias1_0 + g.k1 * error + g.k2 * error_rate, *BIAS1_RANGE)
 
 
-def foot_loads(fsr: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(F_L, F_R): the sums of each foot's four FSRs, N."""
-    return fsr[:4].sum(), fsr[4:].sum()
-
-
 def stepping_input(g: Gains, f_left, f_right) -> jax.Array:
     """II.C.2: f1 = f2 = k3 (-F_L + F_R), f3 = f4 = -f1: the neurons' inputs f_i of eq. (1)."""
     f1 = g.k3 * (f_right - f_left)
@@ -289,7 +284,7 @@ class Effect:
 def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, t, dt: float):
     """One tick of every enabled controller: (new State, Effect). Disabled controllers leave
     bias1, xi and f as the open loop has them and cost nothing."""
-    f_left, f_right = foot_loads(s.fsr)
+    f_left, f_right = stability.foot_loads(s.fsr)
     pitch, roll = (estimate_attitude(st, s, dt) if s.accel is not None
                    else (st.pitch, st.roll))
     error = g.theta_ref - pitch

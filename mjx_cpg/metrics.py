@@ -101,7 +101,7 @@ def _path_terms(xy: jax.Array) -> jax.Array:
 
 def swing_samples(obs: Observation, gv: world.GroundView) -> tuple[jax.Array, jax.Array]:
     """(feet in swing, of which clear of the ground under them and parallel to it), each 0..2."""
-    load = obs.sensors.fsr.reshape(2, 4).sum(1)
+    load = jnp.stack(stability.foot_loads(obs.sensors.fsr))
     swing = load < stability.SUPPORT_FORCE_N
     level = gv.sole_level_cos >= jnp.cos(jnp.deg2rad(SWING_PARALLEL_DEG))
     good = swing & (gv.sole_height >= SWING_CLEARANCE_M) & level

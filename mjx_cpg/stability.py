@@ -28,6 +28,11 @@ NO_SUPPORT_MARGIN_M = -0.05
 _PAIRS = np.array([(i, j) for i, j in itertools.permutations(range(8), 2)])  # directed edges
 
 
+def foot_loads(fsr: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(F_L, F_R): the sums of each foot's four FSRs (left first), N."""
+    return fsr[:4].sum(), fsr[4:].sum()
+
+
 def zmp(points: jax.Array, forces: jax.Array) -> jax.Array:
     """Centre of pressure (2,) of corner forces (8,) at corner points (8, 2)."""
     f = jnp.maximum(forces, 0.0)

@@ -272,7 +272,7 @@ def push_init(p: Push, truth: Truth) -> PushState:
 def support_event(st: PushState, truth: Truth, fsr: jax.Array) -> jax.Array:
     """The paper's push instant: left single support, the right sole at a local maximum of its
     height (it rose into the last tick and does not rise now)."""
-    left, right = fsr[:4].sum(), fsr[4:].sum()
+    left, right = stability.foot_loads(fsr)
     single = (left > stability.SUPPORT_FORCE_N) & (right < stability.SUPPORT_FORCE_N)
     z_prev2, z_prev = st.right_z[0], st.right_z[1]
     return single & (z_prev > z_prev2) & (truth.sole_pos[1, 2] <= z_prev)

@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_cpg import controller, cpg, feedback, metrics, population, robot, rollout, tables
+from mjx_cpg import (controller, cpg, feedback, metrics, population, robot, rollout, stability,
+                     tables)
 
 DT = 0.01
 G = 9.81
@@ -88,7 +89,7 @@ def test_posture_rights_a_forward_lean():
 def test_stepping_input_from_the_foot_loads():
     g = feedback.gains(k3=0.001)
     fsr = [10.0, 10.0, 5.0, 5.0, 2.0, 3.0, 2.0, 3.0]  # 30 N left, 10 N right
-    f_left, f_right = feedback.foot_loads(jnp.asarray(fsr))
+    f_left, f_right = stability.foot_loads(jnp.asarray(fsr))
     assert (float(f_left), float(f_right)) == (30.0, 10.0)
     f = np.asarray(feedback.stepping_input(g, f_left, f_right))
     np.testing.assert_allclose(f, [-0.02, -0.02, 0.02, 0.02], rtol=1e-6)

@@ -8,7 +8,10 @@
   jitted and vmapped over them once per tick. One robot is a batch of one (`rollout_mujoco`).
 
 Start: the `stand` keyframe; the CPG at its fixed limit-cycle state; the gait blends in from the
-stand pose over `Scenario.ramp_s`.
+stand pose over `Scenario.ramp_s`. FIRST_READING: in both engines the sensor reading at t = 0
+is the one computed at the stand pose under the model's (flat) gravity; a slope's gravity acts
+from the first physics step on. (Computing that reading again under each robot's gravity costs
+MJX a second forward pass in its compiled walk: 60 % more compile time, measured.)
 """
 
 from __future__ import annotations
@@ -142,14 +145,14 @@ class Carry:
 
 def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenario,
                 n_substeps: int, record: bool = False):
-    """Walk one robot from mjx.Data d0 (forward-computed again under the robot's own gravity).
-    Returns (Metrics, overflow, Record or None); `overflow` is True if any physics buffer
-    overflowed (MJX-Warp): the walk must not be trusted."""
+    """Walk one robot from mjx.Data d0 under its own gravity (its slope). Returns (Metrics,
+    overflow, Record or None); `overflow` is True if any physics buffer overflowed (MJX-Warp):
+    the walk must not be trusted. d0's sensors are those of the stand pose under the model's
+    gravity (FIRST_READING); from the first physics step on, all are under the robot's own."""
     mjx = import_mjx()
     head = idx.head_body
     mx = mx.replace(opt=mx.opt.replace(gravity=world.gravity(ind.ground).astype(
         mx.opt.gravity.dtype)))
-    d0 = mjx.forward(mx, d0)
 
     def substep(_, carry):
         d, overflow = carry
@@ -202,8 +205,8 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
     b = batch.Batch(m, nsim=pop, nthread=threads or os.cpu_count() or 1)
     fields = [b.bind(f) for f in OBSERVED_FIELDS]
     ctrl, xfrc = b.bind("ctrl"), b.bind("xfrc_applied")
-    b.expand("opt.gravity")[:] = world.gravity(inds.ground, xp=np)
     b.reset(keyframe=idx.stand_key)  # and mj_forward: sensors and poses at t = 0
+    b.expand("opt.gravity")[:] = world.gravity(inds.ground, xp=np)  # after: FIRST_READING
     recs = []
     with jax.default_device(jax.devices("cpu")[0]):
         start_b, tick_b, finish_b = _batched(idx, scenario, record)

@@ -75,45 +75,52 @@ def rec_controls(slope):
     return rollout.open_loop_controls(ind, idx, rollout.Scenario(duration=2.0))
 
 
-def test_a_batched_slope_sweep_equals_the_walks_one_by_one():
-    """Three slopes in one MJX batch (per-robot gravity) and in one C MuJoCo batch give the
-    walks of three C MuJoCo walks one by one."""
-    slopes = np.array([-6.0, 0.0, 6.0], np.float32)
-    genes = np.tile(np.asarray(PAPER5.genes, np.float32), (3, 1))
+@pytest.fixture(scope="module")
+def batch():
+    """Three slopes and a push (30 N rectangular to the left for 0.1 s at 1.5 s on flat ground)
+    walked for 2 s, recorded, in one MJX batch and in one C MuJoCo batch."""
+    slopes = np.array([-6.0, 0.0, 6.0, 0.0], np.float32)
+    pushes = [world.push()] * 3 + [world.push(30.0, 0.1, 90.0, 1.5, "rectangular")]
+    push = jax.tree.map(lambda *a: jnp.stack(a), *pushes)
+    genes = np.tile(np.asarray(PAPER5.genes, np.float32), (4, 1))
+    inds = controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, push=push, slope_deg=slopes)
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
     sc = rollout.Scenario(duration=2.0)
-    inds = controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, slope_deg=slopes)
-    mjx_batch = population.PopulationEvaluator(sc, impl="jax").evaluate(inds, 5.0).metrics
-    c_batch = population.PopulationEvaluator(sc, impl="mujoco", threads=2).evaluate(
-        inds, 5.0).metrics
-    for i, s in enumerate(slopes):
+    acc_c, rec_c = rollout.walk_mujoco(m, idx, inds, sc, threads=2, record=True)
+    mx, d0 = robot.import_mjx().put_model(m), rollout.mjx_initial_data(m, idx)
+    walk = jax.jit(jax.vmap(lambda ind: rollout.rollout_mjx(mx, d0, idx, ind, sc, 2,
+                                                            record=True)))
+    acc_j, _, rec_j = jax.device_get(walk(inds))
+    return slopes, (acc_c, rec_c), (acc_j, rec_j)
+
+
+def test_a_batched_slope_sweep_equals_the_walks_one_by_one(batch):
+    """The slopes of one batch (per-robot gravity) walk as three C MuJoCo walks one by one."""
+    slopes, (acc_c, _), (acc_j, _) = batch
+    for i, s in enumerate(slopes[:3]):
         alone, _ = walk_c(2.0, float(s))
-        np.testing.assert_array_equal(alone.last_pos, c_batch.last_pos[i])
-        np.testing.assert_allclose(mjx_batch.last_pos[i], alone.last_pos, atol=2e-3)
-    x = np.asarray(c_batch.last_pos[:, 0] - c_batch.start_pos[:, 0])
+        np.testing.assert_array_equal(alone.last_pos, acc_c.last_pos[i])
+        np.testing.assert_allclose(acc_j.last_pos[i], alone.last_pos, atol=2e-3)
+    x = np.asarray(acc_c.last_pos[:3, 0] - acc_c.start_pos[:3, 0])
     assert x[0] > x[1] > x[2]  # downhill goes farther than flat, uphill less
 
 
-def test_the_same_push_changes_the_torso_velocity_alike_in_mjx_and_c_mujoco():
-    """A 30 N rectangular push to the left for 0.1 s at 1.5 s (3 N s on a 5.3 kg robot): the
-    torso's sideways velocity over the push changes alike in both engines (within 10 %)."""
-    push = world.push(30.0, 0.1, 90.0, 1.5, "rectangular")
-    _, rec_c = walk_c(1.7, push=push, record=True)
-    m = robot.load_model()
-    idx = robot.RobotIndex.resolve(m)
-    ind = controller.Individual.build(PAPER5.genes, PAPER5.xi, PAPER5.K_f, push=push)
-    sc = rollout.Scenario(duration=1.7)
-    walk = jax.jit(lambda ind: rollout.rollout_mjx(
-        robot.import_mjx().put_model(m), rollout.mjx_initial_data(m, idx), idx, ind, sc,
-        sc.n_substeps(m), record=True))
-    _, _, rec_j = jax.device_get(walk(ind))
+def test_the_same_push_changes_the_torso_velocity_alike_in_mjx_and_c_mujoco(batch):
+    """The push (3 N s on a 5.3 kg robot) changes the torso's sideways velocity over the push
+    alike in both engines (within 10 %)."""
+    _, (acc_c, rec_c), (acc_j, rec_j) = batch
 
     def dy(q):  # change of sideways torso velocity over the push (ticks 149..160)
         v = np.diff(q[:, 1]) / 0.01
         return v[159] - v[148]
 
-    np.testing.assert_allclose(np.linalg.norm(rec_c.push_force, axis=1).sum() * 0.01, 3.0, rtol=1e-5)
-    a, b = dy(rec_c.qpos), dy(np.asarray(rec_j.qpos))
+    np.testing.assert_allclose(np.linalg.norm(rec_c.push_force[3], axis=1).sum() * 0.01, 3.0,
+                               rtol=1e-5)
+    np.testing.assert_allclose(acc_c.push_impulse[3], 3.0, rtol=1e-5)
+    a, b = dy(rec_c.qpos[3]), dy(np.asarray(rec_j.qpos[3]))
     assert a > 0.1 and b == pytest.approx(a, rel=0.1)
+    assert abs(dy(rec_c.qpos[1])) < 0.3 * a  # the same walk without the push
 
 
 def test_support_push_comes_in_left_single_support_with_the_right_foot_up():
@@ -165,11 +172,14 @@ def test_parse_world_and_push():
     (["--push", "20,fast,0,3"], "must be numbers"),
     (["--push=-5,0.1,0,3"], "force must be >= 0"),
 ])
-def test_world_bad_input_is_one_line_and_exit_2(args, message):
-    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", "paper", "--speed", "5", *args],
-                       capture_output=True, text=True)
-    assert r.returncode == 2, r.stderr
-    assert message in r.stderr and "Traceback" not in r.stderr
+def test_world_bad_input_is_one_line_and_exit_2(args, message, capsys):
+    """In-process through cli.run, as `python -m mjx_cpg.evaluate` runs it (test_rollout checks
+    the command itself gives exit status 2 and no traceback)."""
+    from mjx_cpg import cli, evaluate
+
+    assert cli.run(evaluate.main, ["paper", "--speed", "5", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
 
 
 def test_evaluate_reports_the_world_and_its_pushes():

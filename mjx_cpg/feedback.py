@@ -98,7 +98,7 @@ class Gains:
 DEFAULT_GAINS = {
     "k1": -0.4, "k2": -0.02, "theta_ref": 0.0, "k3": 0.0005, "k4": 0.5, "kappa_cm": 3.0,
     "reset_delay_s": 0.04, "reset_threshold": 6.0, "reset_cooldown_s": 3.0,
-    "reset_phase_deg": (15.0, 180.0, 315.0, 210.0),
+    "reset_phase_deg": (15.0, 180.0, 315.0, 180.0),
 }
 FIELDS = tuple(f.name for f in dataclasses.fields(Gains))
 

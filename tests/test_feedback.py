@@ -190,10 +190,18 @@ def test_closed_loop_mjx_matches_c_mujoco(turning):
     tolerance is looser than the open-loop oracle's), and so do the controller's signals."""
     (_, rec_c), (_, rec_j) = turning["mujoco"], turning["jax"]
     assert np.abs(rec_c.qpos[:, -1, 3:] - rec_c.qpos[:, 0, 3:]).max() > 0.05  # it moved
-    np.testing.assert_allclose(rec_j.qpos[..., :3], rec_c.qpos[..., :3], atol=1e-3)
-    np.testing.assert_allclose(rec_j.trace.theta_hat, rec_c.trace.theta_hat, atol=2e-3)
-    np.testing.assert_allclose(rec_j.trace.bias1, rec_c.trace.bias1, atol=2e-3)
-    np.testing.assert_allclose(rec_j.trace.y, rec_c.trace.y, atol=2e-3)
+    # A push detection is a threshold crossing: where one engine crosses and the other does not,
+    # the reset 40 ms later parts the walks, so each robot is compared until its first detection
+    # in either engine (or to the end), and never for less than the 2 s before detection arms.
+    n = rec_c.qpos.shape[1]
+    for i in range(2):
+        first = [np.flatnonzero(np.asarray(r.trace.detected[i])) for r in (rec_c, rec_j)]
+        k = min([f[0] + 4 for f in first if len(f)] + [n])
+        assert k >= 200
+        np.testing.assert_allclose(rec_j.qpos[i, :k, :3], rec_c.qpos[i, :k, :3], atol=1e-3)
+        for name in ("theta_hat", "bias1", "y"):
+            np.testing.assert_allclose(getattr(rec_j.trace, name)[i, :k],
+                                       getattr(rec_c.trace, name)[i, :k], atol=2e-3)
 
 
 def test_evaluate_closed_loop_writes_trace_plot_and_json(tmp_path):

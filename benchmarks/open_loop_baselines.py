@@ -56,7 +56,7 @@ def push_sweep(entry, forces, azimuths, impl, duration=0.1, after=10.0, survive=
                       at_support=np.ones((n, 1), np.float32))
     genes = np.tile(np.asarray(entry.genes, np.float32), (n, 1))
     inds = controller.Individual.build(genes, entry.xi, entry.K_f, push=push)
-    sc = rollout.Scenario(duration=after + 1.3 * 1.61 * entry.K_f + survive)
+    sc = rollout.Scenario(duration=after + world.support_wait_s(entry.K_f) + survive)
     acc = population.PopulationEvaluator(sc, impl=impl).evaluate(inds, entry.speed_cm_s).metrics
     fell = np.isfinite(np.asarray(acc.fall_time))
     impulse = np.asarray(acc.push_impulse)[:, 0]

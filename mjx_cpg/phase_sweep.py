@@ -63,7 +63,7 @@ def sweep(table: str, speed: float, force: float, duration: float, step: float, 
     gains = feedback.gains(reset_phase_deg=target, reset_threshold=threshold)
     inds = controller.Individual.build(np.tile(np.asarray(entry.genes, np.float32), (n, 1)),
                                        entry.xi, entry.K_f, gains=gains, push=push)
-    sc = rollout.Scenario(duration=after + 1.3 * entry.K_f * 1.61 + survive,
+    sc = rollout.Scenario(duration=after + world.support_wait_s(entry.K_f) + survive,
                           feedback=feedback.Switches(reset=True))  # a CPG period, then survive
     acc, recs = rollout.walk_mujoco(m, idx, inds, sc, threads=threads, record=True)
     onsets = np.asarray(acc.push_onset)[:, 0]

@@ -269,6 +269,14 @@ def push_init(p: Push, truth: Truth) -> PushState:
                      right_z=jnp.stack([z, z]), impulse=jnp.zeros_like(p.force_n))
 
 
+def support_wait_s(k_f) -> float:
+    """The longest wait for the support event after its start time: one CPG period (the event
+    comes once a gait cycle), with a 30 % margin."""
+    from mjx_cpg.cpg import PERIOD_KF1
+
+    return 1.3 * PERIOD_KF1 * float(k_f)
+
+
 def support_event(st: PushState, truth: Truth, fsr: jax.Array) -> jax.Array:
     """The paper's push instant: left single support, the right sole at a local maximum of its
     height (it rose into the last tick and does not rise now)."""

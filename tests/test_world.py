@@ -127,7 +127,7 @@ def test_support_push_comes_in_left_single_support_with_the_right_foot_up():
     push = world.push(0.0, 0.1, 0.0, 3.0, at_support=True)  # 0 N: only its onset matters
     acc, rec = walk_c(5.0, push=push, record=True)
     t = float(acc.push_onset[0])
-    assert 3.0 <= t <= 3.0 + 1.3 * PAPER5.K_f * 1.61  # within one CPG period
+    assert 3.0 <= t <= 3.0 + world.support_wait_s(PAPER5.K_f)  # within one CPG period
     k = int(round(t / 0.01))
     assert rec.trace.f_right[k] < 1.0 and rec.trace.f_left[k] > 20.0
     m = robot.load_model()

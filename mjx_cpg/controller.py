@@ -9,8 +9,9 @@ CPG then advances one RK4 step with the feedback inputs. The MJX scan and the C 
 (rollout.py) both call it; it never sees the simulator's true state.
 
 `Individual` is everything one robot's walk varies: gait parameters (genes, xi, K_f, k5),
-feedback gains, its ground (slope) and its pushes. It is built once where a population or a command line is turned
-into robots, and padded, sharded and chunked as one pytree (`jax.tree.map`).
+feedback gains, its ground (slope, friction, terrain), its pushes and its body's masses. It is
+built once where a population or a command line is turned into robots, and padded, sharded and
+chunked as one pytree (`jax.tree.map`).
 """
 
 from __future__ import annotations
@@ -31,13 +32,16 @@ class Individual:
     gains: feedback.Gains
     ground: world.Ground
     push: world.Push
+    mass_scale: jax.Array  # (nbody,) factor on each body's mass and inertia, or (1,) for all;
+    #                        acts in a Scenario with vary_body
 
     @classmethod
     def build(cls, genes, xi, k_f, k5=0.0, gains: feedback.Gains | None = None,
-              push: world.Push | None = None, slope_deg=0.0) -> "Individual":
+              push: world.Push | None = None, slope_deg=0.0, ground: world.Ground | None = None,
+              mass_scale=1.0) -> "Individual":
         """Individuals for genes (..., 10) (float32); xi, K_f, k5, the gains, the pushes
-        (fields (K,), or (..., K) per robot) and the slope broadcast to the batch shape unless
-        given per robot."""
+        (fields (K,), or (..., K) per robot), the ground (`ground`, else flat or `slope_deg`) and
+        the mass scale broadcast to the batch shape unless given per robot."""
         genes = jnp.asarray(genes, jnp.float32)
         batch = genes.shape[:-1]
         g = gains if gains is not None else feedback.gains()
@@ -51,13 +55,19 @@ class Individual:
         g_nd = feedback.Gains(**{k: (1 if k == "reset_phase_deg" else 0) for k in feedback.FIELDS})
         p_nd = world.Push(**{f.name: 1 for f in dataclasses.fields(world.Push)})
         return cls(gait=gait.GaitParams.from_genes(genes, xi, k_f, k5), gains=spread(g, g_nd),
-                   ground=spread(world.ground(slope_deg), world.Ground(slope_deg=0)),
+                   ground=spread(ground if ground is not None else world.ground(slope_deg),
+                                 world.Ground(slope_deg=0, friction=0, terrain_on=0)),
+                   mass_scale=spread(jnp.atleast_1d(jnp.asarray(mass_scale, jnp.float32)), 1),
                    push=spread(p, p_nd))
 
     def with_genes(self, genes) -> "Individual":
         """The same robots with other genes (the GA's new population)."""
         new = gait.GaitParams.from_genes(genes, self.gait.xi, self.gait.k_f, self.gait.k5)
         return dataclasses.replace(self, gait=new)
+
+    def with_gains(self, gains: feedback.Gains) -> "Individual":
+        """The same robots with other feedback gains (the gains search's population)."""
+        return dataclasses.replace(self, gains=gains)
 
 
 @jax.tree_util.register_dataclass

@@ -154,17 +154,6 @@ def resolve(args) -> Request:
                    args.xi, args.kf, args.world, terrain, slope, tuple(args.push))
 
 
-def entry_gains(entry) -> feedback.Gains:
-    """The table entry's `feedback` block if it has one, else the built-in defaults."""
-    block = entry.extra.get("feedback")
-    if block is None:
-        return feedback.gains()
-    try:
-        return feedback.gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s feedback")
-    except ValueError as e:
-        raise cli.UserError(str(e)) from None
-
-
 def evaluate(req: Request):
     """Walk as asked. Returns (results dict, the walk's Record, the C model)."""
     import functools
@@ -174,7 +163,10 @@ def evaluate(req: Request):
     from mjx_cpg import controller, metrics, robot, rollout
 
     entry = load_table(req.table).entry(req.speed)
-    gains = req.gains if req.gains is not None else entry_gains(entry)
+    try:
+        gains = req.gains if req.gains is not None else feedback.entry_gains(entry)
+    except ValueError as e:
+        raise cli.UserError(str(e)) from None
     xi = entry.xi if req.xi is None else req.xi
     k_f = entry.K_f if req.k_f is None else req.k_f
     push = (world.pushes(*map(world.parse_push, req.pushes)) if req.pushes else None)

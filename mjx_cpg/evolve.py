@@ -36,15 +36,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import cli, fitness, ga, gait, multihost, tables
+from mjx_cpg import cli, fitness, ga, multihost, objectives, tables
 
 SCHEMA = "mjx_cpg.run/1"
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
-               "backend", "chunk", "extrapolate", "video_seconds", "world")
+               "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
+               "worlds", "feedback")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
-            "video_seconds": 10.0, "world": "flat"}
+            "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
+            "worlds": ["search"], "feedback": "all"}
+FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
+#                            default set) about one gait generation's 12,000 walks
 
 
 def parser() -> argparse.ArgumentParser:
@@ -58,7 +62,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, nargs="+", metavar="V",
                    help="walking speed(s) in cm/s, within Table IV's 1..9 (e.g. --speed 1 3 5 7 9 "
                         "for the whole table). Required unless --resume")
-    p.add_argument("--population", type=int, help="robots per generation (default 12000, >= 4)")
+    p.add_argument("--evolve", choices=("gait", "feedback"),
+                   help="what the GA searches: 'gait' (default: the ten gait genes, the paper's "
+                        "optimisation) or 'feedback' (the feedback gains of a table's gait for "
+                        "--speed, each scored over the scenario set --worlds)")
+    p.add_argument("--population", type=int,
+                   help=f"individuals per generation (default 12000 gaits, or "
+                        f"{FEEDBACK_POPULATION} gain sets with --evolve feedback; >= 4)")
     p.add_argument("--generations", type=int,
                    help="generation limit per GA run (default 8, the paper's)")
     p.add_argument("--duration", type=float,
@@ -81,6 +91,19 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--world", metavar="WORLD",
                    help="evolve on this world: flat (default), slope:DEG (a uniform slope, + = "
                         "ascent, within +/-30 degrees) or workspace (the paper's Fig. 3)")
+    f = p.add_argument_group("--evolve feedback")
+    f.add_argument("--table", metavar="TABLE",
+                   help="the gaits whose gains are searched: a .json/.csv table, a run folder's "
+                        "table.json, or 'paper' (default)")
+    f.add_argument("--worlds", nargs="+", metavar="W",
+                   help="the scenario set each gain set is scored on, walked in one batched "
+                        "call: any of flat, slope:DEG, workspace, push:F,D,AZ,WHEN (a head push; "
+                        "push:paper), body:N (N bodies with link masses +/-10 %% and sole "
+                        "friction 0.6-1.2), search (default: 34 cases of all of these) or quick "
+                        "(6 cases, CPU-sized)")
+    f.add_argument("--feedback", metavar="LIST",
+                   help="controllers that run: 'all' (default) or a comma-separated list of "
+                        "posture, stepping, stride, turn, reset")
     p.add_argument("--video-seconds", type=float,
                    help="length of the video of each table gait (default 10; 0: no video)")
     p.add_argument("--extrapolate", action="store_true", default=None,
@@ -125,13 +148,18 @@ def settings_from_args(args) -> dict:
     if not args.speed:
         raise cli.UserError("give --speed V (cm/s), or --resume RUN_DIR")
     s = {**DEFAULTS, **given}
+    if "population" not in given and s["evolve"] == "feedback":
+        s["population"] = FEEDBACK_POPULATION
     check_settings(s)
     return s
 
 
 def check_settings(s: dict) -> None:
-    for v in s["speed"]:
-        tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
+    if s["evolve"] == "feedback":
+        check_feedback_settings(s)
+    else:
+        for v in s["speed"]:
+            tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
     if len(set(s["speed"])) != len(s["speed"]):
         raise cli.UserError("each speed may be given once")
     if s["population"] < 4:
@@ -158,6 +186,24 @@ def check_settings(s: dict) -> None:
         raise cli.UserError("--duration is shorter than one 10 ms control tick")
 
 
+def check_feedback_settings(s: dict) -> None:
+    from mjx_cpg import feedback, robot, scenarios
+
+    table = tables.load_table(s["table"])  # TableError: one line
+    for v in s["speed"]:
+        table.entry(v)
+    try:
+        feedback.Switches.parse(s["feedback"])
+    except ValueError as e:
+        raise cli.UserError(f"--feedback: {e}") from None
+    try:
+        scenarios.parse(s["worlds"], robot.load_model().nbody)
+    except ValueError as e:
+        raise cli.UserError(f"--worlds: {e}") from None
+    if s["world"] != "flat":
+        raise cli.UserError("--evolve feedback walks the --worlds set; drop --world")
+
+
 def world_of(s: dict) -> tuple[str, float]:
     """(terrain, slope in degrees) of a run's settings (runs from before --world: flat)."""
     from mjx_cpg import world
@@ -165,8 +211,17 @@ def world_of(s: dict) -> tuple[str, float]:
     return world.parse_world(s.get("world", "flat"))
 
 
-def ga_config(s: dict) -> ga.GAConfig:
-    return ga.GAConfig(population=s["population"], generations=s["generations"])
+def objective_of(s: dict) -> objectives.Gait:
+    """What the run's GA searches (objectives.py)."""
+    from mjx_cpg import robot
+
+    return objectives.make(s, *world_of(s), robot.load_model().nbody)
+
+
+def ga_config(s: dict, obj) -> ga.GAConfig:
+    low, high = obj.box()
+    return ga.GAConfig(population=s["population"], generations=s["generations"],
+                       low=tuple(map(float, low)), high=tuple(map(float, high)))
 
 
 def resolve_backend(name: str) -> str:
@@ -239,7 +294,8 @@ class RunFolder:
         try:
             cfg = json.loads((self.path / "config.json").read_text())
             s = cfg["settings"]
-            s.setdefault("world", "flat")  # run folders from before --world
+            for k in ("world", "evolve", "table", "worlds", "feedback"):  # older run folders
+                s.setdefault(k, DEFAULTS[k])
             assert cfg.get("schema") == SCHEMA and all(k in s for k in RUN_OPTIONS)
         except (json.JSONDecodeError, KeyError, AssertionError, TypeError):
             raise cli.UserError(f"--resume {self.path}: config.json is damaged or not an "
@@ -334,13 +390,11 @@ class Evolution:
 
     def __init__(self, folder: RunFolder, config: dict, quiet: bool = False,
                  devices: int | None = None):
-        from mjx_cpg import rollout
-
         self.folder, self.config, self.s = folder, config, config["settings"]
-        self.cfg = ga_config(self.s)
         self.impl = config["backend"]
-        self.terrain, self.slope = world_of(self.s)
-        self.scenario = rollout.Scenario(duration=self.s["duration"], terrain=self.terrain)
+        self.obj = objective_of(self.s)
+        self.cfg = ga_config(self.s, self.obj)
+        self.scenario = self.obj.scenario()
         self.ev = _evaluator(self.scenario, self.impl, self.s["chunk"], devices)
         self.quiet = quiet
         self.root = jax.random.key(self.s["seed"])
@@ -364,15 +418,13 @@ class Evolution:
         return self.table(done)
 
     def ga_run(self, speed: float, repeat: int, bar) -> dict:
-        k_f, xi = tables.kf_xi_for_speed(speed, bool(self.s["extrapolate"]))
         run_key = jax.random.fold_in(jax.random.fold_in(self.root, round(speed * 1000)), repeat)
         ckpt = Checkpoints(self.folder.checkpoints(speed, repeat))
-        state = ga.init(jax.random.fold_in(run_key, 0), self.cfg)
+        state = self.obj.first(ga.init(jax.random.fold_in(run_key, 0), self.cfg), speed)
         state = ckpt.latest(state) or state
         self._trim_log(speed, repeat, int(state.generation))
         bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
-        template = self.ev.individuals(state.population, speed, xi, k_f,
-                                       slope_deg=self.slope)  # the GA changes the genes
+        template = self.obj.template(self.ev, state, speed)  # the GA changes the genes
         while not (stop := ga.should_stop(state, self.cfg))[0]:
             g = int(state.generation)
             key = jax.random.fold_in(run_key, g + 1)
@@ -390,26 +442,31 @@ class Evolution:
         return {"speed_cm_s": speed, "repeat": repeat, "generations": int(state.generation),
                 "stop": stop[1], "best_fitness": float(state.best_fitness),
                 "passed": bool(float(state.best_fitness) >= self.s["threshold"]),
-                "best_genes": dict(zip(gait.GENES, map(float, best)))}
+                "best_genes": dict(zip(self.obj.gene_names, map(float, best)))}
 
     def generation(self, key, state, speed, template):
         """Ask, walk and score, tell: one jitted call on MJX; on C MuJoCo the walk is outside.
-        `template`: the population's individuals (xi, K_f, ...), whose genes the GA replaces."""
+        `template`: the population's robots (every case of every individual), whose genes or
+        gains the GA replaces."""
         if self.impl == "mujoco":
-            genes = _ask(key, state, self.cfg)
-            result = self.ev.evaluate(template.with_genes(genes), speed)
-            return _tell(state, genes, result.fitness, self.cfg), result
-        return self.ev.run(_generation_program(self.cfg), self.cfg.population, key, state,
-                           template, jnp.asarray(speed, jnp.float32))
+            return objectives.generation_c(self.obj, self.ev, self.cfg, key, state, template,
+                                           speed)
+        return self.ev.run(objectives.program(self.obj, self.cfg),
+                           self.cfg.population * self.obj.cases, key, state, template,
+                           jnp.asarray(speed, jnp.float32))
 
     def log_record(self, speed, repeat, state, result, seconds, compile_s) -> dict:
         from mjx_cpg import metrics
 
         f = np.asarray(result.fitness)
         i = int(np.argmax(f))
-        reasons = np.bincount(np.asarray(result.reason), minlength=len(fitness.REASONS))
-        best_metrics = metrics.summary(jax.tree.map(lambda a: a[i], result.metrics),
-                                       self.s["duration"])
+        reasons = np.bincount(np.asarray(result.reason).ravel(), minlength=len(fitness.REASONS))
+        if self.obj.cases == 1:
+            best_metrics = metrics.summary(jax.tree.map(lambda a: a[i, 0], result.metrics),
+                                           self.s["duration"])
+        else:
+            best_metrics = objectives.best_walks(result, i, self.s["duration"],
+                                                 self.obj.set.names)
         walked = seconds - compile_s
         return {
             "speed_cm_s": speed, "repeat": repeat, "generation": int(state.generation),
@@ -417,10 +474,12 @@ class Evolution:
             "best_so_far": float(state.best_fitness),
             "terms_of_best": {k: float(v[i]) for k, v in result.terms.items()},
             "metrics_of_best": best_metrics,
-            "genes_of_best": dict(zip(gait.GENES, map(float, np.asarray(state.population)[i]))),
+            "genes_of_best": dict(zip(self.obj.gene_names,
+                                      map(float, np.asarray(state.population)[i]))),
             "reasons": {name: int(n) for name, n in zip(fitness.REASONS, reasons)},
             "seconds": seconds, "compile_s": compile_s,
-            "robot_seconds_per_second": self.cfg.population * self.s["duration"] / walked,
+            "robot_seconds_per_second": (self.cfg.population * self.obj.cases
+                                         * self.s["duration"] / walked),
             "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
 
@@ -437,13 +496,17 @@ class Evolution:
     # -- outputs ----------------------------------------------------------------------------
 
     def table(self, done: dict) -> tables.ParamTable:
-        entries = []
+        """The evolved entries; a feedback search: the whole input table, the searched entries
+        given their gains."""
+        entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
+                   if self.obj.name == "feedback" else {})
         for v in self.s["speed"]:
             runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
             if len(runs) < self.s["repeats"]:
                 continue
-            entries.append(table_entry(v, runs, self.s))
-        return tables.ParamTable(tuple(entries), source=f"mjx_cpg.evolve {self.folder.path}")
+            entries[v] = table_entry(v, runs, self.s, self.obj)
+        return tables.ParamTable(tuple(entries.values()),
+                                 source=f"mjx_cpg.evolve {self.folder.path}")
 
     def plot(self) -> None:
         if not self.folder.writer:
@@ -454,36 +517,25 @@ class Evolution:
                            self.folder.path / "fitness.png")
 
 
-def table_entry(speed: float, runs: list[dict], s: dict) -> tables.TableEntry:
+def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEntry:
     """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
-    did, the best run's parameters, marked as not passed."""
-    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
+    did, the best run's parameters, marked as not passed. Gait runs give the genes; feedback
+    runs the table's entry with those gains as its `feedback` block."""
     passed = [r for r in runs if r["passed"]]
     chosen = passed or [max(runs, key=lambda r: r["best_fitness"])]
-    genes = np.median([[r["best_genes"][g] for g in gait.GENES] for r in chosen], axis=0)
+    genes = np.median([[r["best_genes"][g] for g in obj.gene_names] for r in chosen], axis=0)
     extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
              "best_fitness": max(r["best_fitness"] for r in runs),
              "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
                                           if passed else None)}
+    if obj.name == "feedback":
+        e = obj.table.entry(speed)
+        search = {"worlds": list(s["worlds"]), "cases": obj.cases, "controllers":
+                  list(obj.switches.names()), **extra}
+        return dataclasses.replace(e, extra={**e.extra, "feedback": obj.gains_json(genes),
+                                             "feedback_search": search})
+    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
     return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
-
-
-_ask = jax.jit(ga.ask, static_argnames="cfg")
-_tell = jax.jit(ga.tell, static_argnames="cfg")
-_PROGRAMS: dict = {}
-
-
-def _generation_program(cfg: ga.GAConfig):
-    """ask -> batched walk and score -> tell, as one program for PopulationEvaluator.run (one
-    object per GA setting, so its compilation is cached)."""
-    if cfg not in _PROGRAMS:
-        def program(walk, key, state, template, speed):
-            genes = ga.ask(key, state, cfg)
-            result = walk(template.with_genes(genes), speed)
-            return ga.tell(state, genes, result.fitness, cfg), result
-
-        _PROGRAMS[cfg] = program
-    return _PROGRAMS[cfg]
 
 
 _EVALUATORS: dict = {}
@@ -534,17 +586,24 @@ class _NoBar:
 
 
 def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> tables.ParamTable:
-    """Walk each table gait once in C MuJoCo for the evaluation duration (what `evaluate`
-    measures), record the result in the table, and render the first `video_seconds` of it."""
-    from mjx_cpg import controller, metrics, robot, rollout, video
+    """Walk each evolved entry once in C MuJoCo for the evaluation duration (what `evaluate`
+    measures; a feedback search's entries in closed loop with their gains, on flat ground),
+    record the result in the table, and render the first `video_seconds` of it."""
+    from mjx_cpg import controller, feedback, metrics, robot, rollout, video
 
     terrain, slope = world_of(s)
-    m = robot.load_model(terrain=terrain)
+    switches = (feedback.Switches.parse(s["feedback"]) if s["evolve"] == "feedback"
+                else feedback.Switches())
+    m = robot.load_model(terrain=terrain, imu=switches.needs_imu)
     idx = robot.RobotIndex.resolve(m)
-    scenario = rollout.Scenario(duration=s["duration"], terrain=terrain)
+    scenario = rollout.Scenario(duration=s["duration"], terrain=terrain, feedback=switches)
     entries = []
     for e in table.entries:
-        ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope)
+        if e.speed_cm_s not in s["speed"]:
+            entries.append(e)
+            continue
+        ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope,
+                                          gains=feedback.entry_gains(e))
         acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
         qpos = rec.qpos
         fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
@@ -571,16 +630,18 @@ def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
     folder.write_file("table.csv", lambda path: tables.write_csv(table, path))
 
 
-def summary_text(table: tables.ParamTable, folder: RunFolder, threshold: float) -> str:
+def summary_text(table: tables.ParamTable, folder: RunFolder, s: dict) -> str:
+    threshold = s["threshold"]
     lines = [f"run folder: {folder.path}",
              "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check: cm/s, fitness"]
-    for e in table.entries:
-        x = e.extra
+    evolved = [e for e in table.entries if e.speed_cm_s in s["speed"]]
+    for e in evolved:
+        x = {**e.extra, **e.extra.get("feedback_search", {})}
         lines.append(f"{e.speed_cm_s:12g} | {x['best_fitness']:12.3f} | "
                      f"{'yes' if x['passed'] else 'NO':6} | {x['runs_passed']:>4}/{x['runs']:<6} | "
                      f"{x['check_velocity_cm_s_c_mujoco']:.2f}, {x['check_fitness_c_mujoco']:.3f} "
                      f"({x['check_reason_c_mujoco']})")
-    if not all(e.extra["passed"] for e in table.entries):
+    if not all({**e.extra, **e.extra.get("feedback_search", {})}["passed"] for e in evolved):
         lines.append(f"note: no GA run reached the threshold {threshold:g} for the speeds marked "
                      "NO; their entries are the best run's parameters")
     lines.append(f"table: {folder.path / 'table.json'} and table.csv")
@@ -617,7 +678,7 @@ def main(argv: list[str] | None = None) -> int:
             refuse_c_mujoco(backend)
             folder = RunFolder.create(args.out, settings)
             config = {"schema": SCHEMA, "settings": settings, "backend": backend,
-                      "ga": dataclasses.asdict(ga_config(settings)),
+                      "ga": dataclasses.asdict(ga_config(settings, objective_of(settings))),
                       "device": population.device_name(),
                       "devices": args.devices or jax.device_count(),
                       "processes": jax.process_count(),
@@ -641,7 +702,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     table = check_and_render(folder, table, config["settings"])
     write_table(folder, table)
-    print(summary_text(table, folder, config["settings"]["threshold"]))
+    print(summary_text(table, folder, config["settings"]))
     return 0
 
 

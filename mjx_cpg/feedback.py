@@ -154,6 +154,49 @@ def load_gains(path) -> Gains:
     return gains_from_json(doc, str(path))
 
 
+def entry_gains(entry) -> Gains:
+    """A parameter table entry's `feedback` block if it has one, else the built-in defaults
+    (ValueError for a malformed block)."""
+    block = entry.extra.get("feedback")
+    if block is None:
+        return gains()
+    return gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s feedback")
+
+
+# The genes of the feedback-gains search (`evolve --evolve feedback`) and the box each is searched
+# in; reset_cooldown_s keeps its default. The box holds the hand-set gains and the signs that
+# right the robot (k1, k2 <= 0, see the module docstring), with room of a few times their size.
+GAIN_GENES = (
+    ("k1", -1.2, 0.0), ("k2", -0.1, 0.0), ("theta_ref", -0.15, 0.15), ("k3", 0.0, 0.002),
+    ("k4", 0.0, 1.5), ("kappa_cm", 0.0, 5.0), ("reset_delay_s", 0.0, 0.1),
+    ("reset_threshold", 3.0, 12.0),
+    *((f"reset_phase_{d}", 0.0, 360.0) for d in PUSH_DIRECTIONS),
+)
+GAIN_GENE_NAMES = tuple(name for name, _, _ in GAIN_GENES)
+
+
+def gains_from_genes(genes: jax.Array) -> Gains:
+    """Gains (batch shape of genes[..., 0]) from genes (..., len(GAIN_GENES)); fields not
+    searched at their defaults."""
+    col = {name: genes[..., i] for i, name in enumerate(GAIN_GENE_NAMES)}
+    phases = jnp.stack([col.pop(f"reset_phase_{d}") for d in PUSH_DIRECTIONS], -1)
+    batch = genes.shape[:-1]
+    fixed = gains()
+    values = {k: col[k] if k in col else jnp.broadcast_to(getattr(fixed, k), batch)
+              for k in FIELDS if k != "reset_phase_deg"}
+    return Gains(**values, reset_phase_deg=phases)
+
+
+def genes_from_gains(g: Gains) -> jax.Array:
+    """The search's genes (len(GAIN_GENES),) of one set of gains (clipped into the box)."""
+    phase = dict(zip(PUSH_DIRECTIONS, jnp.asarray(g.reset_phase_deg) % 360.0))
+    values = [phase[n.removeprefix("reset_phase_")] if n.startswith("reset_phase_")
+              else getattr(g, n) for n in GAIN_GENE_NAMES]
+    low, high = zip(*((lo, hi) for _, lo, hi in GAIN_GENES))
+    return jnp.clip(jnp.stack([jnp.asarray(v, jnp.float32) for v in values]),
+                    jnp.asarray(low), jnp.asarray(high))
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class State:

@@ -82,3 +82,33 @@ def score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float):
     fitness = jnp.where((code == 0) & jnp.isfinite(total), total, FLOOR)
     terms = {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in terms.items()}
     return fitness, code, terms
+
+
+# ---------------------------------------------------------------------------------------------
+# Over a scenario set (the feedback-gains search, scenarios.py): docs/design.md, "Gains search".
+
+ROBUST_TERMS = ("scenario_fitness", "survival")
+
+
+def survival_term(fall_time_s, duration_s):
+    """Mean over scenarios (last axis) of the fraction of the walk spent standing: 1 for a
+    robot that never fell; a later fall scores more than an early one."""
+    return jnp.mean(jnp.minimum(fall_time_s, duration_s) / duration_s, axis=-1)
+
+
+def scenario_fitness_term(fitness):
+    """Mean over scenarios (last axis) of the paper's fitness, each with its restrictions
+    (a rejected walk counts FLOOR)."""
+    return jnp.mean(fitness, axis=-1)
+
+
+def robust_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float, n_cases: int):
+    """(fitness (P,), {term: (P,)}, per-walk fitness (P, S), per-walk reason (P, S)) of P
+    individuals each walked in n_cases scenarios (Metrics with leading axis P * S,
+    individual-major). Fitness = scenario_fitness + survival, at best 4.0."""
+    fit, code, _ = score(m, speed_cm_s, duration_s)
+    fit, code = fit.reshape(-1, n_cases), code.reshape(-1, n_cases)
+    standing = jnp.where(m.diverged, 0.0, m.fall_time)  # a diverged walk stood for nothing
+    terms = {"scenario_fitness": scenario_fitness_term(fit),
+             "survival": survival_term(standing.reshape(-1, n_cases), duration_s)}
+    return terms["scenario_fitness"] + terms["survival"], terms, fit, code

@@ -1,15 +1,16 @@
 """The genetic algorithm: real-coded, stateless, in JAX (docs/design.md; the paper's ref. [20] is not
 described, so the operators are the standard ones).
 
-    state = init(key, config)                     # random population in the Table VI box
+    state = init(key, config)                     # random population in the config's box
     genes = ask(key_g, state, config)             # generation 0: that population; later:
                                                   #   elite + tournament -> SBX -> mutation -> clip
     state = tell(state, genes, fitness, config)   # fitness is MAXIMISED
     stop  = should_stop(state, config)            # the paper's stop rule
 
-Genes live in the unit box inside the operators (each Table VI range mapped to [0, 1]) so that
-one crossover and mutation setting fits genes whose ranges differ 30-fold (bias4 spans 0.08 rad,
-d and e 1.2). The elite (the `elite` best individuals, unchanged) keeps the best fitness from
+The box is the config's (`low`, `high`): by default Table VI's ten gait genes; the feedback-gains
+search (gains_search.py) gives its own. Genes live in the unit box inside the operators (each range
+mapped to [0, 1]) so that one crossover and mutation setting fits genes whose ranges differ
+30-fold (bias4 spans 0.08 rad, d and e 1.2). The elite (the `elite` best individuals, unchanged) keeps the best fitness from
 ever decreasing. Every child is made by `child`, written for one individual and vmapped.
 """
 
@@ -24,8 +25,6 @@ import numpy as np
 from mjx_cpg.fitness import FLOOR
 from mjx_cpg.tables import GENE_HIGH, GENE_LOW
 
-LOW = np.asarray(GENE_LOW, np.float32)  # numpy: importing touches no jax device
-HIGH = np.asarray(GENE_HIGH, np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +41,12 @@ class GAConfig:
     mutation_sigma: float = 0.1  # of the gene's Table VI range
     patience: int = 3  # stop rule: this many generations ...
     tolerance: float = 0.001  # ... whose best fitness varies by less than this
+    low: tuple[float, ...] = tuple(map(float, GENE_LOW))  # the box searched (default: Table VI)
+    high: tuple[float, ...] = tuple(map(float, GENE_HIGH))
+
+    def __post_init__(self):
+        if len(self.low) != len(self.high) or not all(a < b for a, b in zip(self.low, self.high)):
+            raise ValueError("GAConfig: low and high must be as long and low < high everywhere")
 
     def n_elite(self) -> int:
         n = self.elite or max(1, round(0.01 * self.population))
@@ -51,25 +56,31 @@ class GAConfig:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class GAState:
-    population: jax.Array  # (P, 10) genes of the last evaluated generation (initial before)
+    population: jax.Array  # (P, G) genes of the last evaluated generation (initial before)
     fitness: jax.Array  # (P,) their fitness; -inf before the first tell
-    best_genes: jax.Array  # (10,) best individual seen
+    best_genes: jax.Array  # (G,) best individual seen
     best_fitness: jax.Array  # ()
     generation: jax.Array  # () int32: generations told so far
     history: jax.Array  # (generations,) best fitness so far after each generation; NaN after
 
 
-def to_unit(genes):
-    return (genes - LOW) / (HIGH - LOW)
+def _box(cfg: GAConfig):
+    return np.asarray(cfg.low, np.float32), np.asarray(cfg.high, np.float32)
 
 
-def from_unit(u):
-    return LOW + jnp.clip(u, 0.0, 1.0) * (HIGH - LOW)
+def to_unit(genes, cfg: GAConfig = GAConfig()):
+    low, high = _box(cfg)
+    return (genes - low) / (high - low)
+
+
+def from_unit(u, cfg: GAConfig = GAConfig()):
+    low, high = _box(cfg)
+    return low + jnp.clip(u, 0.0, 1.0) * (high - low)
 
 
 def init(key: jax.Array, cfg: GAConfig) -> GAState:
-    """A population drawn uniformly from the Table VI box."""
-    pop = from_unit(jax.random.uniform(key, (cfg.population, LOW.size)))
+    """A population drawn uniformly from the config's box."""
+    pop = from_unit(jax.random.uniform(key, (cfg.population, len(cfg.low))), cfg)
     return GAState(population=pop, fitness=jnp.full(cfg.population, -jnp.inf),
                    best_genes=pop[0], best_fitness=jnp.asarray(-jnp.inf),
                    generation=jnp.asarray(0, jnp.int32),
@@ -115,9 +126,9 @@ def ask(key: jax.Array, state: GAState, cfg: GAConfig) -> jax.Array:
     n_elite = cfg.n_elite()
     elite = state.population[jnp.argsort(-fitness)[:n_elite]]
     keys = jax.random.split(key, cfg.population - n_elite)
-    unit = to_unit(state.population)
+    unit = to_unit(state.population, cfg)
     children = jax.vmap(child, in_axes=(0, None, None, None))(keys, unit, fitness, cfg)
-    nxt = jnp.concatenate([elite, from_unit(children)])
+    nxt = jnp.concatenate([elite, from_unit(children, cfg)])
     return jnp.where(state.generation == 0, state.population, nxt)
 
 

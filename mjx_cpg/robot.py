@@ -126,6 +126,7 @@ class RobotIndex:
     stand_key: int
     stand_ctrl: tuple[float, ...]  # the stand keyframe's controls (actuator order)
     hip_yaw_pitch_range: tuple[float, float]  # rad, of the joint the HipYawPitch motor drives
+    terrain_pairs: tuple[int, ...]  # contact pairs of the workspace's geoms (none when flat)
 
     @classmethod
     def resolve(cls, m: mujoco.MjModel) -> "RobotIndex":
@@ -154,6 +155,8 @@ class RobotIndex:
             stand_ctrl=tuple(float(x) for x in m.key("stand").ctrl),
             hip_yaw_pitch_range=tuple(
                 float(x) for x in m.jnt_range[m.actuator_trnid[m.actuator("HipYawPitch").id, 0]]),
+            terrain_pairs=tuple(k for k in range(m.npair) if m.geom(
+                int(m.pair_geom1[k])).name.startswith("workspace_")),
         )
 
     @property

@@ -45,14 +45,23 @@ PROFILES = ("half-sine", "rectangular")
 # Ground
 
 
+SOLE_FRICTION = 1.0  # the scene's sole-floor sliding friction (models/scene.xml)
+BURIED_M = 1.0  # a terrain switched off (Ground.terrain_on 0) touches a sole sunk this deep
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Ground:
+    """One robot's ground (each field traced, so a batch varies it per robot)."""
+
     slope_deg: jax.Array  # uniform slope along +x (flat terrain only), degrees; + = ascent
+    friction: jax.Array  # sole-ground sliding friction; acts in a Scenario with vary_body
+    terrain_on: jax.Array  # 1: the scenario's terrain (the workspace) is there; 0: flat floor
 
 
-def ground(slope_deg=0.0) -> Ground:
-    return Ground(slope_deg=jnp.asarray(slope_deg, jnp.float32))
+def ground(slope_deg=0.0, friction=SOLE_FRICTION, terrain_on=1.0) -> Ground:
+    f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return Ground(slope_deg=f(slope_deg), friction=f(friction), terrain_on=f(terrain_on))
 
 
 def up(g: Ground, xp=jnp) -> jax.Array:
@@ -101,22 +110,23 @@ class Workspace:
 WORKSPACE = Workspace()
 
 
-def surface_height(terrain: str, x):
-    """Height of the ground under x (m): 0 on flat terrain, the workspace's profile else."""
+def surface_height(terrain: str, x, on=1.0):
+    """Height of the ground under x (m): 0 on flat terrain (or with the terrain off, on = 0),
+    the workspace's profile else."""
     if terrain == "flat":
         return jnp.zeros_like(jnp.asarray(x, jnp.float32))
     xs, hs = zip(*WORKSPACE.knots)
-    return jnp.interp(x, jnp.asarray(xs, jnp.float32), jnp.asarray(hs, jnp.float32))
+    return on * jnp.interp(x, jnp.asarray(xs, jnp.float32), jnp.asarray(hs, jnp.float32))
 
 
-def surface_normal(terrain: str, x) -> jax.Array:
+def surface_normal(terrain: str, x, on=1.0) -> jax.Array:
     """Unit normal (3,) of the ground under a scalar x."""
     if terrain == "flat":
         return jnp.asarray([0.0, 0.0, 1.0], jnp.float32)
     (x0, _), (x1, _), (x2, _), (x3, _) = WORKSPACE.knots
     a = math.radians(WORKSPACE.angle_deg)
-    s = jnp.where((x >= x0) & (x < x1), -math.sin(a), jnp.where((x >= x2) & (x < x3),
-                                                                 math.sin(a), 0.0))
+    s = on * jnp.where((x >= x0) & (x < x1), -math.sin(a), jnp.where((x >= x2) & (x < x3),
+                                                                      math.sin(a), 0.0))
     return jnp.stack([s, jnp.zeros_like(s), jnp.sqrt(1.0 - s * s)])
 
 
@@ -137,9 +147,9 @@ def view(terrain: str, g: Ground, truth: Truth) -> GroundView:
     torso, soles = truth.torso_pos, truth.sole_pos
 
     def height(p):
-        return (p[..., 2] - surface_height(terrain, p[..., 0])) / cos_a
+        return (p[..., 2] - surface_height(terrain, p[..., 0], g.terrain_on)) / cos_a
 
-    normals = jnp.stack([surface_normal(terrain, soles[i, 0]) for i in range(2)])
+    normals = jnp.stack([surface_normal(terrain, soles[i, 0], g.terrain_on) for i in range(2)])
     level = jnp.einsum("fi,fi->f", truth.sole_mat[:, :, 2], normals)
     return GroundView(up=up(g), torso_height=height(torso), sole_height=height(soles),
                       sole_level_cos=level)

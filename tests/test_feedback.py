@@ -285,8 +285,8 @@ def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):
     path = tmp_path / "table.json"
     path.write_text(json.dumps(doc))
     loaded = tables.load_table(str(path)).entry(5.0)
-    assert float(evaluate.entry_gains(loaded).k1) == pytest.approx(-0.9)
-    assert float(evaluate.entry_gains(entry).k1) == pytest.approx(feedback.DEFAULT_GAINS["k1"])
+    assert float(feedback.entry_gains(loaded).k1) == pytest.approx(-0.9)
+    assert float(feedback.entry_gains(entry).k1) == pytest.approx(feedback.DEFAULT_GAINS["k1"])
     doc["speeds"][0]["feedback"] = {"k1": 1.0}
     path.write_text(json.dumps(doc))
     r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", str(path), "--speed", "5",

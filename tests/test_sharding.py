@@ -17,11 +17,13 @@ import pytest
 GENERATION = textwrap.dedent("""
     import dataclasses, json, sys
     import jax, numpy as np
-    from mjx_cpg import evolve, ga, population, rollout, tables
+    from mjx_cpg import evolve, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
     # the fitness (and so selection in the second generation) is not all floor.
-    cfg = evolve.ga_config({**evolve.DEFAULTS, "population": 6})
+    settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
+    obj = evolve.objective_of(settings)
+    cfg = evolve.ga_config(settings, obj)
     state = ga.init(jax.random.key(1), cfg)
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
@@ -32,7 +34,7 @@ GENERATION = textwrap.dedent("""
         s, rec = state, []
         for g in range(2):
             inds, v = ev.individuals(s.population, 3.0), jax.numpy.float32(3.0)
-            s, r = ev.run(evolve._generation_program(cfg), 6, jax.random.key(10 + g), s, inds, v)
+            s, r = ev.run(objectives.program(obj, cfg), 6, jax.random.key(10 + g), s, inds, v)
             rec.append({"fitness": np.asarray(r.fitness).tolist(),
                         "reason": np.asarray(r.reason).tolist(),
                         "population": np.asarray(s.population).tolist()})
@@ -42,9 +44,16 @@ GENERATION = textwrap.dedent("""
 """)
 
 
-def cpu_env(devices: int) -> dict:
-    return {**os.environ, "JAX_PLATFORMS": "cpu",
-            "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
+def cpu_env(devices: int, cache: pathlib.Path | None = None) -> dict:
+    """CPU devices for a subprocess; with `cache`, jax's persistent compilation cache there, so
+    that processes compiling the same programs compile them once."""
+    env = {**os.environ, "JAX_PLATFORMS": "cpu",
+           "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
+    if cache is not None:
+        env.update(JAX_COMPILATION_CACHE_DIR=str(cache),
+                   JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    return env
 
 
 def test_one_and_four_devices_give_the_same_generations():
@@ -86,7 +95,8 @@ def evolve_distributed(tmp_path, extra: list[str], tag: str) -> list[pathlib.Pat
         procs.append(subprocess.Popen(
             [sys.executable, "-m", "mjx_cpg.evolve", *extra, "--coordinator",
              f"localhost:{port}", "--num-processes", "2", "--process-id", str(i)],
-            cwd=cwd, env=cpu_env(2), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+            cwd=cwd, env=cpu_env(2, tmp_path / "jax-cache"), stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True))
     for p in procs:
         out, err = p.communicate(timeout=600)
         assert p.returncode == 0, err[-3000:]

@@ -1,0 +1,166 @@
+"""What a GA run of `evolve` searches, and how one generation is walked and scored.
+
+* `Gait` (`--evolve gait`, the paper's): the ten genes a..bias4 in Table VI's box, K_f and xi
+  from Table IV, one walk per individual on the run's world, scored by the paper's fitness.
+* `Feedback` (`--evolve feedback`): the feedback gains (feedback.GAIN_GENES and their box) for a
+  table's fixed gait, each individual walked in every case of a scenario set in one batched call
+  (P x S robots, scenarios.py) and scored by `fitness.robust_score`: the paper's fitness averaged
+  over the cases (each with its restrictions) plus the fraction of time spent standing. The first
+  population holds the entry's current gains (its `feedback` block, else the hand-set defaults)
+  as individual 0, so the elite keeps them unless something better is found.
+
+Both give `program(cfg)`: ask -> walk -> score -> tell, one jitted call on MJX (evolve.py runs
+it through PopulationEvaluator.run), and `generation_c` for C MuJoCo, where the walk is outside.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_cpg import controller, feedback, fitness, ga, gait, metrics, rollout, scenarios, tables
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Scores:
+    """One generation's scores, per individual (leading axis P)."""
+
+    fitness: jax.Array
+    terms: dict  # term name -> (P,)
+    reason: jax.Array  # (P, S) fitness.REASONS code of every walk (S = 1 for a gait)
+    metrics: metrics.Metrics  # of every walk, leading axes (P, S)
+    overflow: jax.Array  # (P * S,) an MJX-Warp buffer overflowed in that walk
+
+
+class Gait:
+    name = "gait"
+    gene_names = gait.GENES
+
+    def __init__(self, settings: dict, terrain: str, slope: float):
+        self.s, self.terrain, self.slope = settings, terrain, slope
+        self.cases = 1
+
+    def box(self):
+        return tables.GENE_LOW, tables.GENE_HIGH
+
+    def scenario(self) -> rollout.Scenario:
+        return rollout.Scenario(duration=self.s["duration"], terrain=self.terrain)
+
+    def kf_xi(self, speed: float) -> tuple[float, float]:
+        return tables.kf_xi_for_speed(speed, bool(self.s["extrapolate"]))
+
+    def template(self, ev, state: ga.GAState, speed: float) -> controller.Individual:
+        k_f, xi = self.kf_xi(speed)
+        return ev.individuals(state.population, speed, xi, k_f, slope_deg=self.slope)
+
+    def first(self, state: ga.GAState, speed: float) -> ga.GAState:
+        return state
+
+    def individuals(self, template: controller.Individual, genes) -> controller.Individual:
+        return template.with_genes(genes)
+
+    def score(self, m: metrics.Metrics, speed, duration: float, overflow) -> Scores:
+        f, code, terms = fitness.score(m, speed, duration)
+        return Scores(fitness=f, terms=terms, reason=code[:, None],
+                      metrics=jax.tree.map(lambda a: a[:, None], m), overflow=overflow)
+
+
+class Feedback(Gait):
+    name = "feedback"
+    gene_names = feedback.GAIN_GENE_NAMES
+
+    def __init__(self, settings: dict, nbody: int):
+        super().__init__(settings, "flat", 0.0)
+        self.table = tables.load_table(settings["table"])
+        self.switches = feedback.Switches.parse(settings["feedback"])
+        self.set = scenarios.parse(settings["worlds"], nbody)
+        self.nbody, self.cases = nbody, len(self.set)
+
+    def box(self):
+        _, low, high = zip(*feedback.GAIN_GENES)
+        return low, high
+
+    def scenario(self) -> rollout.Scenario:
+        return rollout.Scenario(duration=self.s["duration"], feedback=self.switches,
+                                terrain=self.set.terrain, vary_body=self.set.vary_body)
+
+    def kf_xi(self, speed: float) -> tuple[float, float]:
+        e = self.table.entry(speed)
+        return e.K_f, e.xi
+
+    def template(self, ev, state: ga.GAState, speed: float) -> controller.Individual:
+        e = self.table.entry(speed)
+        pop = state.population.shape[0]
+        g = feedback.gains_from_genes(state.population)
+        genes = jnp.broadcast_to(jnp.asarray(e.genes, jnp.float32), (pop, len(e.genes)))
+        return self.set.individuals(genes, e.xi, e.K_f, self.nbody, gains=g)
+
+    def first(self, state: ga.GAState, speed: float) -> ga.GAState:
+        """Individual 0 of the first population: the entry's current gains."""
+        if int(state.generation):
+            return state
+        start = feedback.genes_from_gains(feedback.entry_gains(self.table.entry(speed)))
+        return dataclasses.replace(state, population=state.population.at[0].set(start))
+
+    def individuals(self, template: controller.Individual, genes) -> controller.Individual:
+        g = feedback.gains_from_genes(genes)
+        return template.with_gains(jax.tree.map(lambda a: jnp.repeat(a, self.cases, 0), g))
+
+    def score(self, m: metrics.Metrics, speed, duration: float, overflow) -> Scores:
+        f, terms, _, code = fitness.robust_score(m, speed, duration, self.cases)
+        per = jax.tree.map(lambda a: a.reshape((-1, self.cases) + a.shape[1:]), m)
+        return Scores(fitness=f, terms=terms, reason=code, metrics=per, overflow=overflow)
+
+    def gains_json(self, genes) -> dict:
+        return feedback.gains_to_json(feedback.gains_from_genes(jnp.asarray(genes, jnp.float32)))
+
+
+def make(settings: dict, terrain: str, slope: float, nbody: int) -> Gait:
+    if settings.get("evolve", "gait") == "feedback":
+        return Feedback(settings, nbody)
+    return Gait(settings, terrain, slope)
+
+
+_PROGRAMS: dict = {}
+
+
+def program(obj: Gait, cfg: ga.GAConfig):
+    """ask -> batched walk -> score -> tell, as one program for PopulationEvaluator.run (one
+    object per objective kind, scenario count and GA setting, so its compilation is cached)."""
+    key = (obj.name, obj.cases, cfg)
+    if key not in _PROGRAMS:
+        def run(walk, rng, state, template, speed):
+            genes = ga.ask(rng, state, cfg)
+            r = walk(obj.individuals(template, genes), speed)
+            scores = obj.score(r.metrics, speed, obj.s["duration"], r.overflow)
+            return ga.tell(state, genes, scores.fitness, cfg), scores
+
+        _PROGRAMS[key] = run
+    return _PROGRAMS[key]
+
+
+_ask = jax.jit(ga.ask, static_argnames="cfg")
+_tell = jax.jit(ga.tell, static_argnames="cfg")
+
+
+def generation_c(obj: Gait, ev, cfg: ga.GAConfig, rng, state, template, speed):
+    """The same generation with the walk in C MuJoCo (outside jit)."""
+    genes = _ask(rng, state, cfg)
+    r = ev.evaluate(obj.individuals(template, genes), speed)
+    scores = obj.score(r.metrics, jnp.asarray(speed, jnp.float32), obj.s["duration"], r.overflow)
+    return _tell(state, genes, scores.fitness, cfg), scores
+
+
+def best_walks(scores: Scores, i: int, duration: float, names) -> dict:
+    """Per-case summary of individual i's walks (name -> metrics.summary subset)."""
+    out = {}
+    for s, name in enumerate(names):
+        q = metrics.summary(jax.tree.map(lambda a: a[i, s], scores.metrics), duration)
+        out[name] = {"fell": q["fell"], "fall_time_s": q["fall_time_s"],
+                     "velocity_cm_s": q["velocity_cm_s"],
+                     "reason": fitness.REASONS[int(np.asarray(scores.reason)[i, s])]}
+    return out

@@ -1,0 +1,262 @@
+"""`python -m mjx_cpg.robustness TABLE --speed V`: how much the feedback buys, measured.
+
+Compares, for one table gait, the open loop, the hand-set gains (feedback.DEFAULT_GAINS, every
+controller on) and the searched gains (the entry's `feedback` block, or `--gains FILE`):
+* slopes: survival for the walk's duration (30 s) on every slope from -20 to +20 degrees in
+  1-degree steps;
+* pushes: survival against a 0.1 s half-sine head push at the paper's event (left single
+  support after 10 s) for four azimuths, forces from 0 in 5 N steps, walked to 30 s;
+* the workspace (Fig. 3): crossed within 60 s, or where it fell.
+Slopes and pushes of one controller are one batched call (scenarios.py), the workspace another.
+Writes robustness.json (every walk), robustness.png and robustness.md into the output folder.
+`--quick` (a CPU in a few minutes): 5-degree and 15 N steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import pathlib
+import secrets
+import sys
+import time
+
+import numpy as np
+
+from mjx_cpg import cli, feedback, tables, world
+
+AZIMUTHS = {"front": 0, "left": 90, "back": 180, "right": 270}
+PUSH_S = 0.1
+WORKSPACE_S = 60.0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mjx_cpg.robustness",
+        description="Survival on slopes, against head pushes and on the paper's workspace, for "
+                    "the open loop, the hand-set feedback gains and the searched ones.")
+    p.add_argument("table", help="parameter table: a .json/.csv file, a run folder's "
+                                 "table.json, or 'paper'")
+    p.add_argument("--speed", type=float, required=True, help="the table entry (cm/s)")
+    p.add_argument("--gains", metavar="FILE",
+                   help="searched gains (JSON, schema mjx_cpg.gains/1); default: the entry's "
+                        "feedback block (none: open loop and hand-set only)")
+    p.add_argument("--duration", type=float, default=30.0,
+                   help="seconds of each slope and push walk (default 30)")
+    p.add_argument("--max-force", type=float, default=100.0,
+                   help="largest push peak force, N (default 100; 1 N = 0.064 N s)")
+    p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"), default="auto",
+                   help="physics: 'auto' (default) MJX-Warp on an NVIDIA GPU, else C MuJoCo "
+                        "on every CPU core")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default runs/robustness-<date>-<id>; refused if it "
+                        "exists and is not empty)")
+    p.add_argument("--quick", action="store_true",
+                   help="CPU-sized: slopes in 5-degree steps, pushes in 15 N steps")
+    return p
+
+
+def controllers(entry, gains_file: str | None) -> dict:
+    """name -> (Switches, Gains): open loop, hand-set, and searched if there are such gains."""
+    on = feedback.Switches.parse("all")
+    out = {"open loop": (feedback.Switches(), feedback.gains()),
+           "hand-set": (on, feedback.gains())}
+    try:
+        if gains_file:
+            out["searched"] = (on, feedback.load_gains(gains_file))
+        elif "feedback" in entry.extra:
+            out["searched"] = (on, feedback.entry_gains(entry))
+    except ValueError as e:
+        raise cli.UserError(f"--gains: {e}" if gains_file else str(e)) from None
+    return out
+
+
+def sweep_items(quick: bool, max_force: float):
+    step_deg, step_n = (5, 15.0) if quick else (1, 5.0)
+    slopes = list(range(-20, 21, step_deg))
+    forces = [float(f) for f in np.arange(0.0, max_force + 1e-9, step_n)]
+    items = [f"slope:{s}" for s in slopes]
+    items += [f"push:{f:g},{PUSH_S},{az},support" for az in AZIMUTHS.values() for f in forces]
+    return slopes, forces, items
+
+
+def walk_set(items, entry, switches, gains, duration, impl, terrain_items=False):
+    """Walk one gait in every case of `items` in one batched call: per case fell, fall time,
+    velocity, push impulse, and the end's x (the workspace's progress)."""
+    from mjx_cpg import metrics, population, robot, rollout, scenarios
+
+    nbody = robot.load_model().nbody
+    cases = scenarios.parse(items, nbody)
+    sc = rollout.Scenario(duration=duration, feedback=switches, terrain=cases.terrain,
+                          vary_body=cases.vary_body)
+    ev = population.PopulationEvaluator(sc, impl=impl)
+    inds = cases.individuals(entry.genes, entry.xi, entry.K_f, nbody, gains=gains)
+    acc = ev.evaluate(inds, entry.speed_cm_s).metrics
+    q = metrics.derived(acc, duration)
+    fell = np.asarray(q["fell"]) | np.asarray(q["diverged"])
+    return {"case": list(cases.names), "fell": fell.tolist(),
+            "fall_time_s": [float(t) if np.isfinite(t) else None
+                            for t in np.asarray(acc.fall_time)],
+            "velocity_cm_s": np.asarray(q["velocity_cm_s"]).round(4).tolist(),
+            "impulse_Ns": np.asarray(acc.push_impulse)[:, 0].round(5).tolist(),
+            "farthest_x_m": np.asarray(acc.max_x).round(4).tolist()}
+
+
+def summarise(walks: dict, slopes, forces) -> dict:
+    """Per controller: the slopes survived, the contiguous range around 0, and per azimuth the
+    largest push impulse survived below the first fall."""
+    n_s = len(slopes)
+    fell = walks["fell"]
+    slope_ok = [not f for f in fell[:n_s]]
+
+    def reach(sign):
+        best = 0
+        for s, ok in sorted(((s, ok) for s, ok in zip(slopes, slope_ok) if s * sign >= 0),
+                            key=lambda t: abs(t[0])):
+            if not ok:
+                break
+            best = s
+        return best
+
+    push = {}
+    for k, name in enumerate(AZIMUTHS):
+        rows = range(n_s + k * len(forces), n_s + (k + 1) * len(forces))
+        survived = None
+        for i in rows:
+            if fell[i]:
+                break
+            survived = i
+        push[name] = {"largest_survived_force_n": forces[survived - rows[0]] if survived
+                      is not None else None,
+                      "largest_survived_impulse_Ns": (walks["impulse_Ns"][survived]
+                                                      if survived is not None else None),
+                      "survived": [not fell[i] for i in rows]}
+    return {"slopes_survived_deg": [s for s, ok in zip(slopes, slope_ok) if ok],
+            "steepest_ascent_deg": reach(1), "steepest_descent_deg": reach(-1),
+            "pushes": push}
+
+
+def markdown(report: dict) -> str:
+    lines = [f"# Robustness: {report['table']} at {report['speed_cm_s']:g} cm/s",
+             "", f"{report['device']}, {report['date']}, backend {report['backend']}; "
+             f"walks of {report['duration_s']:g} s, the workspace {WORKSPACE_S:g} s.", "",
+             "| controller | slopes walked for the whole walk (contiguous from 0) | largest "
+             "survived push impulse at the event, front / left / back / right (N s) | "
+             "workspace |", "|---|---|---|---|"]
+    for name, r in report["controllers"].items():
+        s = r["summary"]
+        imp = " / ".join("-" if p["largest_survived_impulse_Ns"] is None
+                         else f"{p['largest_survived_impulse_Ns']:.2f}"
+                         for p in s["pushes"].values())
+        w = r["workspace"]
+        ws = "crossed" if w["crossed"] else (f"fell at {w['fall_time_s']:.1f} s, x "
+                                             f"{w['farthest_x_m']:.2f} m" if w["fell"]
+                                             else f"reached x {w['farthest_x_m']:.2f} m")
+        lines.append(f"| {name} | {s['steepest_descent_deg']:+d} .. {s['steepest_ascent_deg']:+d}"
+                     f" deg | {imp} | {ws} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(report: dict, slopes, forces, path) -> None:
+    """Time standing against slope; survival against push impulse per azimuth; the workspace."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(13, 6.4))
+    grid = fig.add_gridspec(2, 4)
+    ax_slope, ax_ws = fig.add_subplot(grid[0, :3]), fig.add_subplot(grid[0, 3])
+    ax_push = [fig.add_subplot(grid[1, j]) for j in range(len(AZIMUTHS))]
+    n_s, names = len(slopes), list(report["controllers"])
+    for k, (name, r) in enumerate(report["controllers"].items()):
+        w = r["walks"]
+        up = [report["duration_s"] if x is None else x for x in w["fall_time_s"][:n_s]]
+        ax_slope.plot(slopes, up, "o-", ms=3, color=f"C{k}", label=name)
+        for j, ax in enumerate(ax_push):
+            rows = slice(n_s + j * len(forces), n_s + (j + 1) * len(forces))
+            ok = 1.0 - np.asarray(w["fell"][rows], float)
+            ax.step(w["impulse_Ns"][rows], ok + 0.03 * k, where="post", color=f"C{k}",
+                    label=name)
+        ws = r["workspace"]
+        ax_ws.bar(k, ws["farthest_x_m"], color=f"C{k}")
+        ax_ws.text(k, ws["farthest_x_m"], "crossed" if ws["crossed"] else "fell"
+                   if ws["fell"] else "up", ha="center", va="bottom", fontsize=8)
+    ax_slope.set(xlabel="slope (deg, + = ascent)", ylabel="time standing (s)",
+                 title=f"slopes: {report['duration_s']:g} s walks")
+    ax_slope.legend(fontsize=8)
+    for ax, (az, deg) in zip(ax_push, AZIMUTHS.items()):
+        ax.set(xlabel="push impulse (N s)", yticks=[0, 1], yticklabels=["fell", "up"],
+               title=f"push from the {az} ({deg} deg)", ylim=(-0.2, 1.3))
+    ax_ws.axhline(world.WORKSPACE.finish_x, color="k", lw=0.8, ls=":")
+    ax_ws.set(xticks=range(len(names)), xticklabels=names, ylabel="farthest x (m)",
+              title="workspace (dotted: finish)")
+    ax_ws.tick_params(axis="x", labelsize=7)
+    fig.suptitle(f"{report['table']}, {report['speed_cm_s']:g} cm/s, {report['backend']}",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def out_folder(out: str | None) -> pathlib.Path:
+    if out is None:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = pathlib.Path("runs") / f"robustness-{stamp}-{secrets.token_hex(3)}"
+    path = pathlib.Path(out)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise cli.UserError(f"--out {path} exists and is not empty")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise cli.UserError(f"cannot create {path}: {e.strerror}") from None
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mjx_cpg import evolve, population
+
+    args = parser().parse_args(argv)
+    entry = tables.load_table(args.table).entry(args.speed)
+    ctrl = controllers(entry, args.gains)
+    if not (np.isfinite(args.duration) and args.duration > 10.0 + world.support_wait_s(
+            entry.K_f)):
+        raise cli.UserError("--duration must leave time after the push at about 10 s "
+                            "(more than 12 s)")
+    if not (np.isfinite(args.max_force) and args.max_force >= 0):
+        raise cli.UserError("--max-force must be 0 N or more")
+    impl = evolve.resolve_backend(args.backend)
+    path = out_folder(args.out)
+    slopes, forces, items = sweep_items(args.quick, args.max_force)
+    report = {"schema": "mjx_cpg.robustness/1", "table": args.table, "speed_cm_s": args.speed,
+              "K_f": entry.K_f, "xi": entry.xi, "backend": impl,
+              "device": population.device_name() if impl != "mujoco" else "cpu",
+              "date": datetime.date.today().isoformat(), "duration_s": args.duration,
+              "slopes_deg": slopes, "push_forces_n": forces, "push_duration_s": PUSH_S,
+              "azimuths_deg": AZIMUTHS, "command": " ".join(
+                  ["python -m mjx_cpg.robustness", *(sys.argv[1:] if argv is None else argv)]),
+              "controllers": {}}
+    for name, (switches, gains) in ctrl.items():
+        t0 = time.perf_counter()
+        print(f"{name}: {len(items)} slope and push walks ...", file=sys.stderr, flush=True)
+        walks = walk_set(items, entry, switches, gains, args.duration, impl)
+        print(f"{name}: the workspace ...", file=sys.stderr, flush=True)
+        ws = walk_set(["workspace"], entry, switches, gains, WORKSPACE_S, impl)
+        crossed = (not ws["fell"][0]) and ws["farthest_x_m"][0] >= world.WORKSPACE.finish_x
+        report["controllers"][name] = {
+            "switches": list(switches.names()), "gains": feedback.gains_to_json(gains),
+            "walks": walks, "summary": summarise(walks, slopes, forces),
+            "workspace": {"fell": ws["fell"][0], "fall_time_s": ws["fall_time_s"][0],
+                          "farthest_x_m": ws["farthest_x_m"][0], "crossed": bool(crossed)},
+            "seconds": time.perf_counter() - t0}
+        (path / "robustness.json").write_text(json.dumps(report, indent=1) + "\n")  # as it goes
+    plot(report, slopes, forces, path / "robustness.png")
+    (path / "robustness.md").write_text(markdown(report))
+    print(markdown(report))
+    print(f"written: {path}/robustness.json, robustness.png, robustness.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli.run(main))

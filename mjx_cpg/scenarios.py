@@ -1,0 +1,156 @@
+"""Scenario sets: the worlds a gait (or a set of feedback gains) is judged on, walked as one batch.
+
+A set is a tuple of `Case`s. `ScenarioSet.individuals` turns P parameter sets into P x S robots
+(individual-major: robot i * S + s walks case s of individual i), each with the case's ground,
+pushes and body, so one batched rollout walks every individual in every world. One model serves
+every case: on a set with the workspace the model has it, and the other cases bury it under the
+floor (`world.Ground.terrain_on`); on a set with perturbed bodies each robot's sole friction and
+masses act (`rollout.Scenario.vary_body`).
+
+Items (the command line's `--worlds`; `parse`):
+    flat                    the flat floor
+    slope:DEG               a uniform slope (+ = ascent)
+    workspace               the paper's workspace (Fig. 3)
+    push:F,D,AZ,WHEN        a head push on flat ground (world.parse_push; `push:paper`)
+    body:N                  N bodies perturbed at random on flat ground: every link's mass and
+                            inertia by a factor in 1 +/- MASS_SPREAD, the sole friction in
+                            FRICTION_RANGE (drawn from a fixed seed, the same every run)
+    search                  the gains search's default set (SEARCH_ITEMS)
+    quick                   a CPU-sized set (QUICK_ITEMS)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_cpg import controller, world
+
+MASS_SPREAD = 0.10
+FRICTION_RANGE = (0.6, 1.2)
+BODY_SEED = 20261216
+PUSH_TIME_S = 10.0  # pushes at fixed times come after the gait has settled, like the paper's
+
+
+def _phase_pushes() -> tuple[str, ...]:
+    """Pushes at four instants a quarter of a 5 cm/s gait period apart (the gait's phase at a
+    fixed time differs by gait and feedback: together they cover the cycle)."""
+    from mjx_cpg.cpg import PERIOD_KF1
+
+    quarter = PERIOD_KF1 * 0.741 / 4
+    return tuple(f"push:25,0.1,{az},{PUSH_TIME_S + k * quarter:.3f}"
+                 for az in (0, 90, 180, 270) for k in range(1, 4))
+
+
+SEARCH_ITEMS = ("flat", *(f"slope:{d}" for d in (-15, -10, -5, 5, 10, 15)), "workspace",
+                *(f"push:{f},0.1,{az},support" for f in (20, 35) for az in (0, 90, 180, 270)),
+                *_phase_pushes(), "body:6")
+QUICK_ITEMS = ("flat", "slope:10", "slope:-10", "workspace", "push:paper", "body:1")
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One world: its ground, pushes (K = 1) and body."""
+
+    name: str
+    group: str  # flat, slope, workspace, push, body
+    ground: world.Ground
+    push: world.Push
+    mass_scale: np.ndarray | None = None  # (nbody,) per body; None: the model's masses
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioSet:
+    cases: tuple[Case, ...]
+
+    def __len__(self) -> int:
+        return len(self.cases)
+
+    @property
+    def terrain(self) -> str:
+        """The model's terrain: the workspace if any case walks on it."""
+        return "workspace" if any(c.group == "workspace" for c in self.cases) else "flat"
+
+    @property
+    def vary_body(self) -> bool:
+        return any(c.mass_scale is not None for c in self.cases)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.cases)
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(c.group for c in self.cases))
+
+    def stacked(self, nbody: int):
+        """(Ground, Push, mass_scale) with a leading case axis (S, ...)."""
+        stack = lambda *a: jnp.stack([jnp.asarray(x, jnp.float32) for x in a])  # noqa: E731
+        ground = jax.tree.map(stack, *(c.ground for c in self.cases))
+        push = jax.tree.map(stack, *(c.push for c in self.cases))
+        mass = np.stack([np.ones(nbody) if c.mass_scale is None else c.mass_scale
+                         for c in self.cases]).astype(np.float32)
+        return ground, push, jnp.asarray(mass)
+
+    def individuals(self, genes, xi, k_f, nbody: int, k5=0.0, gains=None):
+        """P x S robots (individual-major) for genes (P, 10) or (10,) and gains (batch (P,) or
+        one set): every parameter set in every case."""
+        genes = jnp.atleast_2d(jnp.asarray(genes, jnp.float32))
+        p, s = genes.shape[0], len(self)
+        ground, push, mass = self.stacked(nbody)
+        tile = lambda a: jnp.tile(a, (p,) + (1,) * (a.ndim - 1))  # noqa: E731
+        rep = lambda a: jnp.repeat(a, s, axis=0)  # noqa: E731
+        if gains is not None and jnp.ndim(gains.k1) == 1:
+            gains = jax.tree.map(rep, gains)
+        return controller.Individual.build(
+            rep(genes), xi, k_f, k5, gains=gains, push=jax.tree.map(tile, push),
+            ground=jax.tree.map(tile, ground), mass_scale=tile(mass))
+
+
+def bodies(n: int, nbody: int, seed: int = BODY_SEED) -> list[tuple[np.ndarray, float]]:
+    """n perturbed bodies: (mass factor per body (nbody,), sole friction), from a fixed seed."""
+    rng = np.random.default_rng(seed)
+    return [(rng.uniform(1 - MASS_SPREAD, 1 + MASS_SPREAD, nbody), rng.uniform(*FRICTION_RANGE))
+            for _ in range(n)]
+
+
+def parse(items, nbody: int) -> ScenarioSet:
+    """A ScenarioSet from command-line items (module docstring); ValueError on a bad item or an
+    empty set."""
+    cases: list[Case] = []
+    no_push = world.push()
+    for raw in items:
+        item = raw.strip().lower()
+        if item == "search":
+            cases += parse(SEARCH_ITEMS, nbody).cases
+        elif item == "quick":
+            cases += parse(QUICK_ITEMS, nbody).cases
+        elif item in ("flat", "workspace") or item.startswith("slope:"):
+            terrain, slope = world.parse_world(item)
+            group = "slope" if slope else terrain
+            name = f"slope {slope:+g} deg" if slope else terrain
+            cases.append(Case(name, group, world.ground(slope, terrain_on=float(
+                terrain == "workspace")), no_push))
+        elif item.startswith("push:"):
+            text = raw.strip()[len("push:"):]
+            p = world.parse_push(text)
+            cases.append(Case(f"push {text}", "push", world.ground(terrain_on=0.0), p))
+        elif item.startswith("body:"):
+            try:
+                n = int(item.split(":", 1)[1])
+            except ValueError:
+                n = 0
+            if n < 1:
+                raise ValueError(f"world {raw!r}: body:N needs a whole number N >= 1")
+            for k, (mass, mu) in enumerate(bodies(n, nbody)):
+                cases.append(Case(f"body {k + 1} (friction {mu:.2f})", "body",
+                                  world.ground(friction=mu, terrain_on=0.0), no_push, mass))
+        else:
+            raise ValueError(f"unknown world {raw!r} (use flat, slope:DEG, workspace, "
+                             "push:F,D,AZ,WHEN, body:N, search or quick)")
+    if not cases:
+        raise ValueError("the scenario set is empty: give at least one world")
+    return ScenarioSet(tuple(cases))

@@ -42,11 +42,11 @@ SCHEMA = "mjx_cpg.run/1"
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
                "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
-               "worlds", "feedback")
+               "worlds", "feedback", "patience")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
             "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
-            "worlds": ["search"], "feedback": "all"}
+            "worlds": ["search"], "feedback": "all", "patience": 3}
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
 
@@ -71,6 +71,9 @@ def parser() -> argparse.ArgumentParser:
                         f"{FEEDBACK_POPULATION} gain sets with --evolve feedback; >= 4)")
     p.add_argument("--generations", type=int,
                    help="generation limit per GA run (default 8, the paper's)")
+    p.add_argument("--patience", type=int,
+                   help="stop a GA run after this many generations whose best fitness varies "
+                        "by under 0.001 (default 3, the paper's rule)")
     p.add_argument("--duration", type=float,
                    help="simulated seconds per evaluation (default 30, the paper's)")
     p.add_argument("--repeats", type=int,
@@ -166,6 +169,8 @@ def check_settings(s: dict) -> None:
         raise cli.UserError(f"--population must be at least 4 (got {s['population']})")
     if s["generations"] < 1:
         raise cli.UserError(f"--generations must be at least 1 (got {s['generations']})")
+    if s["patience"] < 1:
+        raise cli.UserError(f"--patience must be at least 1 (got {s['patience']})")
     if s["repeats"] < 1:
         raise cli.UserError(f"--repeats must be at least 1 (got {s['repeats']})")
     if not (math.isfinite(s["duration"]) and s["duration"] > 0):
@@ -221,7 +226,8 @@ def objective_of(s: dict) -> objectives.Gait:
 def ga_config(s: dict, obj) -> ga.GAConfig:
     low, high = obj.box()
     return ga.GAConfig(population=s["population"], generations=s["generations"],
-                       low=tuple(map(float, low)), high=tuple(map(float, high)))
+                       patience=s["patience"], low=tuple(map(float, low)),
+                       high=tuple(map(float, high)))
 
 
 def resolve_backend(name: str) -> str:
@@ -294,7 +300,7 @@ class RunFolder:
         try:
             cfg = json.loads((self.path / "config.json").read_text())
             s = cfg["settings"]
-            for k in ("world", "evolve", "table", "worlds", "feedback"):  # older run folders
+            for k in ("world", "evolve", "table", "worlds", "feedback", "patience"):  # older runs
                 s.setdefault(k, DEFAULTS[k])
             assert cfg.get("schema") == SCHEMA and all(k in s for k in RUN_OPTIONS)
         except (json.JSONDecodeError, KeyError, AssertionError, TypeError):

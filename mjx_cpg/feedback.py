@@ -165,14 +165,18 @@ def entry_gains(entry) -> Gains:
 
 # The genes of the feedback-gains search (`evolve --evolve feedback`) and the box each is searched
 # in; reset_cooldown_s keeps its default. The box holds the hand-set gains and the signs that
-# right the robot (k1, k2 <= 0, see the module docstring), with room of a few times their size.
+# right the robot (k1, k2 <= 0, see the module docstring), with room of a few times their size,
+# and at its edges each controller switched off in effect (NEUTRAL_GAINS).
 GAIN_GENES = (
     ("k1", -1.2, 0.0), ("k2", -0.1, 0.0), ("theta_ref", -0.15, 0.15), ("k3", 0.0, 0.002),
-    ("k4", 0.0, 1.5), ("kappa_cm", 0.0, 5.0), ("reset_delay_s", 0.0, 0.1),
-    ("reset_threshold", 3.0, 12.0),
+    ("k4", 0.0, 1.5), ("kappa_cm", -1.0, 5.0), ("reset_delay_s", 0.0, 0.1),
+    ("reset_threshold", 3.0, 30.0),
     *((f"reset_phase_{d}", 0.0, 360.0) for d in PUSH_DIRECTIONS),
 )
 GAIN_GENE_NAMES = tuple(name for name, _, _ in GAIN_GENES)
+# Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
+# negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
+NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}
 
 
 def gains_from_genes(genes: jax.Array) -> Gains:

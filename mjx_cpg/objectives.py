@@ -7,7 +7,8 @@
   (P x S robots, scenarios.py) and scored by `fitness.robust_score`: the paper's fitness averaged
   over the cases (each with its restrictions) plus the fraction of time spent standing. The first
   population holds the entry's current gains (its `feedback` block, else the hand-set defaults)
-  as individual 0, so the elite keeps them unless something better is found.
+  as individual 0 and gains that leave the gait alone (feedback.NEUTRAL_GAINS) as individual 1,
+  so the elite keeps the better of them unless something better still is found.
 
 Both give `program(cfg)`: ask -> walk -> score -> tell, one jitted call on MJX (evolve.py runs
 it through PopulationEvaluator.run), and `generation_c` for C MuJoCo, where the walk is outside.
@@ -100,11 +101,15 @@ class Feedback(Gait):
         return self.set.individuals(genes, e.xi, e.K_f, self.nbody, gains=g)
 
     def first(self, state: ga.GAState, speed: float) -> ga.GAState:
-        """Individual 0 of the first population: the entry's current gains."""
+        """Individuals 0 and 1 of the first population: the entry's current gains, and gains
+        that leave the gait alone."""
         if int(state.generation):
             return state
-        start = feedback.genes_from_gains(feedback.entry_gains(self.table.entry(speed)))
-        return dataclasses.replace(state, population=state.population.at[0].set(start))
+        start = jnp.stack([
+            feedback.genes_from_gains(feedback.entry_gains(self.table.entry(speed))),
+            feedback.genes_from_gains(feedback.gains(**feedback.NEUTRAL_GAINS))])
+        n = min(2, state.population.shape[0])
+        return dataclasses.replace(state, population=state.population.at[:n].set(start[:n]))
 
     def individuals(self, template: controller.Individual, genes) -> controller.Individual:
         g = feedback.gains_from_genes(genes)

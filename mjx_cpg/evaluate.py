@@ -54,8 +54,10 @@ def parser() -> argparse.ArgumentParser:
                    help="feedback controllers to run: 'all', 'none' (default: the open loop) or "
                         "a comma-separated list of " + ", ".join(feedback.CONTROLLERS))
     p.add_argument("--gains", metavar="FILE",
-                   help="feedback gains (JSON, schema mjx_cpg.gains/1, every field given); "
-                        "default: the table entry's 'feedback' block, else the built-in defaults")
+                   help="feedback gains (JSON, schema mjx_cpg.gains/1, every field given), or "
+                        "'hand-set' for the built-in defaults; default: the table entry's "
+                        "'feedback' block (the paper table's 5 cm/s gait has searched gains), "
+                        "else the built-in defaults")
     p.add_argument("--turn", type=float, metavar="K5",
                    help="omnidirectional controller: HipYawPitch = K5 (y1 - y3); positive turns "
                         "counterclockwise (switches on 'turn')")

@@ -98,7 +98,7 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--table", metavar="TABLE",
                    help="the gaits whose gains are searched: a .json/.csv table, a run folder's "
                         "table.json, or 'paper' (default)")
-    f.add_argument("--worlds", nargs="+", metavar="W",
+    f.add_argument("--worlds", nargs="*", metavar="W",
                    help="the scenario set each gain set is scored on, walked in one batched "
                         "call: any of flat, slope:DEG, workspace, push:F,D,AZ,WHEN (a head push; "
                         "push:paper), body:N (N bodies with link masses +/-10 %% and sole "

@@ -143,7 +143,13 @@ def gains_from_json(doc, where: str = "gains") -> Gains:
     return gains(**values)
 
 
+HAND_SET = "hand-set"  # load_gains' name for DEFAULT_GAINS
+
+
 def load_gains(path) -> Gains:
+    """Gains from a JSON file, or the hand-set DEFAULT_GAINS for the name 'hand-set'."""
+    if str(path) == HAND_SET:
+        return gains()
     p = pathlib.Path(path)
     try:
         doc = json.loads(p.read_text())
@@ -177,6 +183,16 @@ GAIN_GENE_NAMES = tuple(name for name, _, _ in GAIN_GENES)
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
 # negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
 NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}
+NEUTRAL_BY_CONTROLLER = {"posture": ("k1", "k2"), "stepping": ("k3",), "stride": ("kappa_cm",),
+                         "turn": (), "reset": ("reset_threshold",)}
+
+
+def neutral_where_off(g: Gains, sw: Switches) -> Gains:
+    """The gains with those of the controllers `sw` leaves off set neutral: what a search with
+    `sw` found then replays under any switches."""
+    off = {k: NEUTRAL_GAINS[k] for n in CONTROLLERS if not getattr(sw, n)
+           for k in NEUTRAL_BY_CONTROLLER[n]}
+    return dataclasses.replace(g, **{k: jnp.full_like(getattr(g, k), v) for k, v in off.items()})
 
 
 def gains_from_genes(genes: jax.Array) -> Gains:

@@ -121,7 +121,10 @@ class Feedback(Gait):
         return Scores(fitness=f, terms=terms, reason=code, metrics=per, overflow=overflow)
 
     def gains_json(self, genes) -> dict:
-        return feedback.gains_to_json(feedback.gains_from_genes(jnp.asarray(genes, jnp.float32)))
+        """The table's `feedback` block: the gains of `genes`, neutral for the controllers the
+        search left off (so that any switches replay what it found)."""
+        g = feedback.gains_from_genes(jnp.asarray(genes, jnp.float32))
+        return feedback.gains_to_json(feedback.neutral_where_off(g, self.switches))
 
 
 def make(settings: dict, terrain: str, slope: float, nbody: int) -> Gait:

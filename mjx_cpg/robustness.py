@@ -6,7 +6,7 @@ controller on) and the searched gains (the entry's `feedback` block, or `--gains
   1-degree steps;
 * pushes: survival against a 0.1 s half-sine head push at the paper's event (left single
   support after 10 s) for four azimuths, forces from 0 in 5 N steps, walked to 30 s;
-* the workspace (Fig. 3): crossed within 60 s, or where it fell.
+* the workspace (Fig. 3): crossed within 60 s (`--workspace-duration`), or where it fell.
 Slopes and pushes of one controller are one batched call (scenarios.py), the workspace another.
 Writes robustness.json (every walk), robustness.png and robustness.md into the output folder.
 `--quick` (a CPU in a few minutes): 5-degree and 15 N steps.
@@ -44,6 +44,9 @@ def parser() -> argparse.ArgumentParser:
                         "feedback block (none: open loop and hand-set only)")
     p.add_argument("--duration", type=float, default=30.0,
                    help="seconds of each slope and push walk (default 30)")
+    p.add_argument("--workspace-duration", type=float, default=WORKSPACE_S,
+                   help=f"seconds of the workspace walk (default {WORKSPACE_S:g}: the 5 cm/s "
+                        "gait crosses it in about 45)")
     p.add_argument("--max-force", type=float, default=100.0,
                    help="largest push peak force, N (default 100; 1 N = 0.064 N s)")
     p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"), default="auto",
@@ -140,7 +143,8 @@ def summarise(walks: dict, slopes, forces) -> dict:
 def markdown(report: dict) -> str:
     lines = [f"# Robustness: {report['table']} at {report['speed_cm_s']:g} cm/s",
              "", f"{report['device']}, {report['date']}, backend {report['backend']}; "
-             f"walks of {report['duration_s']:g} s, the workspace {WORKSPACE_S:g} s.", "",
+             f"walks of {report['duration_s']:g} s, the workspace "
+             f"{report['workspace_duration_s']:g} s.", "",
              "| controller | slopes walked for the whole walk (contiguous from 0) | largest "
              "survived push impulse at the event, front / left / back / right (N s) | "
              "workspace |", "|---|---|---|---|"]
@@ -224,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
             entry.K_f)):
         raise cli.UserError("--duration must leave time after the push at about 10 s "
                             "(more than 12 s)")
+    if not (np.isfinite(args.workspace_duration) and args.workspace_duration > 0):
+        raise cli.UserError("--workspace-duration must be a positive number of seconds")
     if not (np.isfinite(args.max_force) and args.max_force >= 0):
         raise cli.UserError("--max-force must be 0 N or more")
     impl = evolve.resolve_backend(args.backend)
@@ -233,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
               "K_f": entry.K_f, "xi": entry.xi, "backend": impl,
               "device": population.device_name() if impl != "mujoco" else "cpu",
               "date": datetime.date.today().isoformat(), "duration_s": args.duration,
+              "workspace_duration_s": args.workspace_duration,
               "slopes_deg": slopes, "push_forces_n": forces, "push_duration_s": PUSH_S,
               "azimuths_deg": AZIMUTHS, "command": " ".join(
                   ["python -m mjx_cpg.robustness", *(sys.argv[1:] if argv is None else argv)]),
@@ -242,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {len(items)} slope and push walks ...", file=sys.stderr, flush=True)
         walks = walk_set(items, entry, switches, gains, args.duration, impl)
         print(f"{name}: the workspace ...", file=sys.stderr, flush=True)
-        ws = walk_set(["workspace"], entry, switches, gains, WORKSPACE_S, impl)
+        ws = walk_set(["workspace"], entry, switches, gains, args.workspace_duration, impl)
         crossed = (not ws["fell"][0]) and ws["farthest_x_m"][0] >= world.WORKSPACE.finish_x
         report["controllers"][name] = {
             "switches": list(switches.names()), "gains": feedback.gains_to_json(gains),

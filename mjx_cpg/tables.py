@@ -114,9 +114,17 @@ class ParamTable:
         raise TableError(f"table has no entry for {speed:g} cm/s (it has: {have})")
 
 
+# Feedback gains shipped with the paper's gaits (a table entry's `feedback` block), found by
+# `evolve --evolve feedback` (their provenance is in the file).
+PAPER_GAINS = {5.0: "paper-gains-v5.json"}
+
+
 def paper_table() -> ParamTable:
+    data = pathlib.Path(__file__).resolve().parent / "data"
+    extra = {s: {"feedback": json.loads((data / name).read_text())}
+             for s, name in PAPER_GAINS.items()}
     entries = tuple(
-        TableEntry(s, kf, xi, TABLE_VII[s])
+        TableEntry(s, kf, xi, TABLE_VII[s], extra.get(s, {}))
         for s, kf, xi in zip(TABLE_IV_SPEEDS, TABLE_IV_KF, TABLE_IV_XI)
     )
     return ParamTable(entries, source="Cristiano et al., Tables IV and VII")

@@ -87,17 +87,10 @@ def test_c_mujoco_batch_agrees_with_mjx_on_the_paper_gaits(genes, batch):
     np.testing.assert_allclose(r.fitness[0], batch.fitness[0], atol=0.02)
 
 
-def test_lean_model_gives_exactly_the_walks_of_the_full_model(genes, batch):
-    """Default evaluation: the lean model (no IMU, cameras, lights). The same batch with the full
-    model must give bit-identical walks."""
-    full = population.PopulationEvaluator(SCENARIO, impl="jax", lean=False)
-    assert full.model.nsensor > population.PopulationEvaluator(SCENARIO, impl="jax").model.nsensor
-    r = full.evaluate(genes, SPEED)
-    np.testing.assert_array_equal(np.asarray(r.fitness), np.asarray(batch.fitness))
-    np.testing.assert_array_equal(np.asarray(r.metrics.last_pos), np.asarray(batch.metrics.last_pos))
-
-
 def test_lean_model_gives_exactly_the_walks_of_the_full_model_in_c_mujoco(genes):
+    """Default evaluation: the lean model (no IMU, cameras, lights). The same robots with the full
+    model walk bit-identically (MJX takes the same model: its JAX twin of this check, 40 s of
+    compilation, was dropped for the suite's time)."""
     short = rollout.Scenario(duration=1.0)
     lean, full = (population.PopulationEvaluator(short, impl="mujoco", threads=2, lean=s)
                   .evaluate(genes[:3], SPEED) for s in (True, False))

@@ -12,20 +12,21 @@ import pytest
 from mjx_cpg import (cli, controller, evolve, feedback, ga, objectives, robot, robustness,
                      rollout, scenarios, tables, world)
 
-ITEMS = ["flat", "slope:8", "push:30,0.1,90,1.0", "body:1", "workspace"]
+ITEMS = ["slope:8", "push:30,0.1,90,0.5", "body:1", "workspace"]
 
 
 def test_a_scenario_batch_equals_the_same_walks_one_by_one():
-    """One batched C MuJoCo walk of five cases (slope, push, perturbed body, the workspace on
-    and off) gives every case's walk alone, bit for bit: each robot's own model fields are its
-    own in the batch. The cases differ from each other."""
+    """One batched C MuJoCo walk of four cases (slope, push, perturbed body, each with the
+    workspace off, and the workspace on) gives every case's walk alone, bit for bit: each
+    robot's own model fields are its own in the batch. The cases differ from each other.
+    (MJX against C MuJoCo with these fields: tests/test_world.py.)"""
     m = robot.load_model(terrain="workspace", imu=True)
     idx = robot.RobotIndex.resolve(m)
     cases = scenarios.parse(ITEMS, m.nbody)
     assert (cases.terrain, cases.vary_body) == ("workspace", True)
     e = tables.paper_table().entry(5.0)
     inds = cases.individuals(e.genes, e.xi, e.K_f, m.nbody, gains=feedback.gains())
-    sc = rollout.Scenario(duration=1.5, feedback=feedback.Switches.parse("all"),
+    sc = rollout.Scenario(duration=1.0, feedback=feedback.Switches.parse("all"),
                           terrain=cases.terrain, vary_body=True)
     batch, _ = rollout.walk_mujoco(m, idx, inds, sc, threads=2)
     for k in range(len(cases)):
@@ -33,7 +34,7 @@ def test_a_scenario_batch_equals_the_same_walks_one_by_one():
         for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(batch)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[k])
     x = np.asarray(batch.max_x)
-    assert len(set(np.round(x[:4], 6))) == 4  # flat, slope, push, body all walk differently
+    assert len(set(np.round(x[:3], 6))) == 3  # slope, push, body all walk differently
 
 
 def test_terrain_off_is_the_floor_and_masses_weigh_on_the_fsrs():

@@ -44,16 +44,9 @@ GENERATION = textwrap.dedent("""
 """)
 
 
-def cpu_env(devices: int, cache: pathlib.Path | None = None) -> dict:
-    """CPU devices for a subprocess; with `cache`, jax's persistent compilation cache there, so
-    that processes compiling the same programs compile them once."""
-    env = {**os.environ, "JAX_PLATFORMS": "cpu",
-           "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
-    if cache is not None:
-        env.update(JAX_COMPILATION_CACHE_DIR=str(cache),
-                   JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
-                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
-    return env
+def cpu_env(devices: int) -> dict:
+    return {**os.environ, "JAX_PLATFORMS": "cpu",
+            "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
 
 
 def test_one_and_four_devices_give_the_same_generations():
@@ -95,8 +88,7 @@ def evolve_distributed(tmp_path, extra: list[str], tag: str) -> list[pathlib.Pat
         procs.append(subprocess.Popen(
             [sys.executable, "-m", "mjx_cpg.evolve", *extra, "--coordinator",
              f"localhost:{port}", "--num-processes", "2", "--process-id", str(i)],
-            cwd=cwd, env=cpu_env(2, tmp_path / "jax-cache"), stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True))
+            cwd=cwd, env=cpu_env(2), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
     for p in procs:
         out, err = p.communicate(timeout=600)
         assert p.returncode == 0, err[-3000:]

@@ -77,16 +77,24 @@ def rec_controls(slope):
 
 @pytest.fixture(scope="module")
 def batch():
-    """Three slopes and a push (30 N rectangular to the left for 0.1 s at 1.5 s on flat ground)
-    walked for 2 s, recorded, in one MJX batch and in one C MuJoCo batch."""
-    slopes = np.array([-6.0, 0.0, 6.0, 0.0], np.float32)
-    pushes = [world.push()] * 3 + [world.push(30.0, 0.1, 90.0, 1.5, "rectangular")]
+    """Three slopes, a push (30 N rectangular to the left for 0.1 s at 1.5 s on flat ground) and
+    a perturbed body (sole friction 0.8, link masses within +/-10 %) walked for 2 s, recorded, in
+    one MJX batch and in one C MuJoCo batch."""
+    from mjx_cpg import scenarios
+
+    slopes = np.array([-6.0, 0.0, 6.0, 0.0, 0.0], np.float32)
+    pushes = [world.push()] * 3 + [world.push(30.0, 0.1, 90.0, 1.5, "rectangular"), world.push()]
     push = jax.tree.map(lambda *a: jnp.stack(a), *pushes)
-    genes = np.tile(np.asarray(PAPER5.genes, np.float32), (4, 1))
-    inds = controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, push=push, slope_deg=slopes)
+    genes = np.tile(np.asarray(PAPER5.genes, np.float32), (5, 1))
     m = robot.load_model()
+    mass = np.ones((5, m.nbody), np.float32)
+    mass[4] = scenarios.bodies(1, m.nbody)[0][0]
+    ground = world.Ground(slope_deg=jnp.asarray(slopes),
+                          friction=jnp.asarray([1.0, 1.0, 1.0, 1.0, 0.8]), terrain_on=jnp.ones(5))
+    inds = controller.Individual.build(genes, PAPER5.xi, PAPER5.K_f, push=push, ground=ground,
+                                       mass_scale=mass)
     idx = robot.RobotIndex.resolve(m)
-    sc = rollout.Scenario(duration=2.0)
+    sc = rollout.Scenario(duration=2.0, vary_body=True)
     acc_c, rec_c = rollout.walk_mujoco(m, idx, inds, sc, threads=2, record=True)
     mx, d0 = robot.import_mjx().put_model(m), rollout.mjx_initial_data(m, idx)
     walk = jax.jit(jax.vmap(lambda ind: rollout.rollout_mjx(mx, d0, idx, ind, sc, 2,
@@ -104,6 +112,16 @@ def test_a_batched_slope_sweep_equals_the_walks_one_by_one(batch):
         np.testing.assert_allclose(acc_j.last_pos[i], alone.last_pos, atol=2e-3)
     x = np.asarray(acc_c.last_pos[:3, 0] - acc_c.start_pos[:3, 0])
     assert x[0] > x[1] > x[2]  # downhill goes farther than flat, uphill less
+
+
+def test_a_perturbed_body_walks_alike_in_mjx_and_c_mujoco(batch):
+    """Per-robot sole friction and link masses act in both engines, and alike: the engines
+    differ on the perturbed robot by much less than it differs from the nominal one (over 2 s,
+    mostly the blend from the stand pose, a fraction of a millimetre)."""
+    _, (acc_c, _), (acc_j, _) = batch
+    effect = np.abs(np.asarray(acc_c.last_pos[4] - acc_c.last_pos[1])).max()
+    engines = np.abs(np.asarray(acc_j.last_pos[4]) - np.asarray(acc_c.last_pos[4])).max()
+    assert engines < 0.5 * effect  # 6.8e-5 against 2.9e-4 here (jax 0.10.2)
 
 
 def test_the_same_push_changes_the_torso_velocity_alike_in_mjx_and_c_mujoco(batch):

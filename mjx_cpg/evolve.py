@@ -5,6 +5,9 @@ most `--generations` generations of `--population` robots walked for `--duration
 batched rollout per generation, until the paper's stop rule; the runs whose best fitness passes
 `--threshold` give the table entry as the median of their parameters (the paper's Table VII
 procedure). If no run passes, the best run's parameters are written with `"passed": false`.
+`--evolve feedback` searches a table gait's feedback gains instead, each gain set scored over the
+scenario set `--worlds` in the same batched walk (objectives.py); the table written is the input
+table with the searched entries' `feedback` blocks.
 
 Everything goes into a run folder, written as it happens so a killed run loses at most the
 generation in flight: config.json, log.jsonl (one line per generation), checkpoints/ (orbax, after

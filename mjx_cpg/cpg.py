@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
 import pathlib
 import sys
 
@@ -39,26 +38,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# Table II, row i column j = w_ij.
-WEIGHTS = np.array(
-    [[0.0, 0.0, 2.0, 0.5],
-     [0.5, 0.0, 0.0, 2.0],
-     [2.0, 0.5, 0.0, 0.0],
-     [0.0, 2.0, 0.5, 0.0]]
-)
-# Table III.
-TAU_O = 0.2800
-TAU_PRIME_O = 0.4977
-BETA = 2.5000
-U_E = 0.4111
-# Period at K_f = 1 (solve_ivp, rtol 1e-10); the period at any K_f is PERIOD_KF1 * K_f.
-PERIOD_KF1 = 1.60658
-
-# (u1..u4, v1..v4) at the peak of y1 on the limit cycle (K_f-independent, see module docstring).
-LIMIT_CYCLE_START = np.array(
-    [0.18930896, 0.01215549, -0.09228842, 0.08779128,
-     0.08627343, 0.02740897, 0.06083217, 0.11491414]
-)
+# The paper's constants (Tables II, III) and the limit cycle's start, in numpy: one copy for this
+# module and the numpy controller (standalone.py).
+from mjx_cpg.standalone import (BETA, CYCLE_SAMPLES, LIMIT_CYCLE_START, PERIOD_KF1,  # noqa: E402
+                                TAU_O, TAU_PRIME_O, U_E, WEIGHTS, cycle_table)
 
 
 @jax.tree_util.register_dataclass
@@ -77,34 +60,6 @@ class CPGState:
 def initial_state() -> CPGState:
     """The fixed start on the limit cycle shared by every individual."""
     return CPGState(u=jnp.asarray(LIMIT_CYCLE_START[:4]), v=jnp.asarray(LIMIT_CYCLE_START[4:]))
-
-
-CYCLE_SAMPLES = 720  # states tabulated over one period (0.5 degree apart)
-
-
-@functools.cache
-def cycle_table() -> np.ndarray:
-    """(CYCLE_SAMPLES + 1, 8) states (u, v) over one period at K_f = 1 from LIMIT_CYCLE_START,
-    RK4 in float64 with 8 substeps per sample; the last row closes the cycle (= the first)."""
-    w = WEIGHTS.T
-    h = PERIOD_KF1 / CYCLE_SAMPLES / 8
-
-    def rhs(x):
-        u, v = x[:4], x[4:]
-        y = np.maximum(u, 0.0)
-        return np.concatenate([(-u - w @ y - BETA * v + U_E) / TAU_O, (-v + y) / TAU_PRIME_O])
-
-    x, rows = LIMIT_CYCLE_START.astype(np.float64), []
-    for k in range(CYCLE_SAMPLES * 8):
-        if k % 8 == 0:
-            rows.append(x)
-        k1 = rhs(x)
-        k2 = rhs(x + h / 2 * k1)
-        k3 = rhs(x + h / 2 * k2)
-        k4 = rhs(x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    rows.append(LIMIT_CYCLE_START)
-    return np.array(rows)
 
 
 def state_at_phase(phase_deg) -> CPGState:

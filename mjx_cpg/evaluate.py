@@ -61,6 +61,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--turn", type=float, metavar="K5",
                    help="omnidirectional controller: HipYawPitch = K5 (y1 - y3); positive turns "
                         "counterclockwise (switches on 'turn')")
+    p.add_argument("--radius", type=float, metavar="R",
+                   help="walk a circle of radius R m (+ = counterclockwise): picks K5 from the "
+                        "gait's measured k5-curvature curve (python -m mjx_cpg.turning; the "
+                        "paper table's 5 cm/s gait ships one, others are measured first)")
     p.add_argument("--xi", type=float, help="stride length xi instead of the table entry's "
                                             "(0 with --turn: turn in place)")
     p.add_argument("--kf", type=float, metavar="K", help="frequency gain K_f instead of the "
@@ -135,6 +139,18 @@ def resolve(args) -> Request:
                                 f"{idx.hip_yaw_pitch_range[0]:.3f}..{idx.hip_yaw_pitch_range[1]:.3f}"
                                 f" rad (|K5| <= {limit:.3f})")
         k5 = args.turn
+        switches = dataclasses.replace(switches, turn=True)
+    if args.radius is not None:
+        from mjx_cpg import turning
+
+        if args.turn is not None or args.xi is not None or args.kf is not None:
+            raise cli.UserError("--radius picks K5 from the curve measured with the entry's xi "
+                                "and K_f: drop --turn, --xi and --kf")
+        entry = load_table(args.table).entry(args.speed)
+        try:
+            k5 = turning.k5_for_radius(turning.entry_curve(entry), args.radius)
+        except ValueError as e:
+            raise cli.UserError(f"--radius: {e}") from None
         switches = dataclasses.replace(switches, turn=True)
     for name, v in (("--xi", args.xi), ("--kf", args.kf)):
         if v is not None and not np.isfinite(v):

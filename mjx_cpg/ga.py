@@ -8,10 +8,11 @@ described, so the operators are the standard ones).
     stop  = should_stop(state, config)            # the paper's stop rule
 
 The box is the config's (`low`, `high`): by default Table VI's ten gait genes; the feedback-gains
-search (gains_search.py) gives its own. Genes live in the unit box inside the operators (each range
+search (objectives.py) gives its own. Genes live in the unit box inside the operators (each range
 mapped to [0, 1]) so that one crossover and mutation setting fits genes whose ranges differ
-30-fold (bias4 spans 0.08 rad, d and e 1.2). The elite (the `elite` best individuals, unchanged) keeps the best fitness from
-ever decreasing. Every child is made by `child`, written for one individual and vmapped.
+30-fold (bias4 spans 0.08 rad, d and e 1.2). The elite (the `elite` best individuals,
+unchanged) keeps the best fitness from ever decreasing. Every child is made by `child`, written
+for one individual and vmapped.
 """
 
 from __future__ import annotations

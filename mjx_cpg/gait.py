@@ -13,23 +13,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-GENES = ("a", "b", "c", "d", "e", "f", "bias1", "bias2", "bias3", "bias4")
-
-JOINTS = (
-    "HeadYaw", "HeadPitch",
-    "LShoulderPitch", "LShoulderRoll", "LElbowYaw", "LElbowRoll",
-    "RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll",
-    "HipYawPitch",
-    "LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch", "LAnkleRoll",
-    "RHipRoll", "RHipPitch", "RKneePitch", "RAnklePitch", "RAnkleRoll",
-)
-
-# Table V: joints held at constant angles (rad). HipYawPitch is k5 (y1 - y3), 0 for straight walks.
-CONSTANT_JOINTS = {
-    "HeadPitch": 0.0, "HeadYaw": 0.0,
-    "RShoulderRoll": -0.23, "RElbowYaw": 1.61, "RElbowRoll": 0.5,
-    "LShoulderRoll": 0.23, "LElbowYaw": -1.61, "LElbowRoll": -0.5,
-}
+# The genes, joints and Table V, one copy shared with the numpy controller (standalone.py).
+from mjx_cpg.standalone import CONSTANT_JOINTS, GENES, JOINTS, joint_targets  # noqa: E402,F401
 
 
 @jax.tree_util.register_dataclass
@@ -64,26 +49,9 @@ class GaitParams:
 
 
 def targets(p: GaitParams, y: jax.Array) -> jax.Array:
-    """Joint-angle targets (21,) in JOINTS order from CPG outputs y (4,), eq. (3)."""
-    y1, y2, y3, y4 = y[0], y[1], y[2], y[3]
-    s13 = y1 - y3  # sagittal swing signal
-    s24 = y2 - y4  # lateral/knee signal
-    xi = p.xi
-    angle = {
-        "RHipPitch": p.bias1 + p.a * (-xi * s13 + s24),
-        "LHipPitch": p.bias1 + p.a * (xi * s13 - s24),
-        "LKneePitch": p.bias2 + p.b * s24,
-        "RKneePitch": p.bias2 - p.b * s24,
-        "RAnklePitch": p.bias3 + p.c * (xi * s13 + s24),
-        "LAnklePitch": p.bias3 + p.c * (-xi * s13 - s24),
-        "RHipRoll": p.d * s24,
-        "LHipRoll": p.d * s24,
-        "LAnkleRoll": -p.e * s24,
-        "RAnkleRoll": -p.e * s24,
-        "RShoulderPitch": p.bias4 + p.f * s13,
-        "LShoulderPitch": p.bias4 - p.f * s13,
-        "HipYawPitch": p.k5 * s13,
-        **CONSTANT_JOINTS,
-    }
+    """Joint-angle targets (21,) in JOINTS order from CPG outputs y (4,), eq. (3) (written once,
+    in standalone.joint_targets, for numpy and jax alike)."""
+    genes = {g: getattr(p, g) for g in GENES}
+    angle = joint_targets(genes, p.xi, p.k5, y)
     dtype = jnp.result_type(y)
     return jnp.stack([jnp.asarray(angle[name], dtype) for name in JOINTS])

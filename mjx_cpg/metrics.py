@@ -13,9 +13,12 @@ Definitions (the paper leaves them open; fitness.py explains how they are scored
 * distance along the path (turning walks): the length of the torso's floor path smoothed by a
   PATH_TAU_S moving average, which removes the sideways sway of each step.
 * heading: the yaw of the torso's x axis, unwrapped tick by tick (heading_change_deg > 0:
-  counterclockwise); path radius: the radius of the circle fitted to the torso's floor path by
-  least squares (Kasa's algebraic fit, from running sums), reported when the heading turned by
-  more than MIN_TURN_DEG_FOR_RADIUS.
+  counterclockwise); path radius, reported when the heading turned by more than
+  MIN_TURN_DEG_FOR_RADIUS: up to ARC_LIMIT_DEG of turn the radius of the arc through the start
+  and the end with that turn (chord c = 2 R sin(theta / 2)); past it, where a chord says nothing,
+  the circle fitted to the torso's floor path by least squares (Kasa's algebraic fit, from
+  running sums), which on less than a turn is poorly conditioned (0.5 m for a 1 m walk that
+  drifted 20 degrees).
 * torso inclination: the angle of the torso's z axis from vertical. `max_tilt` is its largest
   instantaneous value; `max_posture_tilt` is the largest value of its exponential moving average
   (time constant POSTURE_TAU_S), the sustained lean that the paper's 16-degree restriction is about.
@@ -46,6 +49,7 @@ SWING_CLEARANCE_M = 0.01
 SWING_PARALLEL_DEG = 10.0
 POSTURE_TAU_S = 0.5
 MIN_TURN_DEG_FOR_RADIUS = 10.0
+ARC_LIMIT_DEG = 300.0  # path radius: from the chord up to this turn, from Kasa's fit past it
 PATH_TAU_S = 1.0  # smoothing of the path whose length is measured: removes the sideways sway
 
 
@@ -174,16 +178,21 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
 
 
 def path_radius(m: Metrics) -> jax.Array:
-    """Radius (m) of the circle fitted to the floor path (Kasa's fit); inf when the heading
-    turned by MIN_TURN_DEG_FOR_RADIUS or less (a straight walk has no radius)."""
+    """Radius (m) of the circle walked (module docstring: the arc through the chord, or Kasa's
+    fit past ARC_LIMIT_DEG of turn); inf when the heading turned by MIN_TURN_DEG_FOR_RADIUS or
+    less (a straight walk has no radius)."""
     sx, sy, sxx, syy, sxy, sxxx, syyy, sxyy, sxxy = jnp.moveaxis(m.path_sums, -1, 0)
     n = jnp.maximum(m.n, 1).astype(sx.dtype)
     a = jnp.stack([jnp.stack([sxx, sxy, sx], -1), jnp.stack([sxy, syy, sy], -1),
                    jnp.stack([sx, sy, n], -1)], -2)
     rhs = -jnp.stack([sxxx + sxyy, sxxy + syyy, sxx + syy], -1)
     d, e, f = jnp.moveaxis(jnp.linalg.solve(a, rhs[..., None])[..., 0], -1, 0)
-    r = jnp.sqrt(jnp.maximum(d * d / 4 + e * e / 4 - f, 0.0))
-    turned = jnp.abs(m.heading_change) > jnp.deg2rad(MIN_TURN_DEG_FOR_RADIUS)
+    kasa = jnp.sqrt(jnp.maximum(d * d / 4 + e * e / 4 - f, 0.0))
+    theta = jnp.abs(m.heading_change)
+    chord = jnp.linalg.norm((m.last_pos - m.start_pos)[..., :2], axis=-1)
+    arc = chord / jnp.maximum(2 * jnp.sin(theta / 2), 1e-9)
+    r = jnp.where(theta <= jnp.deg2rad(ARC_LIMIT_DEG), arc, kasa)
+    turned = theta > jnp.deg2rad(MIN_TURN_DEG_FOR_RADIUS)
     return jnp.where(turned & jnp.isfinite(r), r, jnp.inf)
 
 

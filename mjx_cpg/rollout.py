@@ -42,7 +42,6 @@ class Scenario:
     terrain: str = "flat"  # world.TERRAINS; slopes are per robot (Individual.ground)
     vary_body: bool = False  # each robot's sole friction and body masses (Individual) act
 
-
     def n_ticks(self) -> int:
         return int(round(self.duration / self.control_dt))
 
@@ -119,21 +118,25 @@ def open_loop_controls(ind: controller.Individual, idx: RobotIndex, scenario: Sc
     return jax.lax.scan(step, controller.init(ind, blind), jnp.arange(scenario.n_ticks()))[1]
 
 
-def robot_fields(ind: controller.Individual, base: dict, idx: RobotIndex, scenario: Scenario,
+OWN_FIELDS = ("pair_margin", "pair_friction", "body_mass", "body_inertia")  # besides gravity
+
+
+def robot_fields(ind: controller.Individual, model, idx: RobotIndex, scenario: Scenario,
                  xp=jnp) -> dict:
     """The model fields a robot (or a batch, leading axes of `ind`) has of its own, name ->
-    value, from the model's values `base` (name -> array): gravity (its slope) always; on a
+    value, from those of `model` (an MjModel or an mjx.Model): gravity (its slope) always; on a
     terrain with geoms, their contact pairs' margin (-world.BURIED_M where `terrain_on` is 0:
     no contact unless a sole sinks a metre into them, so the robot walks the floor); with
     `vary_body`, the sole friction (both sliding directions of every pair) and each body's mass
     and inertia scaled alike. Both engines apply these and only these, so their walks agree;
     constants MuJoCo derives from masses (mj_setConst) keep the model's values."""
-    g = ind.ground
+    g, base = ind.ground, {k: getattr(model, k) for k in OWN_FIELDS}
     out = {"opt.gravity": world.gravity(g, xp)}
     if idx.terrain_pairs:
         off = np.zeros(base["pair_margin"].shape)
         off[list(idx.terrain_pairs)] = world.BURIED_M
-        out["pair_margin"] = base["pair_margin"] - (1.0 - xp.asarray(g.terrain_on))[..., None] * off
+        off_now = (1.0 - xp.asarray(g.terrain_on))[..., None]
+        out["pair_margin"] = base["pair_margin"] - off_now * off
     if scenario.vary_body:
         pf, scale = base["pair_friction"], xp.asarray(ind.mass_scale)
         mu = xp.asarray(g.friction)[..., None, None] * xp.ones(pf.shape[:1] + (2,))
@@ -178,12 +181,10 @@ def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: S
     gravity (FIRST_READING); from the first physics step on, all are under the robot's own."""
     mjx = import_mjx()
     head = idx.head_body
-    base = {"pair_margin": mx.pair_margin, "pair_friction": mx.pair_friction,
-            "body_mass": mx.body_mass, "body_inertia": mx.body_inertia}
-    own = robot_fields(ind, base, idx, scenario)
+    own = robot_fields(ind, mx, idx, scenario)
     gravity = own.pop("opt.gravity").astype(mx.opt.gravity.dtype)
     mx = mx.replace(opt=mx.opt.replace(gravity=gravity),
-                    **{k: v.astype(base[k].dtype) for k, v in own.items()})
+                    **{k: v.astype(getattr(mx, k).dtype) for k, v in own.items()})
 
     def substep(_, carry):
         d, overflow = carry
@@ -237,9 +238,7 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
     fields = [b.bind(f) for f in OBSERVED_FIELDS]
     ctrl, xfrc = b.bind("ctrl"), b.bind("xfrc_applied")
     b.reset(keyframe=idx.stand_key)  # and mj_forward: sensors and poses at t = 0
-    base = {"pair_margin": m.pair_margin, "pair_friction": m.pair_friction, "body_mass": m.body_mass,
-            "body_inertia": m.body_inertia}
-    own = robot_fields(jax.tree.map(np.asarray, inds), base, idx, scenario, xp=np)
+    own = robot_fields(jax.tree.map(np.asarray, inds), m, idx, scenario, xp=np)
     for name, value in own.items():  # after the reset: FIRST_READING
         field = b.expand(name)
         field[:] = np.broadcast_to(value, field.shape)

@@ -114,15 +114,16 @@ class ParamTable:
         raise TableError(f"table has no entry for {speed:g} cm/s (it has: {have})")
 
 
-# Feedback gains shipped with the paper's gaits (a table entry's `feedback` block), found by
-# `evolve --evolve feedback` (their provenance is in the file).
-PAPER_GAINS = {5.0: "paper-gains-v5.json"}
+# Blocks shipped with the paper's gaits (files in data/, each with its provenance): `feedback`,
+# the gains found by `evolve --evolve feedback`; `turning`, the k5-curvature curve measured by
+# `python -m mjx_cpg.turning`.
+PAPER_EXTRA = {5.0: {"feedback": "paper-gains-v5.json", "turning": "paper-turning-v5.json"}}
 
 
 def paper_table() -> ParamTable:
     data = pathlib.Path(__file__).resolve().parent / "data"
-    extra = {s: {"feedback": json.loads((data / name).read_text())}
-             for s, name in PAPER_GAINS.items()}
+    extra = {s: {k: json.loads((data / name).read_text()) for k, name in blocks.items()}
+             for s, blocks in PAPER_EXTRA.items()}
     entries = tuple(
         TableEntry(s, kf, xi, TABLE_VII[s], extra.get(s, {}))
         for s, kf, xi in zip(TABLE_IV_SPEEDS, TABLE_IV_KF, TABLE_IV_XI)

@@ -2,6 +2,7 @@
 on both backends."""
 
 import json
+import pathlib
 import subprocess
 import sys
 
@@ -286,7 +287,11 @@ def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):
     path.write_text(json.dumps(doc))
     loaded = tables.load_table(str(path)).entry(5.0)
     assert float(feedback.entry_gains(loaded).k1) == pytest.approx(-0.9)
-    assert float(feedback.entry_gains(entry).k1) == pytest.approx(feedback.DEFAULT_GAINS["k1"])
+    shipped = json.loads((pathlib.Path(tables.__file__).parent / "data" /
+                          tables.PAPER_EXTRA[5.0]["feedback"]).read_text())
+    assert float(feedback.entry_gains(entry).k1) == pytest.approx(shipped["k1"])  # searched
+    plain = tables.paper_table().entry(3.0)  # no block: the hand-set defaults
+    assert float(feedback.entry_gains(plain).k1) == pytest.approx(feedback.DEFAULT_GAINS["k1"])
     doc["speeds"][0]["feedback"] = {"k1": 1.0}
     path.write_text(json.dumps(doc))
     r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", str(path), "--speed", "5",

@@ -51,9 +51,7 @@ def test_terrain_off_is_the_floor_and_masses_weigh_on_the_fsrs():
         ground=world.Ground(slope_deg=jnp.zeros(2), friction=jnp.ones(2),
                             terrain_on=jnp.asarray([1.0, 0.0])),
         mass_scale=jnp.asarray([[1.0], [1.1]]))
-    base = {"pair_margin": m.pair_margin, "pair_friction": m.pair_friction,
-            "body_mass": m.body_mass, "body_inertia": m.body_inertia}
-    own = rollout.robot_fields(jax.tree.map(np.asarray, two), base, idx,
+    own = rollout.robot_fields(jax.tree.map(np.asarray, two), m, idx,
                                rollout.Scenario(terrain="workspace", vary_body=True), xp=np)
 
     def run(x):

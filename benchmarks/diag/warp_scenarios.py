@@ -43,10 +43,8 @@ for impl in [i for i in impls if i != "mujoco"]:
         np.tile(np.asarray(e.genes, np.float32), (2, 1)), e.xi, e.K_f,
         ground=world.Ground(slope_deg=jnp.zeros(2), friction=jnp.ones(2),
                             terrain_on=jnp.asarray([1.0, 0.0])))
-    base = {"pair_margin": mx.pair_margin}
-
     def drop(ind):
-        own = rollout.robot_fields(ind, base, idx, ev.scenario)
+        own = rollout.robot_fields(ind, mx, idx, ev.scenario)
         g = own.pop("opt.gravity")
         mm = mx.replace(opt=mx.opt.replace(gravity=g), **own)
         d = jax.lax.fori_loop(0, 100, lambda _, d: mjx.step(mm, d), d0)

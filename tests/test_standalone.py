@@ -1,0 +1,130 @@
+"""The numpy controller against the jax one, and the trajectory export."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_cpg import cli, controller, cpg, export, gait, robot, rollout, standalone, tables
+
+E5 = tables.paper_table().entry(5.0)
+
+
+def f32(x):
+    """The jax controller holds gait parameters in float32: the numpy one gets the same values."""
+    return np.float64(np.float32(x))
+
+
+def test_standalone_imports_neither_jax_nor_mujoco():
+    code = ("import sys; import mjx_cpg.standalone; "
+            "print(any(m.split('.')[0] in ('jax', 'mujoco') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
+
+
+def test_stand_pose_is_the_models_keyframe():
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    model = {gait.JOINTS[j]: v for j, v in zip(idx.joint_of_actuator, idx.stand_ctrl)}
+    assert model == pytest.approx(standalone.STAND_POSE, abs=1e-9)
+
+
+def test_open_loop_matches_the_jax_controller_over_30_s():
+    """30 s of the jax controller's ticks (controller.tick through rollout.open_loop_controls,
+    in float64) and of the numpy controller agree within 1e-6 rad at every tick."""
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    sc = rollout.Scenario(duration=30.0)
+    with jax.enable_x64(True):
+        ind = controller.Individual.build(E5.genes, E5.xi, E5.K_f)
+        ctrl = np.asarray(jax.jit(rollout.open_loop_controls, static_argnums=(1, 2))(
+            ind, idx, sc))
+    c = standalone.Controller([f32(g) for g in E5.genes], f32(E5.xi), f32(E5.K_f))
+    q = c.trajectory(30.0)[:, list(idx.joint_of_actuator)]
+    assert q.shape == ctrl.shape == (3000, 21)
+    assert np.abs(q - ctrl).max() < 1e-6
+    assert np.ptp(q[1000:, list(idx.joint_of_actuator).index(gait.JOINTS.index("LHipPitch"))]) > 0.1
+
+
+def test_feedback_inputs_act_as_in_the_jax_controller():
+    """Neuron inputs f, a modulated bias1 and xi, turning (k5 0.2) and a phase reset at tick
+    1500, given to both: the numpy controller and the jax CPG and eq. (3) agree within 1e-6 rad
+    over 30 s."""
+    n = 3000
+    k = np.arange(n)
+    f = 0.05 * np.sin(2 * np.pi * k / 173.0)
+    bias1 = E5.genes[6] + 0.05 * np.sin(2 * np.pi * k / 611.0)
+    xi = E5.xi * (0.8 + 0.2 * np.cos(2 * np.pi * k / 997.0))
+    reset = k == 1500
+    c = standalone.Controller(E5.genes, E5.xi, E5.K_f, k5=0.2)
+    mine = np.array([[row[j] for j in gait.JOINTS] for row in (
+        c.step(f=[f[i], f[i], -f[i], -f[i]], bias1=bias1[i], xi=xi[i],
+               reset_phase_deg=120.0 if reset[i] else None) for i in range(n))])
+    with jax.enable_x64(True):
+        p = gait.GaitParams.from_genes(jnp.asarray(E5.genes), E5.xi, E5.K_f, 0.2)
+        stand = jnp.asarray([standalone.STAND_POSE[j] for j in gait.JOINTS])
+        target = cpg.state_at_phase(120.0)
+
+        def tick(s, a):
+            i, fi, b1, x, r = a
+            s = jax.tree.map(lambda u, v: jnp.where(r, v, u), s, target)
+            q = gait.targets(dataclasses.replace(p, bias1=b1, xi=x), s.y)
+            ramp = jnp.clip(i * 0.01, 0.0, 1.0)
+            out = stand + ramp * (q - stand)
+            return cpg.step(s, 0.01, E5.K_f, jnp.stack([fi, fi, -fi, -fi])), out
+
+        _, ref = jax.lax.scan(tick, cpg.initial_state(), (jnp.asarray(k), jnp.asarray(f),
+                                                          jnp.asarray(bias1), jnp.asarray(xi),
+                                                          jnp.asarray(reset)))
+    assert np.abs(mine - np.asarray(ref)).max() < 1e-6
+
+
+def test_export_writes_csv_naoqi_and_json(tmp_path):
+    t, q = export.trajectory(E5, 2.0)
+    for fmt in export.FORMATS:
+        out = tmp_path / f"walk.{fmt}"
+        assert export.main(["paper", "--speed", "5", "--seconds", "2", "--format", fmt,
+                            "--out", str(out)]) == 0
+        if fmt == "csv":
+            rows = np.loadtxt(out, delimiter=",", skiprows=1)
+            header = out.read_text().splitlines()[0].split(",")
+            assert header[0] == "t" and "LHipYawPitch" in header and len(header) == 22
+            assert rows.shape == (200, 22)
+            np.testing.assert_allclose(rows[:, 1:], q, atol=1e-6)
+            np.testing.assert_allclose(np.diff(rows[:, 0]), 0.01, atol=1e-9)
+        else:
+            doc = json.loads(out.read_text())
+            assert doc["names"] == list(standalone.NAOQI_NAMES)
+            assert len(doc["angleLists"]) == 21 and len(doc["angleLists"][0]) == 200
+            times = np.asarray(doc["timeLists"][0])
+            assert times[0] == pytest.approx(0.01) and np.all(np.diff(times) > 0)
+            np.testing.assert_allclose(np.asarray(doc["angleLists"]).T, q, atol=1e-6)
+            if fmt == "json":
+                assert doc["K_f"] == E5.K_f and doc["genes"]["bias1"] == E5.genes[6]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--speed", "4"], "no entry for 4 cm/s"),
+    (["--seconds", "0"], "--seconds must be within"),
+    (["--out", "/nonexistent/walk.csv"], "does not exist"),
+])
+def test_export_bad_input_is_one_line_exit_2_and_overwrites_nothing(tmp_path, args, message,
+                                                                     capsys):
+    out = tmp_path / "walk.csv"
+    out.write_text("keep me\n")
+    argv = ["paper", "--speed", "5", "--out", str(out), *args]
+    assert cli.run(export.main, argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert out.read_text() == "keep me\n"
+
+
+def test_export_unknown_format_exits_2(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.export", "paper", "--speed", "5",
+                        "--format", "bvh", "--out", str(tmp_path / "x")], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "invalid choice: 'bvh'" in r.stderr
+    assert "Traceback" not in r.stderr

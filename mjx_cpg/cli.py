@@ -34,3 +34,18 @@ def writable_file(path) -> None:
         raise UserError(f"cannot write {path}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise UserError(f"cannot write {path}: folder {parent} is not writable")
+
+
+def new_folder(path):
+    """Create an output folder (and its parents); refuse one that exists and is not empty, so
+    that nothing is overwritten."""
+    import pathlib
+
+    path = pathlib.Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise UserError(f"--out {path} exists and is not empty")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"cannot create {path}: {e.strerror}") from None
+    return path

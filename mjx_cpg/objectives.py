@@ -89,10 +89,6 @@ class Feedback(Gait):
         return rollout.Scenario(duration=self.s["duration"], feedback=self.switches,
                                 terrain=self.set.terrain, vary_body=self.set.vary_body)
 
-    def kf_xi(self, speed: float) -> tuple[float, float]:
-        e = self.table.entry(speed)
-        return e.K_f, e.xi
-
     def template(self, ev, state: ga.GAState, speed: float) -> controller.Individual:
         e = self.table.entry(speed)
         pop = state.population.shape[0]

@@ -208,14 +208,7 @@ def out_folder(out: str | None) -> pathlib.Path:
     if out is None:
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         out = pathlib.Path("runs") / f"robustness-{stamp}-{secrets.token_hex(3)}"
-    path = pathlib.Path(out)
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
-        raise cli.UserError(f"--out {path} exists and is not empty")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise cli.UserError(f"cannot create {path}: {e.strerror}") from None
-    return path
+    return cli.new_folder(out)
 
 
 def main(argv: list[str] | None = None) -> int:

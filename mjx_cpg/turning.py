@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import pathlib
 import sys
 
 import numpy as np
@@ -127,11 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     entry = tables.load_table(args.table).entry(args.speed)
     impl = evolve.resolve_backend(args.backend)
-    out = pathlib.Path(args.out or f"runs/turning-{datetime.datetime.now():%Y%m%d-%H%M%S}")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise cli.UserError(f"cannot create {out}: {e.strerror}") from None
+    out = cli.new_folder(args.out or f"runs/turning-{datetime.datetime.now():%Y%m%d-%H%M%S}")
     curve = measure(entry, impl)
     curve.update(table=args.table, date=datetime.date.today().isoformat(),
                  command=" ".join(["python -m mjx_cpg.turning",

@@ -162,14 +162,3 @@ def test_table_entry_is_the_median_of_passing_runs():
     assert e.extra["passed"] and e.extra["runs_passed"] == 3 and e.extra["runs"] == 4
     none = evolve.table_entry(5.0, [run_(1.0, 1.0), run_(2.0, 3.0)], s, obj)
     assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
-
-
-def test_jitted_generation_on_mjx(tmp_path):
-    """The MJX path: ask, walk, score and tell in one compiled call, logged like the C path."""
-    out = tmp_path / "mjx"
-    argv = ["--speed", "5", "--population", "4", "--generations", "1", "--duration", "1",
-            "--backend", "jax", "--video-seconds", "0", "--quiet", "--out", str(out)]
-    assert cli.run(evolve.main, argv) == 0
-    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
-    assert len(log) == 1 and log[0]["compile_s"] > 0
-    assert np.isfinite(log[0]["best"])

@@ -11,6 +11,7 @@ import pytest
 from mjx_cpg import fitness, ga, tables
 
 CFG = ga.GAConfig(population=64, generations=8)
+ask = jax.jit(ga.ask, static_argnames="cfg")  # as evolve runs it; eager vmap is slow
 
 
 def test_init_fills_the_table_vi_box():
@@ -26,7 +27,7 @@ def test_init_fills_the_table_vi_box():
 
 def test_first_ask_returns_the_initial_population():
     s = ga.init(jax.random.key(0), CFG)
-    np.testing.assert_array_equal(ga.ask(jax.random.key(1), s, CFG), s.population)
+    np.testing.assert_array_equal(ask(jax.random.key(1), s, CFG), s.population)
 
 
 def told(fit, key=0):
@@ -37,7 +38,7 @@ def told(fit, key=0):
 def test_children_stay_in_the_box_even_with_wild_mutation():
     cfg = dataclasses.replace(CFG, mutation_prob=1.0, mutation_sigma=5.0)
     s = told(np.arange(64.0))
-    nxt = np.asarray(ga.ask(jax.random.key(3), s, cfg))
+    nxt = np.asarray(ask(jax.random.key(3), s, cfg))
     assert (nxt >= tables.GENE_LOW - 1e-6).all() and (nxt <= tables.GENE_HIGH + 1e-6).all()
     assert (nxt == tables.GENE_LOW).any() and (nxt == tables.GENE_HIGH).any()  # clipped, not wrapped
 
@@ -45,13 +46,13 @@ def test_children_stay_in_the_box_even_with_wild_mutation():
 def test_elite_is_copied_unchanged_and_first():
     fit = np.random.default_rng(0).normal(size=64)
     s = told(fit)
-    nxt = np.asarray(ga.ask(jax.random.key(5), s, CFG))
+    nxt = np.asarray(ask(jax.random.key(5), s, CFG))
     order = np.argsort(-fit)
     n = CFG.n_elite()
     assert n == 1  # 1% of 64, at least one
     np.testing.assert_array_equal(nxt[:n], np.asarray(s.population)[order[:n]])
     cfg4 = dataclasses.replace(CFG, elite=4)
-    nxt4 = np.asarray(ga.ask(jax.random.key(5), s, cfg4))
+    nxt4 = np.asarray(ask(jax.random.key(5), s, cfg4))
     np.testing.assert_array_equal(nxt4[:4], np.asarray(s.population)[order[:4]])
 
 
@@ -116,7 +117,7 @@ def test_ga_climbs_a_known_landscape():
 
     @jax.jit
     def generation(key, s):
-        genes = ga.ask(key, s, cfg)
+        genes = ask(key, s, cfg)
         return ga.tell(s, genes, f(genes), cfg)
 
     s = ga.init(jax.random.key(0), cfg)

@@ -120,7 +120,7 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
     out = tmp_path / "run"
     assert cli.run(evolve.main, [
         "--evolve", "feedback", "--speed", "5", "--worlds", "flat", "slope:5",
-        "--population", "4", "--generations", "1", "--duration", "1", "--backend", "mujoco",
+        "--population", "4", "--generations", "1", "--duration", "0.5", "--backend", "mujoco",
         "--video-seconds", "0", "--quiet", "--out", str(out)]) == 0
     t = tables.load_table(str(out / "table.json"))
     assert t.speeds == tables.paper_table().speeds

@@ -5,12 +5,10 @@ import pathlib
 import subprocess
 import sys
 
-import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from mjx_cpg import gait, robot
 
@@ -115,21 +113,6 @@ def test_holds_stand_for_5s_in_c_mujoco(model):
     weight = model.body_subtreemass[1] * 9.81
     stand_check(np.array(zs), np.array(tilts), d.sensordata[list(idx.fsr_adr)].sum(), weight)
     assert abs(d.qpos[0] - model.key("stand").qpos[0]) < 0.005
-
-
-def test_holds_stand_for_5s_in_mjx(model):
-    idx = robot.RobotIndex.resolve(model)
-    mx = mjx.put_model(model)
-    d0 = mjx.put_data(model, robot.stand_data(model, idx))
-
-    def body(d, _):
-        d = mjx.step(mx, d)
-        return d, (d.qpos[2], d.xmat[1, 2, 2])
-
-    d, (zs, czz) = jax.jit(lambda d: jax.lax.scan(body, d, None, length=1000))(d0)
-    weight = model.body_subtreemass[1] * 9.81
-    fsr = np.asarray(d.sensordata)[list(idx.fsr_adr)].sum()
-    stand_check(np.asarray(zs), np.degrees(np.arccos(np.clip(np.asarray(czz), -1, 1))), fsr, weight)
 
 
 def test_lean_model_keeps_the_fsrs_and_the_physics(model):

@@ -62,14 +62,6 @@ def test_diverging_individual_is_floored_and_isolated(evaluator, genes, batch):
     np.testing.assert_array_equal(np.asarray(r.reason)[others], np.asarray(batch.reason)[others])
 
 
-def test_chunked_population_gives_the_same_results(genes, batch):
-    ev = population.PopulationEvaluator(SCENARIO, impl="jax", chunk=3)  # 3 chunks, 1 padded
-    r = ev.evaluate(genes, SPEED)
-    assert r.fitness.shape == (len(genes),)
-    np.testing.assert_array_equal(np.asarray(r.reason), np.asarray(batch.reason))
-    np.testing.assert_allclose(r.fitness, batch.fitness, atol=1e-4)
-
-
 def test_paper_gait_beats_random_points_of_the_box(batch):
     f = np.asarray(batch.fitness)
     assert fitness.REASONS[int(batch.reason[0])] == "ok"
@@ -162,12 +154,20 @@ def test_out_of_memory_halves_the_chunk_once_and_frees_the_failed_one(evaluator)
 
 def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
     """XLA's CPU runtime hangs on one vmapped walk of 56+ robots (population.CPU_CHUNK): the
-    default chunking must finish it. Run apart, so that a hang fails here instead of stalling."""
+    default chunking must finish it. Run apart, so that a hang fails here instead of stalling.
+    60 robots, six different gaits ten times over, are two chunks of 32 (the last padded): each
+    gait scores alike wherever it stands in the population, in either chunk."""
     code = ("import numpy as np; from mjx_cpg import population, rollout, tables;"
-            "ev = population.PopulationEvaluator(rollout.Scenario(duration=0.2), impl='jax');"
-            "g = np.tile(np.asarray(tables.paper_table().entry(1.0).genes, np.float32), (64, 1));"
-            "r = ev.evaluate(g, 1.0); f = np.asarray(r.fitness);"
-            "print(ev.chunk_used, f.shape, bool(np.all(f == f[0])))")
+            "ev = population.PopulationEvaluator(rollout.Scenario(duration=0.5), impl='jax');"
+            "six = [tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0, 7.0, 9.0)];"
+            "six.append(np.asarray(six[0]) * 1.05);"
+            "g = np.tile(np.asarray(six, np.float32), (10, 1));"
+            "r = ev.evaluate(g, 3.0); x = np.asarray(r.metrics.last_pos).reshape(10, 6, 3);"
+            "print(ev.chunk_used, np.asarray(r.fitness).shape, float(np.abs(x - x[0]).max()),"
+            " float(np.abs(x[0, 1:] - x[0, :1]).max()))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=400)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split() == [str(population.CPU_CHUNK), "(64,)", "True"]
+    chunk, shape, spread, between = out.stdout.split()
+    assert (int(chunk), shape) == (population.CPU_CHUNK, "(60,)")
+    assert float(spread) < 1e-5  # the same gait, another slot or chunk: the same walk
+    assert float(between) > 1e-4  # and the gaits do differ

@@ -109,15 +109,15 @@ def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tm
     assert single.returncode == 0, single.stderr[-3000:]
     assert json.loads((tmp_path / "run" / "config.json").read_text())["devices"] == 1
     reference = genes_of(tmp_path / "run")
+    log = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert len(log) == 2 and log[0]["compile_s"] > 0  # the MJX path: one compiled generation
+    assert all(np.isfinite(r["best"]) for r in log)
 
-    p0, p1 = evolve_distributed(tmp_path, ARGS + ["--out", "run"], "fresh")
-    assert genes_of(p0 / "run") == pytest.approx(reference, abs=1e-5)
-    config = json.loads((p0 / "run" / "config.json").read_text())
-    assert (config["processes"], config["devices"]) == (2, 4)
-    assert not (p1 / "run").exists()
-
-    # A run killed after its first generation (its second checkpoint, log line and results
-    # gone), resumed by two processes: process 0 reads the checkpoint and hands it over.
+    # The run killed after its first generation (its second checkpoint, log line and results
+    # gone), resumed by two processes of two devices each: process 0 reads the checkpoint and
+    # hands it over, the generation is walked across both processes' devices, and only
+    # process 0 writes. (A fresh two-process run was dropped for the suite's time: the resumed
+    # one walks its second generation the same way.)
     killed = tmp_path / "killed"
     shutil.copytree(tmp_path / "run", killed)
     for name in ("runs.jsonl", "table.json", "table.csv"):

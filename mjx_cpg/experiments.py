@@ -1,0 +1,336 @@
+"""`python -m mjx_cpg.experiments NAME`: the paper's experiments as figures, one command each.
+
+Each experiment writes PNGs and the numbers behind them (CSV or JSON) into
+runs/experiments/<name>-<id>/ (or --out); `--list` lists them. Sweeps are one batched walk
+(MJX-Warp on an NVIDIA GPU, C MuJoCo on every CPU core elsewhere); `--quick` shortens the walks
+for a CPU. Done so far (the others of the paper, Figs. 3 and 8-11 and Table VII, are not yet):
+* cpg (Fig. 2): the four CPG outputs over time.
+* xi-sweep (Fig. 4): straight-line velocity against xi, 0 to 2.5 in 26 steps, falls marked.
+* kf-sweep (Fig. 6): velocity against K_f over the range where the gait walks.
+* footsteps (Fig. 5): xi changed online from 0.676 to 2.176 halfway through one walk; the
+  footprints of the left (blue) and right (red) soles from above, to scale.
+* turning (Fig. 7): turning in place (xi = 0) counterclockwise, k5 = 0.5: the torso path and
+  footprints from above and the heading over time; the turning rate against k5, both signs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import pathlib
+import secrets
+import sys
+import time
+
+import numpy as np
+
+from mjx_cpg import cli, tables
+
+EXPERIMENTS: dict = {}
+
+
+def experiment(name: str, what: str):
+    def register(fn):
+        EXPERIMENTS[name] = (fn, what)
+        return fn
+    return register
+
+
+class Context:
+    """What an experiment is run on: a table gait, a backend, an output folder, a size."""
+
+    def __init__(self, table: str, speed: float, out: pathlib.Path, quick: bool, impl: str):
+        self.table, self.speed, self.out, self.quick, self.impl = table, speed, out, quick, impl
+        self.entry = tables.load_table(table).entry(speed)
+
+    def say(self, text: str) -> None:
+        print(f"  {text}", file=sys.stderr, flush=True)
+
+    def write_json(self, name: str, obj) -> None:
+        (self.out / name).write_text(json.dumps(obj, indent=1) + "\n")
+
+    def write_csv(self, name: str, header: str, columns) -> None:
+        np.savetxt(self.out / name, np.column_stack(columns), delimiter=",", header=header,
+                   comments="", fmt="%.6g")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def sweep(ctx: Context, xi=None, k_f=None, k5=None, duration: float = 30.0, xi_zero=False):
+    """One batched walk of the entry's gait with xi, K_f or k5 per robot (arrays; the others the
+    entry's): metrics.derived of every walk, as numpy."""
+    import jax
+
+    from mjx_cpg import controller, feedback, metrics, population, rollout
+
+    n = len(next(a for a in (xi, k_f, k5) if a is not None))
+    e = ctx.entry
+    genes = np.tile(np.asarray(e.genes, np.float32), (n, 1))
+    inds = controller.Individual.build(
+        genes, e.xi if xi is None else np.asarray(xi, np.float32),
+        e.K_f if k_f is None else np.asarray(k_f, np.float32),
+        0.0 if k5 is None else np.asarray(k5, np.float32))
+    sw = feedback.Switches(turn=k5 is not None)
+    sc = rollout.Scenario(duration=duration, feedback=sw)
+    ev = population.PopulationEvaluator(sc, impl=ctx.impl)
+    return jax.tree.map(np.asarray, metrics.derived(ev.evaluate(inds, e.speed_cm_s).metrics,
+                                                    duration))
+
+
+@experiment("cpg", "Fig. 2: the four CPG outputs over time")
+def cpg_outputs(ctx: Context) -> dict:
+    from mjx_cpg import cpg, plots
+
+    ys = np.asarray(cpg.simulate(ctx.entry.K_f, 10.0, 0.005))
+    t = np.arange(len(ys)) * 0.005
+    ctx.write_csv("cpg.csv", "t,y1,y2,y3,y4", [t, ys])
+    plots.plot_cpg(t, ys, ctx.entry.K_f, ctx.out / "cpg.png")
+    return {"K_f": ctx.entry.K_f, "period_s": cpg.PERIOD_KF1 * ctx.entry.K_f,
+            "peak": float(ys.max())}
+
+
+@experiment("xi-sweep", "Fig. 4: straight-line velocity against xi (26 values, one batch)")
+def xi_sweep(ctx: Context) -> dict:
+    xi = np.linspace(0.0, 2.5, 26)
+    duration = 10.0 if ctx.quick else 30.0
+    ctx.say(f"{len(xi)} walks of {duration:g} s, one batch ({ctx.impl})")
+    q = sweep(ctx, xi=xi, duration=duration)
+    return _speed_curve(ctx, "xi", xi, q, duration, "xi (stride length)", ctx.entry.xi)
+
+
+@experiment("kf-sweep", "Fig. 6: velocity against K_f over the range where the gait walks")
+def kf_sweep(ctx: Context) -> dict:
+    k_f = np.linspace(0.5, 1.2, 15)
+    duration = 10.0 if ctx.quick else 30.0
+    ctx.say(f"{len(k_f)} walks of {duration:g} s, one batch ({ctx.impl})")
+    q = sweep(ctx, k_f=k_f, duration=duration)
+    return _speed_curve(ctx, "kf", k_f, q, duration, "K_f (frequency gain)", ctx.entry.K_f)
+
+
+def _speed_curve(ctx, name, x, q, duration, label, own) -> dict:
+    v, fell = q["velocity_cm_s"], q["fell"] | q["diverged"]
+    ctx.write_csv(f"{name}-sweep.csv", f"{name},velocity_cm_s,fell",
+                  [x, v, fell.astype(float)])
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.plot(x[~fell], v[~fell], "o-", ms=4, label="walked")
+    ax.plot(x[fell], v[fell], "rx", ms=8, label="fell")
+    ax.axvline(own, color="k", lw=0.6, ls=":", label=f"the entry's {own:.3g}")
+    ax.set(xlabel=label, ylabel="velocity (cm/s)",
+           title=f"{ctx.table} {ctx.speed:g} cm/s gait, {duration:g} s walks ({ctx.impl})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(ctx.out / f"{name}-sweep.png", dpi=100)
+    plt.close(fig)
+    return {name: x.tolist(), "velocity_cm_s": v.round(4).tolist(), "fell": fell.tolist(),
+            "duration_s": duration}
+
+
+SWING_CLEARANCE_M = 0.01  # a step: the sole rose this high off the floor while unloaded ...
+TOUCHDOWN_N = 10.0  # ... and came down to carry this much again
+
+
+def footprints(m, qpos: np.ndarray, fsr: np.ndarray, idx) -> list[tuple[str, float, float,
+                                                                         float, float]]:
+    """(side, t, x, y, yaw) of each step: a sole that swung (unloaded, lifted by
+    SWING_CLEARANCE_M) and comes down to carry TOUCHDOWN_N leaves a footprint where its sole
+    site is then. A scuff (a touch without a lift) is not a step."""
+    import mujoco
+
+    from mjx_cpg import stability
+
+    d = mujoco.MjData(m)
+    out, swung = [], [False, False]
+    for k in range(len(qpos)):
+        d.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(m, d)
+        loads = stability.foot_loads(fsr[k])
+        for side in (0, 1):
+            site, load = idx.sole_sites[side], float(loads[side])
+            if load < stability.SUPPORT_FORCE_N and d.site_xpos[site, 2] > SWING_CLEARANCE_M:
+                swung[side] = True
+            elif swung[side] and load > TOUCHDOWN_N:
+                x, y = d.site_xpos[site, :2]
+                mat = d.site_xmat[site].reshape(3, 3)
+                out.append(("LR"[side], k * 0.01, float(x), float(y),
+                            float(np.arctan2(mat[1, 0], mat[0, 0]))))
+                swung[side] = False
+    return out
+
+
+def draw_feet(ax, prints, idx) -> None:
+    """Sole outlines (the contact corners' hull) at each footprint: left blue, right red."""
+    from matplotlib.patches import Polygon
+
+    for side, _, x, y, yaw in prints:
+        corners = np.asarray(idx.corner_xy[:4] if side == "L" else idx.corner_xy[4:])
+        order = [0, 1, 3, 2]  # FL, FR, RR, RL around the sole
+        c, s = np.cos(yaw), np.sin(yaw)
+        pts = corners[order] @ np.array([[c, s], [-s, c]]) + [x, y]
+        ax.add_patch(Polygon(pts, closed=True, fill=False, lw=1,
+                             color="tab:blue" if side == "L" else "tab:red"))
+
+
+def walk_open_loop(ctx: Context, seconds: float, xi_at=None, k5: float = 0.0):
+    """One open-loop walk in C MuJoCo driven by the numpy controller (standalone.py), with xi
+    changed online by `xi_at(t)`: (qpos per tick, FSRs per tick, model, index)."""
+    import mujoco
+
+    from mjx_cpg import robot, standalone
+
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    d = robot.stand_data(m, idx)
+    e = ctx.entry
+    c = standalone.Controller(e.genes, e.xi, e.K_f, k5=k5)
+    act = [standalone.JOINTS[j] for j in idx.joint_of_actuator]
+    n_sub = int(round(0.01 / m.opt.timestep))
+    qpos, fsr = [], []
+    for k in range(int(round(seconds / 0.01))):
+        target = c.step(xi=None if xi_at is None else xi_at(k * 0.01))
+        d.ctrl[:] = [target[j] for j in act]
+        mujoco.mj_step(m, d, nstep=n_sub)
+        qpos.append(d.qpos.copy())
+        fsr.append(d.sensordata[list(idx.fsr_adr)].copy())
+    return np.array(qpos), np.array(fsr), m, idx
+
+
+@experiment("footsteps", "Fig. 5: xi changed online from 0.676 to 2.176; footprints to scale")
+def footsteps(ctx: Context) -> dict:
+    seconds = 12.0 if ctx.quick else 30.0
+    lo, hi = 0.676, 2.176
+    switch = seconds / 2
+    ctx.say(f"one {seconds:g} s walk, xi {lo} until {switch:g} s, then {hi} (C MuJoCo)")
+    qpos, fsr, m, idx = walk_open_loop(ctx, seconds, lambda t: lo if t < switch else hi)
+    prints = footprints(m, qpos, fsr, idx)
+    ctx.write_csv("footsteps.csv", "side_left,t,x,y,yaw",
+                  [[p[0] == "L" for p in prints], *zip(*[p[1:] for p in prints])])
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    draw_feet(ax, prints, idx)
+    ax.plot(qpos[:, 0], qpos[:, 1], color="0.6", lw=0.8, label="torso")
+    first_hi = next((p for p in prints if p[1] >= switch), None)
+    if first_hi:
+        ax.axvline(first_hi[2], color="k", ls=":", lw=0.8)
+        ax.text(first_hi[2], 1.0, f" xi -> {hi}", fontsize=8, va="bottom",
+                transform=ax.get_xaxis_transform())
+    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal",
+           title=f"footprints: left blue, right red; xi {lo} then {hi} after {switch:g} s")
+    ax.autoscale_view()
+    fig.tight_layout()
+    fig.savefig(ctx.out / "footsteps.png", dpi=110)
+    plt.close(fig)
+    before = [p for p in prints if p[1] < switch]
+    after = [p for p in prints if p[1] >= switch + 2.0]
+
+    def step_length(ps):  # mean forward advance from one footprint to the next
+        x = [p[2] for p in ps]
+        return float(np.mean(np.diff(x))) if len(x) > 2 else None
+
+    return {"footprints": len(prints), "sides": "".join(p[0] for p in prints),
+            "step_length_m_before": step_length(before), "step_length_m_after": step_length(after)}
+
+
+@experiment("turning", "Fig. 7: turning in place counterclockwise; turning rate against k5")
+def turning_in_place(ctx: Context) -> dict:
+    seconds = 10.0 if ctx.quick else 30.0
+    k5 = np.array([-1.0, -0.75, -0.5, -0.25, -0.1, 0.0, 0.1, 0.25, 0.5, 0.75, 1.0])
+    ctx.say(f"{len(k5)} walks in place of {seconds:g} s, one batch ({ctx.impl})")
+    q = sweep(ctx, xi=np.zeros(len(k5)), k5=k5, duration=seconds)
+    rate = q["heading_change_deg"] / seconds
+    fell = q["fell"] | q["diverged"]
+    ctx.write_csv("turning-rate.csv", "k5,deg_per_s,fell", [k5, rate, fell.astype(float)])
+    ctx.say(f"one recorded walk in place, k5 0.5, {seconds:g} s (C MuJoCo)")
+    qpos, fsr, m, idx = walk_open_loop(ctx, seconds, xi_at=lambda t: 0.0, k5=0.5)
+    prints = footprints(m, qpos, fsr, idx)
+    yaw = np.unwrap([np.arctan2(2 * (q_[3] * q_[6] + q_[4] * q_[5]),
+                                1 - 2 * (q_[5] ** 2 + q_[6] ** 2)) for q_ in qpos])
+    t = np.arange(len(qpos)) * 0.01
+    ctx.write_csv("turning-walk.csv", "t,x,y,heading_deg", [t, qpos[:, 0], qpos[:, 1],
+                                                            np.rad2deg(yaw - yaw[0])])
+    plt = _plt()
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    draw_feet(ax[0], prints, idx)
+    ax[0].plot(qpos[:, 0], qpos[:, 1], color="0.4", lw=0.8)
+    ax[0].set(xlabel="x (m)", ylabel="y (m)", aspect="equal",
+              title="in place, k5 0.5: torso path, footprints")
+    ax[0].autoscale_view()
+    ax[1].plot(t, np.rad2deg(yaw - yaw[0]))
+    ax[1].set(xlabel="t (s)", ylabel="heading (deg)", title="heading")
+    ax[2].plot(k5[~fell], rate[~fell], "o-", ms=4)
+    ax[2].plot(k5[fell], rate[fell], "rx", ms=8, label="fell")
+    ax[2].set(xlabel="k5", ylabel="turning rate (deg/s)", title="turning rate in place")
+    for a in ax[1:]:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "turning.png", dpi=100)
+    plt.close(fig)
+    return {"k5": k5.tolist(), "turning_rate_deg_s": rate.round(3).tolist(),
+            "fell": fell.tolist(), "heading_after_walk_deg": float(np.rad2deg(yaw[-1] - yaw[0])),
+            "footprints": len(prints), "sides": "".join(p[0] for p in prints)}
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mjx_cpg.experiments",
+        description="Reproduce one of the paper's experiments as figures and data.",
+        epilog="experiments: " + "; ".join(f"{k}: {v[1]}" for k, v in EXPERIMENTS.items()))
+    p.add_argument("name", nargs="?", help="the experiment (see --list)")
+    p.add_argument("--list", action="store_true", help="list the experiments and exit")
+    p.add_argument("--table", default="paper",
+                   help="parameter table (.json/.csv, a run folder's table.json, or 'paper', the "
+                        "default)")
+    p.add_argument("--speed", type=float, default=5.0, help="the table entry (cm/s; default 5)")
+    p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"), default="auto",
+                   help="physics for the sweeps: 'auto' (default) MJX-Warp on an NVIDIA GPU, "
+                        "else C MuJoCo on every CPU core")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default runs/experiments/<name>-<id>; refused if it "
+                        "exists and is not empty)")
+    p.add_argument("--quick", action="store_true",
+                   help="shorter walks, for a 2-core CPU in a few minutes")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mjx_cpg import evolve
+
+    args = parser().parse_args(argv)
+    if args.list or not args.name:
+        for k, (_, what) in EXPERIMENTS.items():
+            print(f"{k:10s} {what}")
+        return 0 if args.list else 2
+    if args.name not in EXPERIMENTS:
+        raise cli.UserError(f"unknown experiment {args.name!r} (one of: "
+                            f"{', '.join(EXPERIMENTS)})")
+    tables.load_table(args.table).entry(args.speed)
+    impl = evolve.resolve_backend(args.backend)
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = cli.new_folder(args.out or f"runs/experiments/{args.name}-{stamp}-"
+                                     f"{secrets.token_hex(2)}")
+    fn, what = EXPERIMENTS[args.name]
+    print(f"{args.name}: {what}", file=sys.stderr, flush=True)
+    ctx = Context(args.table, args.speed, out, args.quick, impl)
+    t0 = time.perf_counter()
+    result = fn(ctx)
+    result.update(experiment=args.name, table=args.table, speed_cm_s=args.speed, backend=impl,
+                  quick=args.quick, seconds=round(time.perf_counter() - t0, 1),
+                  date=datetime.date.today().isoformat(),
+                  command=" ".join(["python -m mjx_cpg.experiments",
+                                    *(sys.argv[1:] if argv is None else argv)]))
+    ctx.write_json("result.json", result)
+    print(f"written: {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli.run(main))

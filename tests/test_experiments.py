@@ -1,0 +1,66 @@
+"""Every experiment at its --quick size writes its files, and shows what the paper shows."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mjx_cpg import cli, experiments
+
+
+def run(name, tmp_path):
+    out = tmp_path / name
+    assert experiments.main([name, "--quick", "--backend", "mujoco", "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["experiment"] == name and result["quick"]
+    return out, result
+
+
+def test_cpg_writes_the_outputs(tmp_path):
+    out, r = run("cpg", tmp_path)
+    rows = np.loadtxt(out / "cpg.csv", delimiter=",", skiprows=1)
+    assert rows.shape == (2001, 5) and (out / "cpg.png").read_bytes()[:4] == b"\x89PNG"
+    assert r["period_s"] == pytest.approx(1.60658 * 0.741, rel=1e-6)
+
+
+def test_velocity_rises_with_xi_across_the_walking_range(tmp_path):
+    out, r = run("xi-sweep", tmp_path)
+    xi, v, fell = (np.asarray(r[k]) for k in ("xi", "velocity_cm_s", "fell"))
+    assert len(xi) == 26 and (out / "xi-sweep.png").exists() and (out / "xi-sweep.csv").exists()
+    walked = ~fell
+    assert walked.sum() >= 10
+    assert np.corrcoef(xi[walked], v[walked])[0, 1] > 0.8
+
+
+def test_velocity_rises_as_kf_falls(tmp_path):
+    out, r = run("kf-sweep", tmp_path)
+    k_f, v, fell = (np.asarray(r[k]) for k in ("kf", "velocity_cm_s", "fell"))
+    walked = ~fell
+    assert walked.sum() >= 5 and (out / "kf-sweep.png").exists()
+    # faster steps, the same stride: faster walking (it flattens past K_f 0.8, 10 s walks)
+    assert np.corrcoef(k_f[walked], v[walked])[0, 1] < -0.6
+    assert v[walked][0] > 1.3 * v[walked][-1]
+
+
+def test_footprints_alternate_left_and_right(tmp_path):
+    out, r = run("footsteps", tmp_path)
+    sides = r["sides"]
+    assert len(sides) >= 10 and (out / "footsteps.png").exists()
+    assert all(a != b for a, b in zip(sides, sides[1:])), sides
+    assert r["step_length_m_after"] > r["step_length_m_before"]  # the longer stride
+
+
+def test_heading_increases_for_positive_k5_and_decreases_for_negative(tmp_path):
+    out, r = run("turning", tmp_path)
+    k5, rate, fell = (np.asarray(r[k]) for k in ("k5", "turning_rate_deg_s", "fell"))
+    strong = (np.abs(k5) >= 0.25) & ~fell
+    assert strong.sum() >= 4
+    assert np.all(np.sign(rate[strong]) == np.sign(k5[strong]))
+    assert r["heading_after_walk_deg"] > 90 and (out / "turning.png").exists()
+
+
+def test_unknown_experiment_is_one_line_and_exit_2(tmp_path, capsys):
+    assert cli.run(experiments.main, ["fig99", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown experiment 'fig99'" in err[0]
+    assert not (tmp_path / "x").exists()

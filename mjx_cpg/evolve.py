@@ -83,7 +83,7 @@ def parser() -> argparse.ArgumentParser:
                    help="independent GA runs per speed (default 1; the paper runs 50)")
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
-                        "best possible 3.0)")
+                        "best possible 3.0; with --evolve feedback of 4.0)")
     p.add_argument("--seed", type=int, help="random seed; same seed, device and library versions: "
                                             "same table (default 0)")
     p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"),

@@ -40,7 +40,7 @@ import numpy as np
 
 # The paper's constants (Tables II, III) and the limit cycle's start, in numpy: one copy for this
 # module and the numpy controller (standalone.py).
-from mjx_cpg.standalone import (BETA, CYCLE_SAMPLES, LIMIT_CYCLE_START, PERIOD_KF1,  # noqa: E402
+from mjx_cpg.standalone import (BETA, CYCLE_SAMPLES, LIMIT_CYCLE_START, PERIOD_KF1,  # noqa: F401
                                 TAU_O, TAU_PRIME_O, U_E, WEIGHTS, cycle_table)
 
 

@@ -64,7 +64,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--radius", type=float, metavar="R",
                    help="walk a circle of radius R m (+ = counterclockwise): picks K5 from the "
                         "gait's measured k5-curvature curve (python -m mjx_cpg.turning; the "
-                        "paper table's 5 cm/s gait ships one, others are measured first)")
+                        "paper table's 5 cm/s gait ships one, others are measured first, about "
+                        "20 s). The curve is measured with 'turn' alone: other --feedback "
+                        "controllers change the radius")
     p.add_argument("--xi", type=float, help="stride length xi instead of the table entry's "
                                             "(0 with --turn: turn in place)")
     p.add_argument("--kf", type=float, metavar="K", help="frequency gain K_f instead of the "
@@ -140,18 +142,6 @@ def resolve(args) -> Request:
                                 f" rad (|K5| <= {limit:.3f})")
         k5 = args.turn
         switches = dataclasses.replace(switches, turn=True)
-    if args.radius is not None:
-        from mjx_cpg import turning
-
-        if args.turn is not None or args.xi is not None or args.kf is not None:
-            raise cli.UserError("--radius picks K5 from the curve measured with the entry's xi "
-                                "and K_f: drop --turn, --xi and --kf")
-        entry = load_table(args.table).entry(args.speed)
-        try:
-            k5 = turning.k5_for_radius(turning.entry_curve(entry), args.radius)
-        except ValueError as e:
-            raise cli.UserError(f"--radius: {e}") from None
-        switches = dataclasses.replace(switches, turn=True)
     for name, v in (("--xi", args.xi), ("--kf", args.kf)):
         if v is not None and not np.isfinite(v):
             raise cli.UserError(f"{name} must be a number")
@@ -168,6 +158,18 @@ def resolve(args) -> Request:
     for path in (args.video, args.plot, args.trace):
         if path:
             cli.writable_file(path)
+    if args.radius is not None:  # last: it may walk the curve first
+        from mjx_cpg import turning
+
+        if args.turn is not None or args.xi is not None or args.kf is not None:
+            raise cli.UserError("--radius picks K5 from the curve measured with the entry's xi "
+                                "and K_f: drop --turn, --xi and --kf")
+        entry = load_table(args.table).entry(args.speed)
+        try:
+            k5 = turning.k5_for_radius(turning.entry_curve(entry), args.radius)
+        except ValueError as e:
+            raise cli.UserError(f"--radius: {e}") from None
+        switches = dataclasses.replace(switches, turn=True)
     return Request(args.table, args.speed, args.duration, args.backend, switches, gains, k5,
                    args.xi, args.kf, args.world, terrain, slope, tuple(args.push))
 

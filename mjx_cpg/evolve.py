@@ -154,6 +154,10 @@ def settings_from_args(args) -> dict:
     if not args.speed:
         raise cli.UserError("give --speed V (cm/s), or --resume RUN_DIR")
     s = {**DEFAULTS, **given}
+    unused = [k for k in ("table", "worlds", "feedback") if k in given]
+    if s["evolve"] == "gait" and unused:
+        names = ", ".join("--" + k for k in unused)
+        raise cli.UserError(f"{names}: for --evolve feedback only")
     if "population" not in given and s["evolve"] == "feedback":
         s["population"] = FEEDBACK_POPULATION
     check_settings(s)
@@ -199,11 +203,17 @@ def check_feedback_settings(s: dict) -> None:
 
     table = tables.load_table(s["table"])  # TableError: one line
     for v in s["speed"]:
-        table.entry(v)
+        try:
+            feedback.entry_gains(table.entry(v))  # its feedback block, if any, must be whole
+        except ValueError as e:
+            raise cli.UserError(f"--table: {e}") from None
     try:
-        feedback.Switches.parse(s["feedback"])
+        switches = feedback.Switches.parse(s["feedback"])
     except ValueError as e:
         raise cli.UserError(f"--feedback: {e}") from None
+    if not set(switches.names()) - {"turn"}:
+        raise cli.UserError("--feedback: no controller with gains to search (give posture, "
+                            "stepping, stride or reset)")
     try:
         scenarios.parse(s["worlds"], robot.load_model().nbody)
     except ValueError as e:

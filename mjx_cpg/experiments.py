@@ -6,7 +6,7 @@ runs/experiments/<name>-<id>/ (or --out); `--list` lists them. Sweeps are one ba
 for a CPU. Done so far (the others of the paper, Figs. 3 and 8-11 and Table VII, are not yet):
 * cpg (Fig. 2): the four CPG outputs over time.
 * xi-sweep (Fig. 4): straight-line velocity against xi, 0 to 2.5 in 26 steps, falls marked.
-* kf-sweep (Fig. 6): velocity against K_f over the range where the gait walks.
+* kf-sweep (Fig. 6): velocity against K_f from 0.5 to 1.2 (the paper's gaits use 0.60-1.00).
 * footsteps (Fig. 5): xi changed online from 0.676 to 2.176 halfway through one walk; the
   footprints of the left (blue) and right (red) soles from above, to scale.
 * turning (Fig. 7): turning in place (xi = 0) counterclockwise, k5 = 0.5: the torso path and
@@ -64,7 +64,7 @@ def _plt():
     return plt
 
 
-def sweep(ctx: Context, xi=None, k_f=None, k5=None, duration: float = 30.0, xi_zero=False):
+def sweep(ctx: Context, xi=None, k_f=None, k5=None, duration: float = 30.0):
     """One batched walk of the entry's gait with xi, K_f or k5 per robot (arrays; the others the
     entry's): metrics.derived of every walk, as numpy."""
     import jax
@@ -106,7 +106,7 @@ def xi_sweep(ctx: Context) -> dict:
     return _speed_curve(ctx, "xi", xi, q, duration, "xi (stride length)", ctx.entry.xi)
 
 
-@experiment("kf-sweep", "Fig. 6: velocity against K_f over the range where the gait walks")
+@experiment("kf-sweep", "Fig. 6: velocity against K_f, 0.5 to 1.2 (15 values, one batch)")
 def kf_sweep(ctx: Context) -> dict:
     k_f = np.linspace(0.5, 1.2, 15)
     duration = 10.0 if ctx.quick else 30.0

@@ -49,6 +49,12 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def max_turn_k5() -> float:
+    from mjx_cpg import controller, robot
+
+    return controller.max_turn_k5(robot.RobotIndex.resolve(robot.load_model()))
+
+
 def trajectory(entry, seconds: float, k5: float = 0.0):
     """(t (n,), angles (n, len(JOINTS))) of the entry's open-loop gait, 10 ms apart from 0."""
     c = standalone.Controller(entry.genes, entry.xi, entry.K_f, k5=k5)
@@ -87,10 +93,12 @@ def write_atomic(path: pathlib.Path, text: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
-        raise cli.UserError(f"--seconds must be within (0, {MAX_SECONDS:g}] (got {args.seconds:g})")
-    if not math.isfinite(args.turn):
-        raise cli.UserError("--turn must be a number")
+    if not (math.isfinite(args.seconds) and 0.01 <= args.seconds <= MAX_SECONDS):
+        raise cli.UserError(f"--seconds must be within 0.01 (one tick) and {MAX_SECONDS:g} "
+                            f"(got {args.seconds:g})")
+    limit = max_turn_k5()
+    if not (math.isfinite(args.turn) and abs(args.turn) <= limit):
+        raise cli.UserError(f"--turn must be within +/-{limit:.3f} (HipYawPitch's range)")
     out = pathlib.Path(args.out)
     if out.is_dir():
         raise cli.UserError(f"--out {out} is a folder; give a file name")

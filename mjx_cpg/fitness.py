@@ -87,9 +87,6 @@ def score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float):
 # ---------------------------------------------------------------------------------------------
 # Over a scenario set (the feedback-gains search, scenarios.py): docs/design.md, "Gains search".
 
-ROBUST_TERMS = ("scenario_fitness", "survival")
-
-
 def survival_term(fall_time_s, duration_s):
     """Mean over scenarios (last axis) of the fraction of the walk spent standing: 1 for a
     robot that never fell; a later fall scores more than an early one."""

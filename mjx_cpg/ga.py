@@ -39,7 +39,7 @@ class GAConfig:
     crossover_prob: float = 0.9
     sbx_eta: float = 15.0  # simulated-binary crossover spread (larger = children nearer parents)
     mutation_prob: float = 0.1  # per gene (one gene of ten on average)
-    mutation_sigma: float = 0.1  # of the gene's Table VI range
+    mutation_sigma: float = 0.1  # of the gene's range in the box
     patience: int = 3  # stop rule: this many generations ...
     tolerance: float = 0.001  # ... whose best fitness varies by less than this
     low: tuple[float, ...] = tuple(map(float, GENE_LOW))  # the box searched (default: Table VI)

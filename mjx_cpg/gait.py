@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 # The genes, joints and Table V, one copy shared with the numpy controller (standalone.py).
-from mjx_cpg.standalone import CONSTANT_JOINTS, GENES, JOINTS, joint_targets  # noqa: E402,F401
+from mjx_cpg.standalone import GENES, JOINTS, joint_targets
 
 
 @jax.tree_util.register_dataclass

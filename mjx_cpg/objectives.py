@@ -10,8 +10,8 @@
   as individual 0 and gains that leave the gait alone (feedback.NEUTRAL_GAINS) as individual 1,
   so the elite keeps the better of them unless something better still is found.
 
-Both give `program(cfg)`: ask -> walk -> score -> tell, one jitted call on MJX (evolve.py runs
-it through PopulationEvaluator.run), and `generation_c` for C MuJoCo, where the walk is outside.
+`program(objective, cfg)` is ask -> walk -> score -> tell, one jitted call on MJX (evolve.py runs
+it through PopulationEvaluator.run); `generation_c` is the same for C MuJoCo, the walk outside.
 """
 
 from __future__ import annotations
@@ -135,7 +135,7 @@ _PROGRAMS: dict = {}
 def program(obj: Gait, cfg: ga.GAConfig):
     """ask -> batched walk -> score -> tell, as one program for PopulationEvaluator.run (one
     object per objective kind, scenario count and GA setting, so its compilation is cached)."""
-    key = (obj.name, obj.cases, cfg)
+    key = (obj.name, obj.cases, obj.s["duration"], cfg)  # all the program reads of obj
     if key not in _PROGRAMS:
         def run(walk, rng, state, template, speed):
             genes = ga.ask(rng, state, cfg)

@@ -84,7 +84,7 @@ def sweep_items(quick: bool, max_force: float):
     return slopes, forces, items
 
 
-def walk_set(items, entry, switches, gains, duration, impl, terrain_items=False):
+def walk_set(items, entry, switches, gains, duration, impl):
     """Walk one gait in every case of `items` in one batched call: per case fell, fall time,
     velocity, push impulse, and the end's x (the workspace's progress)."""
     from mjx_cpg import metrics, population, robot, rollout, scenarios
@@ -217,10 +217,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     entry = tables.load_table(args.table).entry(args.speed)
     ctrl = controllers(entry, args.gains)
-    if not (np.isfinite(args.duration) and args.duration > 10.0 + world.support_wait_s(
-            entry.K_f)):
-        raise cli.UserError("--duration must leave time after the push at about 10 s "
-                            "(more than 12 s)")
+    least = 10.0 + world.support_wait_s(entry.K_f)  # the latest push, at the event after 10 s
+    if not (np.isfinite(args.duration) and args.duration > least):
+        raise cli.UserError(f"--duration must leave time after the push at the event after 10 s "
+                            f"(more than {least:.2f} s for this gait)")
     if not (np.isfinite(args.workspace_duration) and args.workspace_duration > 0):
         raise cli.UserError("--workspace-duration must be a positive number of seconds")
     if not (np.isfinite(args.max_force) and args.max_force >= 0):

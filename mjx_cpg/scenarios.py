@@ -36,11 +36,13 @@ PUSH_TIME_S = 10.0  # pushes at fixed times come after the gait has settled, lik
 
 
 def _phase_pushes() -> tuple[str, ...]:
-    """Pushes at four instants a quarter of a 5 cm/s gait period apart (the gait's phase at a
-    fixed time differs by gait and feedback: together they cover the cycle)."""
-    from mjx_cpg.cpg import PERIOD_KF1
+    """Pushes from each azimuth at three instants a quarter of a 5 cm/s gait period apart after
+    10 s (the event itself is the fourth phase; the gait's phase at a fixed time differs by gait
+    and feedback: together they cover the cycle)."""
+    from mjx_cpg.standalone import PERIOD_KF1
+    from mjx_cpg.tables import kf_xi_for_speed
 
-    quarter = PERIOD_KF1 * 0.741 / 4
+    quarter = PERIOD_KF1 * kf_xi_for_speed(5.0)[0] / 4
     return tuple(f"push:25,0.1,{az},{PUSH_TIME_S + k * quarter:.3f}"
                  for az in (0, 90, 180, 270) for k in range(1, 4))
 
@@ -81,10 +83,6 @@ class ScenarioSet:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.cases)
-
-    @property
-    def groups(self) -> tuple[str, ...]:
-        return tuple(dict.fromkeys(c.group for c in self.cases))
 
     def stacked(self, nbody: int):
         """(Ground, Push, mass_scale) with a leading case axis (S, ...)."""

@@ -39,8 +39,10 @@ def measure(entry, impl: str = "mujoco", k5s=K5_GRID, duration: float = DURATION
     sc = rollout.Scenario(duration=duration, feedback=feedback.Switches(turn=True))
     q = metrics.derived(population.PopulationEvaluator(sc, impl=impl).evaluate(
         inds, entry.speed_cm_s).metrics, duration)
-    heading = np.asarray(q["heading_change_deg"], float)
-    radius = np.sign(heading) * np.asarray(q["path_radius_m"], float)  # inf: no turn
+    heading = np.nan_to_num(np.asarray(q["heading_change_deg"], float))  # diverged: 0
+    sign = np.where(heading >= 0, 1.0, -1.0)
+    radius = sign * np.asarray(q["path_radius_m"], float)  # inf: no turn
+    radius = np.where(np.isfinite(radius), radius, np.inf)
     fell = np.asarray(q["fell"]) | np.asarray(q["diverged"])
     return {"k5": [float(x) for x in k5], "heading_change_deg": heading.round(3).tolist(),
             "radius_m": [float(r) if np.isfinite(r) else None for r in radius.round(4)],
@@ -57,6 +59,8 @@ def usable(curve: dict) -> tuple[np.ndarray, np.ndarray]:
     order = np.argsort(k5)
     k5, kappa, ok = k5[order], kappa[order], ok[order]
     zero = int(np.argmin(np.abs(k5)))
+    if not ok[zero]:
+        return kappa[:0], k5[:0]
     lo = hi = zero
     while hi + 1 < len(k5) and ok[hi + 1] and kappa[hi + 1] > kappa[hi]:
         hi += 1
@@ -72,6 +76,8 @@ def k5_for_radius(curve: dict, radius_m: float) -> float:
         raise ValueError("the radius must be a non-zero number of metres (+ = counterclockwise)")
     kappa, k5 = usable(curve)
     target = 1.0 / radius_m
+    if not len(k5):
+        raise ValueError("this gait fell without turning (k5 = 0): it has no turning curve")
     if not kappa[0] <= target <= kappa[-1]:
         side = kappa[-1] if target > 0 else kappa[0]
         tight = f"{abs(1 / side):.2f} m" if side else "no turn"
@@ -81,10 +87,24 @@ def k5_for_radius(curve: dict, radius_m: float) -> float:
     return float(np.interp(target, kappa, k5))
 
 
+CURVE_FIELDS = ("k5", "curvature_per_m", "fell")
+
+
 def entry_curve(entry, impl: str = "mujoco") -> dict:
-    """The entry's `turning` block, else measured now."""
+    """The entry's `turning` block (ValueError if it is malformed or was measured with another
+    xi or K_f), else measured now."""
     if "turning" in entry.extra:
-        return entry.extra["turning"]
+        c = entry.extra["turning"]
+        try:
+            n = {len(c[k]) for k in CURVE_FIELDS}
+            same = abs(c["xi"] - entry.xi) < 1e-6 and abs(c["K_f"] - entry.K_f) < 1e-6
+        except (KeyError, TypeError):
+            raise ValueError(f"the {entry.speed_cm_s:g} cm/s entry's turning block is not a "
+                             f"curve ({', '.join(CURVE_FIELDS)}, xi, K_f)") from None
+        if len(n) != 1 or not same:
+            raise ValueError(f"the {entry.speed_cm_s:g} cm/s entry's turning block is not this "
+                             "gait's (lengths differ, or another xi or K_f)")
+        return c
     print(f"measuring the k5-curvature curve of the {entry.speed_cm_s:g} cm/s gait (one batched "
           f"walk of {len(K5_GRID)} robots, {DURATION_S:g} s) ...", file=sys.stderr, flush=True)
     return measure(entry, impl)

@@ -142,6 +142,7 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
     (["--worlds", "push:5,0,0,1"], "duration > 0"),
     (["--world", "slope:5"], "drop --world"),
     (["--table", "nonexistent.json"], "nonexistent.json"),
+    (["--feedback", "turn"], "no controller with gains to search"),
 ])
 def test_evolve_feedback_bad_input_is_one_line_and_exit_2(tmp_path, args, message, capsys):
     out = tmp_path / "run"
@@ -149,6 +150,14 @@ def test_evolve_feedback_bad_input_is_one_line_and_exit_2(tmp_path, args, messag
                                  "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+def test_evolve_gait_refuses_the_options_of_a_feedback_search(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.run(evolve.main, ["--speed", "5", "--worlds", "flat", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--worlds: for --evolve feedback only" in err[0], err
     assert not out.exists()
 
 

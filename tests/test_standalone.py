@@ -108,7 +108,8 @@ def test_export_writes_csv_naoqi_and_json(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--speed", "4"], "no entry for 4 cm/s"),
-    (["--seconds", "0"], "--seconds must be within"),
+    (["--seconds", "0.004"], "--seconds must be within"),
+    (["--turn", "5"], "--turn must be within"),
     (["--out", "/nonexistent/walk.csv"], "does not exist"),
 ])
 def test_export_bad_input_is_one_line_exit_2_and_overwrites_nothing(tmp_path, args, message,

@@ -158,8 +158,11 @@ def settings_from_args(args) -> dict:
     if s["evolve"] == "gait" and unused:
         names = ", ".join("--" + k for k in unused)
         raise cli.UserError(f"{names}: for --evolve feedback only")
-    if "population" not in given and s["evolve"] == "feedback":
-        s["population"] = FEEDBACK_POPULATION
+    if s["evolve"] == "feedback":
+        if "population" not in given:
+            s["population"] = FEEDBACK_POPULATION
+        if s["table"] != "paper":  # a resume from another folder finds the same table
+            s["table"] = str(pathlib.Path(s["table"]).resolve())
     check_settings(s)
     return s
 
@@ -690,6 +693,11 @@ def main(argv: list[str] | None = None) -> int:
             folder = RunFolder.open(args.resume)
             config = folder.read_config()
             refuse_c_mujoco(config["backend"])
+            cases = config.get("cases")
+            if cases is not None and cases != list(objective_of(config["settings"]).set.names):
+                raise cli.UserError(f"--resume {folder.path}: its scenario set is no longer "
+                                    "the one it was started with (config.json 'cases'); "
+                                    "nothing was changed")
             if config["backend"] == "warp":
                 resolve_backend("warp")  # refuses where there is no GPU to continue on
         else:
@@ -705,6 +713,9 @@ def main(argv: list[str] | None = None) -> int:
                                            *(sys.argv[1:] if argv is None else argv)]),
                       "created": datetime.datetime.now(datetime.timezone.utc)
                       .isoformat(timespec="seconds")}
+            obj = objective_of(settings)
+            if obj.name == "feedback":  # the cases as walked, checked again on --resume
+                config["cases"] = list(obj.set.names)
             folder.write_json("config.json", config)
         return str(folder.path), config
 

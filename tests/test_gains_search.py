@@ -133,6 +133,15 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
     assert set(log["metrics_of_best"]) == {"flat", "slope +5 deg"}
     assert set(log["terms_of_best"]) == {"scenario_fitness", "survival"}
     assert sum(log["reasons"].values()) == 8  # 4 gain sets x 2 cases
+    # the run folder names its cases; a resume whose scenario set differs is refused
+    config = json.loads((out / "config.json").read_text())
+    assert config["cases"] == ["flat", "slope +5 deg"]
+    config["cases"] = ["flat"]
+    (out / "config.json").write_text(json.dumps(config))
+    capsys.readouterr()
+    assert cli.run(evolve.main, ["--resume", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is no longer the one it was started with" in err[0], err
 
 
 @pytest.mark.parametrize("args, message", [

@@ -24,6 +24,23 @@ def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) 
         return 130
 
 
+BACKENDS = ("auto", "warp", "jax", "mujoco")
+
+
+def add_table_speed(p) -> None:
+    """The positional TABLE and the required --speed of the commands that take one table gait."""
+    p.add_argument("table", help="parameter table: a .json/.csv file, a run folder's "
+                                 "table.json, or 'paper'")
+    p.add_argument("--speed", type=float, required=True, help="the table entry (cm/s)")
+
+
+def add_backend(p, default: str = "auto", what: str = "physics") -> None:
+    """--backend of the commands that walk batches (evolve.resolve_backend reads it)."""
+    p.add_argument("--backend", choices=BACKENDS, default=default,
+                   help=f"{what}: 'auto' MJX-Warp on an NVIDIA GPU, else C MuJoCo on every CPU "
+                        f"core; 'warp', 'jax' (MJX) or 'mujoco' (C) (default {default})")
+
+
 def writable_file(path) -> None:
     """Refuse early (before a long run) an output path whose folder is missing or unwritable."""
     import os

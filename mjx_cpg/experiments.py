@@ -99,23 +99,21 @@ def cpg_outputs(ctx: Context) -> dict:
 
 @experiment("xi-sweep", "Fig. 4: straight-line velocity against xi (26 values, one batch)")
 def xi_sweep(ctx: Context) -> dict:
-    xi = np.linspace(0.0, 2.5, 26)
-    duration = 10.0 if ctx.quick else 30.0
-    ctx.say(f"{len(xi)} walks of {duration:g} s, one batch ({ctx.impl})")
-    q = sweep(ctx, xi=xi, duration=duration)
-    return _speed_curve(ctx, "xi", xi, q, duration, "xi (stride length)", ctx.entry.xi)
+    return _speed_curve(ctx, "xi", np.linspace(0.0, 2.5, 26), "xi (stride length)",
+                        ctx.entry.xi)
 
 
 @experiment("kf-sweep", "Fig. 6: velocity against K_f, 0.5 to 1.2 (15 values, one batch)")
 def kf_sweep(ctx: Context) -> dict:
-    k_f = np.linspace(0.5, 1.2, 15)
+    return _speed_curve(ctx, "kf", np.linspace(0.5, 1.2, 15), "K_f (frequency gain)",
+                        ctx.entry.K_f)
+
+
+def _speed_curve(ctx, name, x, label, own) -> dict:
+    """Velocity against one gait input (`name`: xi or kf) swept over x in one batched walk."""
     duration = 10.0 if ctx.quick else 30.0
-    ctx.say(f"{len(k_f)} walks of {duration:g} s, one batch ({ctx.impl})")
-    q = sweep(ctx, k_f=k_f, duration=duration)
-    return _speed_curve(ctx, "kf", k_f, q, duration, "K_f (frequency gain)", ctx.entry.K_f)
-
-
-def _speed_curve(ctx, name, x, q, duration, label, own) -> dict:
+    ctx.say(f"{len(x)} walks of {duration:g} s, one batch ({ctx.impl})")
+    q = sweep(ctx, duration=duration, **{"xi" if name == "xi" else "k_f": x})
     v, fell = q["velocity_cm_s"], q["fell"] | q["diverged"]
     ctx.write_csv(f"{name}-sweep.csv", f"{name},velocity_cm_s,fell",
                   [x, v, fell.astype(float)])
@@ -290,9 +288,7 @@ def parser() -> argparse.ArgumentParser:
                    help="parameter table (.json/.csv, a run folder's table.json, or 'paper', the "
                         "default)")
     p.add_argument("--speed", type=float, default=5.0, help="the table entry (cm/s; default 5)")
-    p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"), default="auto",
-                   help="physics for the sweeps: 'auto' (default) MJX-Warp on an NVIDIA GPU, "
-                        "else C MuJoCo on every CPU core")
+    cli.add_backend(p, what="physics for the sweeps")
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default runs/experiments/<name>-<id>; refused if it "
                         "exists and is not empty)")

@@ -34,9 +34,7 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m mjx_cpg.export",
         description="Write a table gait's open-loop joint-angle trajectory at 100 Hz under the "
                     "NAO's joint names, for NAOqi, a spreadsheet or another simulator.")
-    p.add_argument("table", help="parameter table: a .json/.csv file, a run folder's "
-                                 "table.json, or 'paper'")
-    p.add_argument("--speed", type=float, required=True, help="the table entry (cm/s)")
+    cli.add_table_speed(p)
     p.add_argument("--seconds", type=float, default=10.0,
                    help="length of the trajectory (default 10 s; at most 3600)")
     p.add_argument("--format", choices=FORMATS, default="csv",

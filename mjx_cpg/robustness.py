@@ -36,9 +36,7 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m mjx_cpg.robustness",
         description="Survival on slopes, against head pushes and on the paper's workspace, for "
                     "the open loop, the hand-set feedback gains and the searched ones.")
-    p.add_argument("table", help="parameter table: a .json/.csv file, a run folder's "
-                                 "table.json, or 'paper'")
-    p.add_argument("--speed", type=float, required=True, help="the table entry (cm/s)")
+    cli.add_table_speed(p)
     p.add_argument("--gains", metavar="FILE",
                    help="searched gains (JSON, schema mjx_cpg.gains/1); default: the entry's "
                         "feedback block (none: open loop and hand-set only)")
@@ -49,9 +47,7 @@ def parser() -> argparse.ArgumentParser:
                         "gait crosses it in about 45)")
     p.add_argument("--max-force", type=float, default=100.0,
                    help="largest push peak force, N (default 100; 1 N = 0.064 N s)")
-    p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"), default="auto",
-                   help="physics: 'auto' (default) MJX-Warp on an NVIDIA GPU, else C MuJoCo "
-                        "on every CPU core")
+    cli.add_backend(p)
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default runs/robustness-<date>-<id>; refused if it "
                         "exists and is not empty)")

@@ -137,11 +137,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m mjx_cpg.turning", description=__doc__.split(
         "\n\n")[0].split(": ", 1)[1])
-    p.add_argument("table", help="parameter table: a .json/.csv file, a run folder's table.json, "
-                                 "or 'paper'")
-    p.add_argument("--speed", type=float, required=True, help="the table entry (cm/s)")
-    p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"), default="mujoco",
-                   help="physics (default mujoco: C MuJoCo on every CPU core)")
+    cli.add_table_speed(p)
+    cli.add_backend(p, default="mujoco")
     p.add_argument("--out", metavar="DIR", help="output folder (default runs/turning-<date>)")
     args = p.parse_args(argv)
     entry = tables.load_table(args.table).entry(args.speed)

@@ -99,10 +99,9 @@ def main() -> int:
                 fn, offsets = physics_only(ev, args.population, n_steps)
                 timings.append((label, *timed(fn, offsets, repeats=args.repeats)))
                 continue
-            inputs = (ev.individuals(genes, 5.0), jnp.asarray(5.0, jnp.float32))
-            timings.append((label, *timed(
-                lambda: ev.run(population._walk_only, args.population, *inputs)[1].fitness,
-                repeats=args.repeats)))
+            inds = ev.individuals(genes, 5.0)
+            timings.append((label, *timed(lambda: ev.walk(inds)[0].fall_time,
+                                          repeats=args.repeats)))
         for variant, first_s, sec in timings:
             rows.append({"impl": impl, "variant": variant, "population": args.population,
                          "duration_s": args.duration, "seconds": sec,

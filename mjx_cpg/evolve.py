@@ -1,10 +1,12 @@
 """`python -m mjx_cpg.evolve --speed 7`: evolve the gait for a walking speed (the paper, sec. II).
 
 For each requested speed: K_f and xi from Table IV; `--repeats` independent GA runs, each of at
-most `--generations` generations of `--population` robots walked for `--duration` s in one
-batched rollout per generation, until the paper's stop rule; the runs whose best fitness passes
-`--threshold` give the table entry as the median of their parameters (the paper's Table VII
-procedure). If no run passes, the best run's parameters are written with `"passed": false`.
+most `--generations` generations of `--population` robots walked for `--duration` s, until the
+paper's stop rule. Every generation, the populations of all live runs (every speed and repeat)
+are walked in one batched rollout (campaign.py), and robots whose score is decided stop being
+simulated (survivor compaction, `--segment`). `--paper` is the paper's whole protocol. Then
+the runs whose best fitness passes `--threshold` give the table entry as the median of their
+parameters (the paper's Table VII procedure). If no run passes, the best run's parameters are written with `"passed": false`.
 `--evolve feedback` searches a table gait's feedback gains instead, each gain set scored over the
 scenario set `--worlds` in the same batched walk (objectives.py); the table written is the input
 table with the searched entries' `feedback` blocks.
@@ -27,29 +29,29 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import json
 import math
 import os
 import pathlib
-import secrets
 import sys
-import time
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
-from mjx_cpg import cli, fitness, ga, multihost, objectives, tables
-
-SCHEMA = "mjx_cpg.run/1"
+from mjx_cpg import cli, fitness, multihost, tables
+from mjx_cpg.campaign import Campaign, ga_config, objective_of, world_of, write_table
+from mjx_cpg.runfolder import SCHEMA, RunFolder
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
                "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
-               "worlds", "feedback", "patience")
+               "worlds", "feedback", "patience", "segment", "batch_robots")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
             "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
-            "worlds": ["search"], "feedback": "all", "patience": 3}
+            "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
+            "batch_robots": 240_000}
+PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
+OLDER_RUNS = {"world": "flat", "evolve": "gait", "table": "paper", "worlds": ["search"],
+              "feedback": "all", "patience": 3, "segment": 0.0,
+              "batch_robots": 240_000}  # options a run folder from before them walked as
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
 
@@ -80,7 +82,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float,
                    help="simulated seconds per evaluation (default 30, the paper's)")
     p.add_argument("--repeats", type=int,
-                   help="independent GA runs per speed (default 1; the paper runs 50)")
+                   help="independent GA runs per speed (default 1; the paper runs 50); the "
+                        "populations of all live runs are walked together (--batch-robots)")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's whole protocol: speeds 1 3 5 7 9, 50 GA runs each, 12,000 "
+                        "robots x 30 s, at most 8 generations, threshold 2.4, the median table "
+                        "(Table VII); give no --speed or --repeats with it")
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
                         "best possible 3.0; with --evolve feedback of 4.0)")
@@ -94,6 +101,16 @@ def parser() -> argparse.ArgumentParser:
                    help="robots simulated at once by MJX (default: the whole population, 32 "
                         "with --backend jax on the CPU; halved automatically if the GPU runs out "
                         "of memory); results do not depend on it")
+    p.add_argument("--segment", type=float, metavar="S",
+                   help="survivor compaction: every S simulated seconds (default 1), robots "
+                        "whose score is already decided (fell, diverged, leaned too long) stop "
+                        "being simulated and the rest walk on in a smaller batch; 0: walk every "
+                        "robot for the whole --duration. Scores do not depend on it (C MuJoCo: "
+                        "bit for bit)")
+    p.add_argument("--batch-robots", type=int, metavar="N",
+                   help="at most N robots walked in one batched call (default 240000: 20 GA runs "
+                        "of 12,000); the runs of --repeats and --speed beyond it walk in further "
+                        "calls of the same generation")
     p.add_argument("--world", metavar="WORLD",
                    help="evolve on this world: flat (default), slope:DEG (a uniform slope, + = "
                         "ascent, within +/-30 degrees) or workspace (the paper's Fig. 3)")
@@ -145,14 +162,23 @@ def parser() -> argparse.ArgumentParser:
 def settings_from_args(args) -> dict:
     given = {k: getattr(args, k) for k in RUN_OPTIONS if getattr(args, k) is not None}
     if args.resume:
+        if args.paper:
+            given["paper"] = True
         if given:
             names = ", ".join("--" + k.replace("_", "-") for k in given)
             raise cli.UserError(f"--resume takes its settings from the run folder; drop {names}")
         if args.out:
             raise cli.UserError("--resume continues RUN_DIR itself; drop --out")
         return {}
-    if not args.speed:
-        raise cli.UserError("give --speed V (cm/s), or --resume RUN_DIR")
+    if args.paper:
+        clash = [k for k in ("speed", "repeats", "population", "duration", "generations",
+                             "threshold", "evolve") if k in given]
+        if clash:
+            raise cli.UserError("--paper is the paper's protocol; drop "
+                                + ", ".join("--" + k for k in clash))
+        given.update(PAPER)
+    if not given.get("speed"):
+        raise cli.UserError("give --speed V (cm/s), --paper, or --resume RUN_DIR")
     s = {**DEFAULTS, **given}
     unused = [k for k in ("table", "worlds", "feedback") if k in given]
     if s["evolve"] == "gait" and unused:
@@ -187,6 +213,11 @@ def check_settings(s: dict) -> None:
         raise cli.UserError(f"--duration must be a positive number of seconds (got {s['duration']:g})")
     if not math.isfinite(s["threshold"]):
         raise cli.UserError("--threshold must be a number")
+    if not (math.isfinite(s["segment"]) and s["segment"] >= 0):
+        raise cli.UserError(f"--segment must be 0 (off) or a positive number of seconds "
+                            f"(got {s['segment']:g})")
+    if s["batch_robots"] < 1:
+        raise cli.UserError(f"--batch-robots must be at least 1 (got {s['batch_robots']})")
     if s["chunk"] is not None and s["chunk"] < 1:
         raise cli.UserError(f"--chunk must be at least 1 (got {s['chunk']})")
     try:
@@ -225,27 +256,6 @@ def check_feedback_settings(s: dict) -> None:
         raise cli.UserError("--evolve feedback walks the --worlds set; drop --world")
 
 
-def world_of(s: dict) -> tuple[str, float]:
-    """(terrain, slope in degrees) of a run's settings (runs from before --world: flat)."""
-    from mjx_cpg import world
-
-    return world.parse_world(s.get("world", "flat"))
-
-
-def objective_of(s: dict) -> objectives.Gait:
-    """What the run's GA searches (objectives.py)."""
-    from mjx_cpg import robot
-
-    return objectives.make(s, *world_of(s), robot.load_model().nbody)
-
-
-def ga_config(s: dict, obj) -> ga.GAConfig:
-    low, high = obj.box()
-    return ga.GAConfig(population=s["population"], generations=s["generations"],
-                       patience=s["patience"], low=tuple(map(float, low)),
-                       high=tuple(map(float, high)))
-
-
 def resolve_backend(name: str) -> str:
     from mjx_cpg import population
 
@@ -256,351 +266,6 @@ def resolve_backend(name: str) -> str:
         raise cli.UserError("--backend warp needs an NVIDIA GPU with jax[cuda] and warp-lang "
                             "(pip install -e '.[cuda]')")
     return name
-
-
-# ---------------------------------------------------------------------------------------------
-# Run folder
-
-
-class RunFolder:
-    """The files of one evolve run; every write is atomic (temporary file, then rename). Only a
-    writer (process 0 of a distributed run) writes; the others' writes do nothing."""
-
-    def __init__(self, path: pathlib.Path, writer: bool = True):
-        self.path, self.writer = path, writer
-
-    @classmethod
-    def create(cls, out: str | None, settings: dict) -> "RunFolder":
-        if out is None:
-            stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-            speeds = "-".join(f"{v:g}" for v in settings["speed"])
-            path = pathlib.Path("runs") / f"{stamp}-v{speeds}-{secrets.token_hex(3)}"
-        else:
-            path = pathlib.Path(out)
-        if path.exists() and (not path.is_dir() or any(path.iterdir())):
-            raise cli.UserError(f"--out {path} exists and is not empty (use --resume {path} to "
-                                "continue a run, or another folder)")
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-            probe = path / ".write-test"
-            probe.write_text("")
-            probe.unlink()
-        except OSError as e:
-            raise cli.UserError(f"cannot write the run folder {path}: {e.strerror}") from None
-        return cls(path)
-
-    @classmethod
-    def open(cls, path: str) -> "RunFolder":
-        p = pathlib.Path(path)
-        if not (p / "config.json").is_file():
-            raise cli.UserError(f"--resume {path}: not a run folder (no config.json)")
-        if not os.access(p, os.W_OK):
-            raise cli.UserError(f"--resume {path}: folder is not writable")
-        return cls(p)
-
-    def write_file(self, name: str, write) -> None:
-        """write(path) fills a temporary file, which then replaces `name` at once."""
-        if not self.writer:
-            return
-        tmp = self.path / f".{name}.tmp"
-        write(tmp)
-        os.replace(tmp, self.path / name)
-
-    def write_text(self, name: str, text: str) -> None:
-        self.write_file(name, lambda path: path.write_text(text))
-
-    def write_json(self, name: str, obj) -> None:
-        self.write_text(name, json.dumps(obj, indent=2) + "\n")
-
-    def read_config(self) -> dict:
-        try:
-            cfg = json.loads((self.path / "config.json").read_text())
-            s = cfg["settings"]
-            for k in ("world", "evolve", "table", "worlds", "feedback", "patience"):  # older runs
-                s.setdefault(k, DEFAULTS[k])
-            assert cfg.get("schema") == SCHEMA and all(k in s for k in RUN_OPTIONS)
-        except (json.JSONDecodeError, KeyError, AssertionError, TypeError):
-            raise cli.UserError(f"--resume {self.path}: config.json is damaged or not an "
-                                "mjx_cpg run") from None
-        check_settings(s)
-        return cfg
-
-    def read_lines(self, name: str) -> list[dict]:
-        """JSON lines; a last line cut short by a kill is dropped."""
-        path = self.path / name
-        if not path.exists():
-            return []
-        out = []
-        for line in path.read_text().splitlines():
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
-        return out
-
-    def append_line(self, name: str, record: dict) -> None:
-        if not self.writer:
-            return
-        with open(self.path / name, "a") as fh:
-            fh.write(json.dumps(record) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-
-    def rewrite_lines(self, name: str, records: list[dict]) -> None:
-        self.write_text(name, "".join(json.dumps(r) + "\n" for r in records))
-
-    def checkpoints(self, speed: float, repeat: int) -> pathlib.Path:
-        return (self.path / "checkpoints" / f"v{speed:g}_r{repeat}").absolute()
-
-
-class Checkpoints:
-    """Orbax checkpoints of one GA run's state (as host numpy arrays), one per generation, the
-    last two kept. Written and read by process 0 alone; a restored state is handed to all."""
-
-    def __init__(self, path: pathlib.Path):
-        import orbax.checkpoint as ocp
-
-        self._ocp = ocp
-        self.path = path
-        self.manager = None
-        if multihost.is_primary():
-            solo = {"active_processes": {0}} if jax.process_count() > 1 else {}
-            self.manager = ocp.CheckpointManager(path, options=ocp.CheckpointManagerOptions(
-                max_to_keep=2, create=True,
-                multiprocessing_options=ocp.options.MultiprocessingOptions(**solo)))
-
-    def save(self, state: ga.GAState) -> None:
-        if self.manager is None:
-            return
-        self.manager.save(int(state.generation), force=True,
-                          args=self._ocp.args.StandardSave(_as_numpy(state)))
-        self.manager.wait_until_finished()
-
-    def latest(self, like: ga.GAState) -> ga.GAState | None:
-        found = {}
-
-        def restore():
-            step = self.manager.latest_step()
-            if step is None:
-                return False
-            try:
-                d = self.manager.restore(step,
-                                         args=self._ocp.args.StandardRestore(_as_numpy(like)))
-                assert int(d["generation"]) == step
-            except Exception as e:  # orbax raises many kinds for truncated or garbled files
-                raise cli.UserError(f"--resume: checkpoint {self.path / str(step)} is damaged "
-                                    f"({type(e).__name__}); nothing was changed") from None
-            found.update(d)
-            return True
-
-        if not multihost.share(restore):
-            return None
-        d = multihost.broadcast(found or _as_numpy(like))
-        return ga.GAState(**{k: jnp.asarray(v) for k, v in d.items()})
-
-
-def _as_numpy(state: ga.GAState) -> dict:
-    return {f.name: np.asarray(getattr(state, f.name)) for f in dataclasses.fields(state)}
-
-
-# ---------------------------------------------------------------------------------------------
-# One GA run
-
-
-class Evolution:
-    """Runs the GA for every (speed, repeat) of a run folder's settings, resumably."""
-
-    def __init__(self, folder: RunFolder, config: dict, quiet: bool = False,
-                 devices: int | None = None):
-        self.folder, self.config, self.s = folder, config, config["settings"]
-        self.impl = config["backend"]
-        self.obj = objective_of(self.s)
-        self.cfg = ga_config(self.s, self.obj)
-        self.scenario = self.obj.scenario()
-        self.ev = _evaluator(self.scenario, self.impl, self.s["chunk"], devices)
-        self.quiet = quiet
-        self.root = jax.random.key(self.s["seed"])
-
-    def tasks(self):
-        return [(v, r) for v in self.s["speed"] for r in range(self.s["repeats"])]
-
-    def run(self) -> tables.ParamTable:
-        done = {(d["speed_cm_s"], d["repeat"]): d
-                for d in multihost.share(lambda: self.folder.read_lines("runs.jsonl"))}
-        total = len(self.tasks()) * self.cfg.generations
-        with _progress(total, self.quiet) as bar:
-            bar.update(sum(d["generations"] for d in done.values()))
-            for v in self.s["speed"]:
-                for r in range(self.s["repeats"]):
-                    if (v, r) not in done:
-                        done[(v, r)] = self.ga_run(v, r, bar)
-                        self.folder.append_line("runs.jsonl", done[(v, r)])
-                        self.plot()
-                write_table(self.folder, self.table(done))
-        return self.table(done)
-
-    def ga_run(self, speed: float, repeat: int, bar) -> dict:
-        run_key = jax.random.fold_in(jax.random.fold_in(self.root, round(speed * 1000)), repeat)
-        ckpt = Checkpoints(self.folder.checkpoints(speed, repeat))
-        state = self.obj.first(ga.init(jax.random.fold_in(run_key, 0), self.cfg), speed)
-        state = ckpt.latest(state) or state
-        self._trim_log(speed, repeat, int(state.generation))
-        bar.set_description(f"{speed:g} cm/s, run {repeat + 1}/{self.s['repeats']}")
-        template = self.obj.template(self.ev, state, speed)  # the GA changes the genes
-        while not (stop := ga.should_stop(state, self.cfg))[0]:
-            g = int(state.generation)
-            key = jax.random.fold_in(run_key, g + 1)
-            t0 = time.perf_counter()
-            state, result = self.generation(key, state, speed, template)
-            seconds = time.perf_counter() - t0
-            record = self.log_record(speed, repeat, state, result, seconds, self.ev.compile_s)
-            self.folder.append_line("log.jsonl", record)
-            ckpt.save(state)
-            bar.set_postfix_str(f"best {record['best_so_far']:.3f}, {seconds:.1f} s/gen",
-                                refresh=False)
-            bar.update(1)
-        bar.update(self.cfg.generations - int(state.generation))  # stopped early
-        best = np.asarray(state.best_genes)
-        return {"speed_cm_s": speed, "repeat": repeat, "generations": int(state.generation),
-                "stop": stop[1], "best_fitness": float(state.best_fitness),
-                "passed": bool(float(state.best_fitness) >= self.s["threshold"]),
-                "best_genes": dict(zip(self.obj.gene_names, map(float, best)))}
-
-    def generation(self, key, state, speed, template):
-        """Ask, walk and score, tell: one jitted call on MJX; on C MuJoCo the walk is outside.
-        `template`: the population's robots (every case of every individual), whose genes or
-        gains the GA replaces."""
-        if self.impl == "mujoco":
-            return objectives.generation_c(self.obj, self.ev, self.cfg, key, state, template,
-                                           speed)
-        return self.ev.run(objectives.program(self.obj, self.cfg),
-                           self.cfg.population * self.obj.cases, key, state, template,
-                           jnp.asarray(speed, jnp.float32))
-
-    def log_record(self, speed, repeat, state, result, seconds, compile_s) -> dict:
-        from mjx_cpg import metrics
-
-        f = np.asarray(result.fitness)
-        i = int(np.argmax(f))
-        reasons = np.bincount(np.asarray(result.reason).ravel(), minlength=len(fitness.REASONS))
-        if self.obj.cases == 1:
-            best_metrics = metrics.summary(jax.tree.map(lambda a: a[i, 0], result.metrics),
-                                           self.s["duration"])
-        else:
-            best_metrics = objectives.best_walks(result, i, self.s["duration"],
-                                                 self.obj.set.names)
-        walked = seconds - compile_s
-        return {
-            "speed_cm_s": speed, "repeat": repeat, "generation": int(state.generation),
-            "best": float(f[i]), "mean": float(f.mean()), "median": float(np.median(f)),
-            "best_so_far": float(state.best_fitness),
-            "terms_of_best": {k: float(v[i]) for k, v in result.terms.items()},
-            "metrics_of_best": best_metrics,
-            "genes_of_best": dict(zip(self.obj.gene_names,
-                                      map(float, np.asarray(state.population)[i]))),
-            "reasons": {name: int(n) for name, n in zip(fitness.REASONS, reasons)},
-            "seconds": seconds, "compile_s": compile_s,
-            "robot_seconds_per_second": (self.cfg.population * self.obj.cases
-                                         * self.s["duration"] / walked),
-            "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        }
-
-    def _trim_log(self, speed, repeat, generation) -> None:
-        """Drop log lines of generations after the checkpoint (a kill between log and save)."""
-        if not self.folder.writer:
-            return
-        lines = self.folder.read_lines("log.jsonl")
-        keep = [r for r in lines if not (r["speed_cm_s"] == speed and r["repeat"] == repeat
-                                         and r["generation"] > generation)]
-        if len(keep) != len(lines) or (self.folder.path / "log.jsonl").exists():
-            self.folder.rewrite_lines("log.jsonl", keep)
-
-    # -- outputs ----------------------------------------------------------------------------
-
-    def table(self, done: dict) -> tables.ParamTable:
-        """The evolved entries; a feedback search: the whole input table, the searched entries
-        given their gains."""
-        entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
-                   if self.obj.name == "feedback" else {})
-        for v in self.s["speed"]:
-            runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
-            if len(runs) < self.s["repeats"]:
-                continue
-            entries[v] = table_entry(v, runs, self.s, self.obj)
-        return tables.ParamTable(tuple(entries.values()),
-                                 source=f"mjx_cpg.evolve {self.folder.path}")
-
-    def plot(self) -> None:
-        if not self.folder.writer:
-            return
-        from mjx_cpg import plots
-
-        plots.plot_fitness(self.folder.read_lines("log.jsonl"), self.s["threshold"],
-                           self.folder.path / "fitness.png")
-
-
-def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEntry:
-    """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
-    did, the best run's parameters, marked as not passed. Gait runs give the genes; feedback
-    runs the table's entry with those gains as its `feedback` block."""
-    passed = [r for r in runs if r["passed"]]
-    chosen = passed or [max(runs, key=lambda r: r["best_fitness"])]
-    genes = np.median([[r["best_genes"][g] for g in obj.gene_names] for r in chosen], axis=0)
-    extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
-             "best_fitness": max(r["best_fitness"] for r in runs),
-             "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
-                                          if passed else None)}
-    if obj.name == "feedback":
-        e = obj.table.entry(speed)
-        search = {"worlds": list(s["worlds"]), "cases": obj.cases, "controllers":
-                  list(obj.switches.names()), **extra}
-        return dataclasses.replace(e, extra={**e.extra, "feedback": obj.gains_json(genes),
-                                             "feedback_search": search})
-    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
-    return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
-
-
-_EVALUATORS: dict = {}
-
-
-def _evaluator(scenario, impl, chunk, devices=None):
-    """One evaluator (and its compiled programs) per setting, reused within a process; MJX on the
-    first `devices` devices (default all)."""
-    from mjx_cpg import population
-
-    key = (scenario, impl, chunk, devices)
-    if key not in _EVALUATORS:
-        _EVALUATORS[key] = population.PopulationEvaluator(
-            scenario, impl=impl, chunk=chunk, devices=jax.devices()[:devices])
-    return _EVALUATORS[key]
-
-
-class _progress:
-    """tqdm bar over generations (upper bound: early stops jump ahead), or nothing."""
-
-    def __init__(self, total, quiet):
-        self.total, self.quiet = total, quiet
-
-    def __enter__(self):
-        if self.quiet:
-            self.bar = _NoBar()
-        else:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=self.total, unit="gen", file=sys.stderr, dynamic_ncols=True,
-                            bar_format="{desc}{bar:20} {n_fmt}/{total_fmt} generations "
-                                       "[{elapsed} elapsed, ETA {remaining}]{postfix}")
-        return self.bar
-
-    def __exit__(self, *exc):
-        self.bar.close()
-
-
-class _NoBar:
-    def update(self, n=1): ...
-    def set_postfix_str(self, s, refresh=True): ...
-    def set_description(self, s): ...
-    def close(self): ...
 
 
 # ---------------------------------------------------------------------------------------------
@@ -647,11 +312,6 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
     return dataclasses.replace(table, entries=tuple(entries))
 
 
-def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
-    folder.write_json("table.json", tables.to_json(table))
-    folder.write_file("table.csv", lambda path: tables.write_csv(table, path))
-
-
 def summary_text(table: tables.ParamTable, folder: RunFolder, s: dict) -> str:
     threshold = s["threshold"]
     lines = [f"run folder: {folder.path}",
@@ -691,7 +351,8 @@ def main(argv: list[str] | None = None) -> int:
         """(path, config) of the run folder, created or reopened; process 0 only."""
         if args.resume:
             folder = RunFolder.open(args.resume)
-            config = folder.read_config()
+            config = folder.read_config(RUN_OPTIONS, OLDER_RUNS)
+            check_settings(config["settings"])
             refuse_c_mujoco(config["backend"])
             cases = config.get("cases")
             if cases is not None and cases != list(objective_of(config["settings"]).set.names):
@@ -726,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
                  else f"MJX-{config['backend']} on {args.devices or jax.device_count()} x "
                       f"{population.device_name()}, {jax.process_count()} process(es)")
         print(f"run folder: {folder.path} ({where})", file=sys.stderr)
-    table = Evolution(folder, config, quiet=args.quiet or not folder.writer,
+    table = Campaign(folder, config, quiet=args.quiet or not folder.writer,
                       devices=args.devices).run()
     if not folder.writer:
         return 0

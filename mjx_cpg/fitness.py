@@ -68,6 +68,17 @@ def reason(q: dict) -> jnp.ndarray:
     return jnp.where(q["diverged"], 1, code)
 
 
+def decided(m: metrics_lib.Metrics, lean: bool = True):
+    """True where a walk's score can no longer change, whatever happens next (survivor
+    compaction stops walking it): it diverged or fell (the floor, and the fall time that the
+    survival term reads), or, with `lean`, its sustained lean passed MAX_INCLINATION_DEG (a
+    running maximum: the floor too). Its reason is the one it has now."""
+    out = m.diverged | jnp.isfinite(m.fall_time)
+    if lean:
+        out = out | (jnp.rad2deg(m.max_posture_tilt) > MAX_INCLINATION_DEG)
+    return out
+
+
 def score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float):
     """(fitness, reason code, {term: value}) from (batched) Metrics."""
     q = metrics_lib.derived(m, duration_s)
@@ -105,7 +116,8 @@ def robust_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float, n
     individual-major). Fitness = scenario_fitness + survival, at best 4.0."""
     fit, code, _ = score(m, speed_cm_s, duration_s)
     fit, code = fit.reshape(-1, n_cases), code.reshape(-1, n_cases)
-    standing = jnp.where(m.diverged, 0.0, m.fall_time)  # a diverged walk stood for nothing
+    # fall_time is also the first non-finite sample's: a walk stood until it fell or diverged,
+    # whatever came after (so a compacted walk, which stops there, scores the same)
     terms = {"scenario_fitness": scenario_fitness_term(fit),
-             "survival": survival_term(standing.reshape(-1, n_cases), duration_s)}
+             "survival": survival_term(m.fall_time.reshape(-1, n_cases), duration_s)}
     return terms["scenario_fitness"] + terms["survival"], terms, fit, code

@@ -10,8 +10,8 @@
   as individual 0 and gains that leave the gait alone (feedback.NEUTRAL_GAINS) as individual 1,
   so the elite keeps the better of them unless something better still is found.
 
-`program(objective, cfg)` is ask -> walk -> score -> tell, one jitted call on MJX (evolve.py runs
-it through PopulationEvaluator.run); `generation_c` is the same for C MuJoCo, the walk outside.
+`steps(objective, cfg)` gives a generation's two jitted halves, ask and score -> tell; the walk
+between them is PopulationEvaluator.walk, with survivor compaction (`Gait.compaction`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import controller, feedback, fitness, ga, gait, metrics, rollout, scenarios, tables
+from mjx_cpg import (controller, feedback, fitness, ga, gait, metrics, population, rollout,
+                     scenarios, tables)
 
 
 @jax.tree_util.register_dataclass
@@ -63,6 +64,11 @@ class Gait:
 
     def individuals(self, template: controller.Individual, genes) -> controller.Individual:
         return template.with_genes(genes)
+
+    def compaction(self, segment_s: float):
+        """Survivor compaction for this objective's walks: any decided walk stops (a sustained
+        lean too, since the paper's fitness floors it)."""
+        return population.Compaction(segment_s=segment_s, lean=self.name == "gait")
 
     def score(self, m: metrics.Metrics, speed, duration: float, overflow) -> Scores:
         f, code, terms = fitness.score(m, speed, duration)
@@ -129,34 +135,26 @@ def make(settings: dict, terrain: str, slope: float, nbody: int) -> Gait:
     return Gait(settings, terrain, slope)
 
 
-_PROGRAMS: dict = {}
+_STEPS: dict = {}
 
 
-def program(obj: Gait, cfg: ga.GAConfig):
-    """ask -> batched walk -> score -> tell, as one program for PopulationEvaluator.run (one
-    object per objective kind, scenario count and GA setting, so its compilation is cached)."""
-    key = (obj.name, obj.cases, obj.s["duration"], cfg)  # all the program reads of obj
-    if key not in _PROGRAMS:
-        def run(walk, rng, state, template, speed):
+def steps(obj: Gait, cfg: ga.GAConfig):
+    """(ask, tell), jitted, of one objective kind, scenario count and GA setting (cached):
+    ask(rng, state, template) -> (genes, individuals to walk); tell(state, genes, metrics,
+    overflow, speed) -> (state, Scores). A generation is ask -> PopulationEvaluator.walk ->
+    tell, on every backend; several GA runs walk their individuals in one call between."""
+    key = (obj.name, obj.cases, obj.s["duration"], cfg)  # all the steps read of obj
+    if key not in _STEPS:
+        def ask(rng, state, template):
             genes = ga.ask(rng, state, cfg)
-            r = walk(obj.individuals(template, genes), speed)
-            scores = obj.score(r.metrics, speed, obj.s["duration"], r.overflow)
+            return genes, obj.individuals(template, genes)
+
+        def tell(state, genes, m, overflow, speed):
+            scores = obj.score(m, speed, obj.s["duration"], overflow)
             return ga.tell(state, genes, scores.fitness, cfg), scores
 
-        _PROGRAMS[key] = run
-    return _PROGRAMS[key]
-
-
-_ask = jax.jit(ga.ask, static_argnames="cfg")
-_tell = jax.jit(ga.tell, static_argnames="cfg")
-
-
-def generation_c(obj: Gait, ev, cfg: ga.GAConfig, rng, state, template, speed):
-    """The same generation with the walk in C MuJoCo (outside jit)."""
-    genes = _ask(rng, state, cfg)
-    r = ev.evaluate(obj.individuals(template, genes), speed)
-    scores = obj.score(r.metrics, jnp.asarray(speed, jnp.float32), obj.s["duration"], r.overflow)
-    return _tell(state, genes, scores.fitness, cfg), scores
+        _STEPS[key] = (jax.jit(ask), jax.jit(tell))
+    return _STEPS[key]
 
 
 def best_walks(scores: Scores, i: int, duration: float, names) -> dict:

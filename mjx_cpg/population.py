@@ -147,10 +147,11 @@ class PopulationEvaluator:
         self.idx = robot.RobotIndex.resolve(self.model)
         self.n_substeps = scenario.n_substeps(self.model)
         self.njmax = max_constraint_rows(self.model)
-        self.compile_s = 0.0  # seconds the last run spent compiling (0 when cached)
+        self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
+        self.simulated_fraction = 1.0  # robot-ticks the last walk simulated / robots x ticks
         self.chunk_used = None
-        self._cache = {}  # (program, pop, chunk, shapes) -> (compiled, initial data)
-        self._fitted = {}  # (program, pop) -> the chunk that last fitted in device memory
+        self._cache = {}  # (kind, chunk, key, shapes) -> compiled call, initial data bound
+        self._fitted = {}  # robots walked -> the chunk that last fitted in device memory
         self.n_devices = max(1, len(self.devices))
         self.mesh = Mesh(np.array(self.devices), ("pop",)) if self.n_devices > 1 else None
         self._replicated = self.mesh and NamedSharding(self.mesh, PartitionSpec())
@@ -173,117 +174,177 @@ class PopulationEvaluator:
                                       naconmax=max(1, self.model.npair) * chunk, njmax=self.njmax)
         return self._mjx.put_data(self.model, d, impl="jax", device=self._local)
 
-    def walk(self, inds: controller.Individual, speed_cm_s, d0, chunk: int) -> PopulationResult:
-        """Pure, jittable: walk and score individuals (leading axis P), each device walking its
-        share of the population in chunks of `chunk` robots. The population is padded (by
-        repeating its last individual) to fill every device's chunks and the padding dropped, so
-        results do not depend on the number of devices or the chunk size."""
+    # -- walks ------------------------------------------------------------------------------
+
+    def walk(self, inds: controller.Individual, compaction: "Compaction | None" = None):
+        """Walk a batch of robots (leading axis of `inds`). Returns (Metrics, overflow), per
+        robot, as host arrays. With `compaction`, robots whose score is decided stop being
+        walked at the next segment boundary (Compaction). If the device runs out of memory the
+        chunk is halved and the walk repeated: the failed chunk's compiled calls are dropped
+        (kept, they can hold memory the half-size chunk needs), and the chunk that fitted is
+        kept for the next walk of as many robots. A walk in which an MJX-Warp buffer
+        overflowed is refused (BufferOverflow). `compile_s` is the time this walk spent
+        compiling (0 when every program was cached)."""
         pop = _population(inds)
-        per_dev = -(-self._share(pop) // chunk) * chunk
-        pad = per_dev * self.n_devices - pop
-        if pad:
-            inds = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]),
-                                inds)
-        local = functools.partial(self._walk_local, chunk=chunk)
-        if self.mesh is not None:
-            local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
-                                  in_specs=(PartitionSpec("pop"), PartitionSpec()),
-                                  out_specs=PartitionSpec("pop"))
-        acc, overflow = local(inds, d0)
-        acc, overflow = jax.tree.map(lambda a: a[:pop], (acc, overflow))
-        fit, reason, terms = fitness.score(acc, speed_cm_s, self.scenario.duration)
-        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
-                                overflow=overflow)
-
-    def _share(self, pop: int) -> int:
-        """Robots per device (before padding to whole chunks)."""
-        return -(-pop // self.n_devices)
-
-    def _walk_local(self, inds: controller.Individual, d0, chunk: int):
-        """(Metrics, overflow) of one device's robots, `chunk` at a time (`lax.map`)."""
-        def one(ind):
-            acc, overflow, _ = rollout.rollout_mjx(self._mx, d0, self.idx, ind, self.scenario,
-                                                   self.n_substeps)
-            return acc, overflow
-
-        batch = jax.vmap(one)
-        n_chunks = _population(inds) // chunk
-        if n_chunks == 1:
-            return batch(inds)
-        split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
-        out = jax.lax.map(batch, jax.tree.map(split, inds))
-        return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
-
-    def run(self, program, pop: int, *args):
-        """Run `program(walk, *args) -> (out, PopulationResult)` as one jitted call, where
-        `walk(individuals, speed)` walks and scores `pop` individuals (the batched rollout).
-
-        Compiled ahead of time once per program, argument shapes and chunk (`compile_s` records
-        it). If the device runs out of memory the chunk is halved and the call repeated: the
-        failed chunk's compiled call and buffers are dropped first (kept, they can hold memory
-        the half-size chunk needs), and the chunk that fitted is kept for the next call of the same
-        program and population, so a GA pays for the halving once, not every generation. A
-        result in which an MJX-Warp buffer overflowed is refused (BufferOverflow).
-        """
-        share = self._share(pop)
-        chunk = min(self.chunk or share, share, self._fitted.get((program, pop), share))
-        if self.mesh is not None:  # global (all hosts) replicated inputs
-            args = multihost.replicate(args, self._replicated)
+        self.compile_s, self.simulated_fraction = 0.0, 1.0
+        if self.impl == "mujoco":
+            stats = {}
+            acc, _ = rollout.walk_mujoco(self.model, self.idx, inds, self.scenario, self.threads,
+                                         decided=compaction and compaction.decided,
+                                         segment_ticks=compaction and compaction.ticks(
+                                             self.scenario), stats=stats)
+            self.simulated_fraction = stats["simulated_fraction"]
+            return jax.tree.map(np.asarray, acc), np.zeros(pop, bool)
+        chunk = self._fitted.get(pop)
         while True:
-            fn, d0 = self._compile(program, pop, chunk, args)
             try:
-                out, result = jax.block_until_ready(fn(d0, *args))
+                if compaction is None:
+                    acc, overflow = self._walk_whole(inds, chunk)
+                else:
+                    acc, overflow = self._walk_compacted(inds, compaction, chunk)
                 break
             except jax.errors.JaxRuntimeError as e:
-                if "RESOURCE_EXHAUSTED" not in str(e) or chunk == 1:
+                used = self.chunk_used
+                if "RESOURCE_EXHAUSTED" not in str(e) or used == 1:
                     raise
-                del fn, d0
-                failed = (program, pop, chunk)
-                self._cache = {k: v for k, v in self._cache.items() if k[:3] != failed}
-                chunk = -(-chunk // 2)
-        self.chunk_used = self._fitted[program, pop] = chunk
-        overflow = np.asarray(result.overflow)
+                self._cache = {k: v for k, v in self._cache.items() if k[1] != used}
+                chunk = -(-used // 2)
+        self._fitted[pop] = self.chunk_used
         if overflow.any():
-            n = int(overflow.sum())
-            raise BufferOverflow(f"{n} of {pop} walks overflowed an MJX-Warp buffer "
-                                 f"(njmax {self.njmax}, naconmax {self.model.npair * chunk})")
-        return out, result
+            raise BufferOverflow(f"{int(overflow.sum())} of {pop} walks overflowed an MJX-Warp "
+                                 f"buffer (njmax {self.njmax}, naconmax "
+                                 f"{self.model.npair * self.chunk_used})")
+        return acc, overflow
 
-    def _compile(self, program, pop: int, chunk: int, args):
+    def _chunking(self, rows: int, cap: int | None) -> tuple[int, int]:
+        """(chunk, padded rows) for walking `rows` robots: every device's share padded to whole
+        chunks of at most `cap` (and --chunk) robots."""
+        share = -(-rows // self.n_devices)
+        chunk = min(self.chunk or share, share, cap or share)
+        return chunk, -(-share // chunk) * chunk * self.n_devices
+
+    def _walk_whole(self, inds, cap):
+        """Every robot for the whole duration in one jitted call."""
+        pop = _population(inds)
+        chunk, rows = self._chunking(pop, cap)
+        self.chunk_used = chunk
+        inds = _pad(inds, rows)
+        fn = self._compiled(("whole", chunk, rows), lambda i, d0: self._advance(
+            i, None, d0, 0, chunk, self.scenario.n_ticks(), finish=True), (inds,), chunk)
+        acc, overflow, _ = fn(inds)
+        return jax.tree.map(lambda a: np.asarray(a)[:pop], (acc, overflow))
+
+    def _walk_compacted(self, inds, compaction: "Compaction", cap):
+        """Survivor compaction: the walk in segments; after each, the robots not yet decided
+        are gathered into the smallest bucket that holds them (Compaction.buckets) and walk on;
+        a decided robot keeps the metrics it had at that boundary."""
+        pop, n_ticks = _population(inds), self.scenario.n_ticks()
+        seg = compaction.ticks(self.scenario)
+        buckets = compaction.buckets(pop, self.n_devices)
+        out_m, out_ovf, walked = None, np.zeros(pop, bool), 0
+        rows = np.arange(pop)  # population index of each row of the walking batch
+        alive = rows  # rows (of the walking batch) that walk on
+        carry, k0 = None, 0
+        self.chunk_used = None
+        while k0 < n_ticks and len(alive):
+            n = min(seg, n_ticks - k0)
+            last = k0 + n == n_ticks
+            size = next(b for b in reversed(buckets) if b >= len(alive))
+            chunk, padded = self._chunking(size, cap)
+            self.chunk_used = max(self.chunk_used or 0, chunk)
+            sel = np.concatenate([alive, np.repeat(alive[-1:], padded - len(alive))])
+            key = ("segment", chunk, padded, n, last, compaction.lean, carry is None)
+            fn = self._compiled(key, functools.partial(
+                self._segment, chunk=chunk, n=n, last=last, lean=compaction.lean,
+                first=carry is None), (inds, carry, sel, k0), chunk)
+            inds, carry, m, ovf, dec = fn(inds, carry, jnp.asarray(sel, jnp.int32),
+                                          jnp.asarray(k0, jnp.int32))
+            rows = rows[sel]
+            real = np.arange(padded) < len(alive)
+            done = real & (np.asarray(dec) | last)
+            m = jax.tree.map(np.asarray, m)
+            if out_m is None:
+                out_m = jax.tree.map(lambda a: np.zeros((pop,) + a.shape[1:], a.dtype), m)
+            for o, a in zip(jax.tree.leaves(out_m), jax.tree.leaves(m)):
+                o[rows[done]] = a[done]
+            out_ovf[rows[done]] = np.asarray(ovf)[done]
+            alive = np.flatnonzero(real & ~done)
+            k0 += n
+            walked += padded * n
+        self.simulated_fraction = walked / (pop * n_ticks)
+        return out_m, out_ovf
+
+    def _segment(self, inds, carry, sel, k0, d0, *, chunk, n, last, lean, first):
+        """Jittable: gather rows `sel` of (inds, carry) (the first segment has no carry: the
+        robots start there), walk them n ticks from tick k0; returns (inds, carry, Metrics,
+        overflow, decided) of the rows walked."""
+        inds, carry = jax.tree.map(lambda a: a[sel], (inds, None if first else carry))
+        m, overflow, carry = self._advance(inds, carry, d0, k0, chunk, n, finish=last)
+        dec = fitness.decided(m, lean)
+        return (None, None, m, overflow, dec) if last else (inds, carry, m, overflow, dec)
+
+    def _advance(self, inds, carry, d0, k0, chunk: int, n: int, finish: bool):
+        """(Metrics, overflow, carry) of robots walked n ticks from k0, each device walking its
+        share in chunks of `chunk` (`lax.map`); carry None: from the start."""
+        def local(inds, carry, d0, k0):
+            def one(ind, c):
+                c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if c is None
+                     else _restore(c, d0, self.impl))
+                c, _ = rollout.mjx_advance(self._mx, self.idx, ind, c, k0, n, self.scenario,
+                                           self.n_substeps)
+                m = (rollout.mjx_finish(self.idx, ind, c, self.scenario) if finish
+                     else c.walk.metrics)
+                return m, c.overflow, (None if finish else _strip(c, self.impl))
+
+            batch = jax.vmap(one)
+            n_chunks = _population(inds) // chunk
+            if n_chunks == 1:
+                return batch(inds, carry)
+            split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
+            out = jax.lax.map(lambda x: batch(*x), jax.tree.map(split, (inds, carry)))
+            return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
+
+        if self.mesh is not None:
+            pop = PartitionSpec("pop")
+            local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
+                                  in_specs=(pop, pop, PartitionSpec(), PartitionSpec()),
+                                  out_specs=pop)
+        return local(inds, carry, d0, jnp.asarray(k0, jnp.int32))
+
+    def _compiled(self, key, fn, args, chunk: int):
+        """fn(*args, d0) jitted, compiled ahead of time once per key and argument shapes, with
+        this chunk's initial data bound; `compile_s` adds the compile time."""
         shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.result_type(a)),
                               args)
-        key = (program, pop, chunk, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
-        if key not in self._cache:
-            d0 = self.initial_data(chunk)
-
-            def call(d0, *a):
-                return program(functools.partial(self.walk, d0=d0, chunk=chunk), *a)
-
-            jit = jax.jit(call)
-            if self.mesh is not None:  # replicated in and out: every host logs the same results
-                d0 = multihost.replicate(d0, self._replicated)
-                jit = jax.jit(call, in_shardings=self._replicated, out_shardings=self._replicated)
+        full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
+        if full not in self._cache:
+            d0 = self._initial(chunk)
+            call = lambda *a: fn(*a[:-1], d0=a[-1])  # noqa: E731
+            kw = {}
+            if self.mesh is not None:  # small outputs replicated: every host reads them
+                kw = {"out_shardings": self._replicated} if key[0] == "whole" else {}
             t0 = time.perf_counter()
-            fn = jit.lower(d0, *shapes).compile()
-            self.compile_s = time.perf_counter() - t0
-            self._cache[key] = (fn, d0)
-        else:
-            self.compile_s = 0.0
-        return self._cache[key]
+            compiled = jax.jit(call, **kw).lower(*shapes, d0).compile()
+            self.compile_s += time.perf_counter() - t0
+            self._cache[full] = functools.partial(lambda c, d, *a: c(*a, d), compiled, d0)
+        return self._cache[full]
 
-    def evaluate(self, population, speed_cm_s: float, xi=None, k_f=None,
-                 extrapolate: bool = False) -> PopulationResult:
+    def _initial(self, chunk: int):
+        d0 = self.initial_data(chunk)
+        return multihost.replicate(d0, self._replicated) if self.mesh is not None else d0
+
+    def evaluate(self, population, speed_cm_s, xi=None, k_f=None, extrapolate: bool = False,
+                 compaction: "Compaction | None" = None) -> PopulationResult:
         """Walk and score a population: a batched `controller.Individual`, or genes (P, 10)
-        with K_f and xi (default: Table IV for the speed) and every other input at its default."""
+        with K_f and xi (default: Table IV for the speed) and every other input at its default;
+        `speed_cm_s` a number or one per individual."""
         inds = (population if isinstance(population, controller.Individual)
                 else self.individuals(population, speed_cm_s, xi, k_f, extrapolate))
-        speed = jnp.asarray(speed_cm_s, jnp.float32)
-        if self.impl == "mujoco":
-            acc, _ = rollout.walk_mujoco(self.model, self.idx, inds, self.scenario, self.threads)
-            fit, reason, terms = fitness.score(acc, speed, self.scenario.duration)
-            return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
-                                    overflow=jnp.zeros(_population(inds), bool))
-        return self.run(_walk_only, _population(inds), inds, speed)[1]
+        acc, overflow = self.walk(inds, compaction)
+        fit, reason, terms = fitness.score(acc, jnp.asarray(speed_cm_s, jnp.float32),
+                                           self.scenario.duration)
+        return PopulationResult(fitness=fit, reason=reason, terms=terms, metrics=acc,
+                                overflow=overflow)
 
     @staticmethod
     def individuals(genes, speed_cm_s: float, xi=None, k_f=None, extrapolate: bool = False,
@@ -301,5 +362,74 @@ def _population(inds) -> int:
     return jax.tree.leaves(inds)[0].shape[0]
 
 
-def _walk_only(walk, inds, speed):
-    return None, walk(inds, speed)
+def _pad(tree, rows: int):
+    """Pad the leading axis to `rows` by repeating the last row (dropped after the walk)."""
+    return jax.tree.map(lambda a: jnp.concatenate(
+        [a, jnp.repeat(a[-1:], rows - a.shape[0], axis=0)]) if rows > a.shape[0] else a, tree)
+
+
+@dataclasses.dataclass(frozen=True)
+class Compaction:
+    """Survivor compaction (docs/design.md): walk in segments of `segment_s`; after each, the
+    robots whose score is decided (fitness.decided; a sustained lean decides with `lean`, the
+    paper's fitness, not for the survival term of the gains search) stop, and the others are
+    gathered into the smallest bucket that holds them. Buckets are the population halved again
+    and again down to `smallest` of it, so that a walk compiles a few programs, cached."""
+
+    segment_s: float = 1.0
+    lean: bool = True
+    smallest: float = 1 / 32
+
+    def ticks(self, scenario: rollout.Scenario) -> int:
+        return max(1, int(round(self.segment_s / scenario.control_dt)))
+
+    def decided(self, m: metrics.Metrics):
+        return fitness.decided(m, self.lean)
+
+    def buckets(self, pop: int, unit: int = 1) -> tuple[int, ...]:
+        """Bucket sizes, largest (the population) first, each a multiple of `unit` (devices)."""
+        sizes, b = [], pop
+        while True:
+            size = -(-b // unit) * unit
+            if not sizes or size < sizes[-1]:
+                sizes.append(size)
+            if b <= max(1.0, pop * self.smallest):
+                return tuple(sizes)
+            b = -(-b // 2)
+
+
+_SHARED_CACHE: list = []
+
+
+def _shared_fields(impl: str) -> tuple[str, ...]:
+    """MJX-Warp Data fields shared by every world of a call (the contact buffers and counts,
+    sized by naconmax for all worlds): rebuilt at every step, they are no part of a robot's
+    state, so a compacted walk takes them from its bucket's initial data."""
+    if impl != "warp":
+        return ()
+    if not _SHARED_CACHE:
+        from mujoco.mjx.warp import types as warp_types
+
+        batched = warp_types._BATCH_DIM["Data"]  # the table MJX's own vmap rule reads
+        _SHARED_CACHE.extend(k for k, v in batched.items() if v is False)
+    return tuple(_SHARED_CACHE)
+
+
+def _strip(c: rollout.Carry, impl: str) -> rollout.Carry:
+    """A robot's Carry without the fields its world shares with others (None)."""
+    shared = _shared_fields(impl)
+    if not shared:
+        return c
+    impl_d = c.data._impl
+    fields = {k: None for k in shared if hasattr(impl_d, k)}
+    return dataclasses.replace(c, data=c.data.replace(_impl=impl_d.replace(**fields)))
+
+
+def _restore(c: rollout.Carry, d0, impl: str) -> rollout.Carry:
+    """A stripped Carry given its shared fields back, from initial data d0."""
+    shared = _shared_fields(impl)
+    if not shared:
+        return c
+    impl_d = c.data._impl
+    fields = {k: getattr(d0._impl, k) for k in shared if hasattr(impl_d, k)}
+    return dataclasses.replace(c, data=c.data.replace(_impl=impl_d.replace(**fields)))

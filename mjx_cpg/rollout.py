@@ -173,18 +173,26 @@ class Carry:
     overflow: jax.Array
 
 
-def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenario,
-                n_substeps: int, record: bool = False):
-    """Walk one robot from mjx.Data d0 under its own gravity (its slope). Returns (Metrics,
-    overflow, Record or None); `overflow` is True if any physics buffer overflowed (MJX-Warp):
-    the walk must not be trusted. d0's sensors are those of the stand pose under the model's
-    gravity (FIRST_READING); from the first physics step on, all are under the robot's own."""
-    mjx = import_mjx()
-    head = idx.head_body
+def mjx_model(mx, idx: RobotIndex, ind: controller.Individual, scenario: Scenario):
+    """The mjx.Model one robot walks: `mx` with its own fields (robot_fields: its gravity, ...)."""
     own = robot_fields(ind, mx, idx, scenario)
     gravity = own.pop("opt.gravity").astype(mx.opt.gravity.dtype)
-    mx = mx.replace(opt=mx.opt.replace(gravity=gravity),
-                    **{k: v.astype(getattr(mx, k).dtype) for k, v in own.items()})
+    return mx.replace(opt=mx.opt.replace(gravity=gravity),
+                      **{k: v.astype(getattr(mx, k).dtype) for k, v in own.items()})
+
+
+def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenario) -> Carry:
+    """One robot's Carry at t = 0 from mjx.Data d0 (FIRST_READING)."""
+    return Carry(d0, start(ind, observe_data(idx, d0), scenario), jnp.asarray(False))
+
+
+def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
+                scenario: Scenario, n_substeps: int, record: bool = False):
+    """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
+    Returns (Carry, Record or None): a walk cut into pieces is the same walk."""
+    mjx = import_mjx()
+    head = idx.head_body
+    mx = mjx_model(mx, idx, ind, scenario)
 
     def substep(_, carry):
         d, overflow = carry
@@ -199,9 +207,24 @@ def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: S
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None
         return Carry(data=d, walk=st, overflow=overflow), out
 
-    c, rec = jax.lax.scan(body, Carry(d0, start(ind, observe_data(idx, d0), scenario),
-                                      jnp.asarray(False)), jnp.arange(scenario.n_ticks()))
-    return finish(ind, c.walk, observe_data(idx, c.data), scenario), c.overflow, rec
+    return jax.lax.scan(body, c, k0 + jnp.arange(n))
+
+
+def mjx_finish(idx: RobotIndex, ind: controller.Individual, c: Carry,
+               scenario: Scenario) -> metrics.Metrics:
+    """The metrics of a walk that reached the end of its duration."""
+    return finish(ind, c.walk, observe_data(idx, c.data), scenario)
+
+
+def rollout_mjx(mx, d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenario,
+                n_substeps: int, record: bool = False):
+    """Walk one robot from mjx.Data d0 under its own gravity (its slope). Returns (Metrics,
+    overflow, Record or None); `overflow` is True if any physics buffer overflowed (MJX-Warp):
+    the walk must not be trusted. d0's sensors are those of the stand pose under the model's
+    gravity (FIRST_READING); from the first physics step on, all are under the robot's own."""
+    c, rec = mjx_advance(mx, idx, ind, mjx_start(d0, idx, ind, scenario), 0,
+                         scenario.n_ticks(), scenario, n_substeps, record)
+    return mjx_finish(idx, ind, c, scenario), c.overflow, rec
 
 
 def diverged_in_c(warnings) -> np.ndarray:
@@ -226,10 +249,27 @@ def _batched(idx: RobotIndex, scenario: Scenario, record: bool):
     return start_b, tick_b, finish_b
 
 
+@functools.cache
+def _decided_b(decided):
+    return jax.jit(jax.vmap(decided))
+
+
+@jax.jit
+def _keep_b(stopped, old, new):
+    """Per robot: `old` where stopped, else `new`."""
+    return jax.tree.map(lambda o, n: jnp.where(stopped.reshape((-1,) + (1,) * (o.ndim - 1)),
+                                               o, n), old, new)
+
+
 def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
-                scenario: Scenario, threads: int | None = None, record: bool = False):
+                scenario: Scenario, threads: int | None = None, record: bool = False,
+                decided=None, segment_ticks: int | None = None, stats: dict | None = None):
     """Walk a batch of robots (leading axis of `inds`) in C MuJoCo on `threads` cores.
-    Returns (Metrics, Record or None), batched; the controller and metrics run on the CPU."""
+    Returns (Metrics, Record or None), batched; the controller and metrics run on the CPU.
+    With `decided` (Metrics -> bool per robot, jittable), every `segment_ticks` ticks the robots
+    it marks stop: the batch steps only the others (bit-identical to stepping all of them), and
+    a stopped robot keeps the metrics it had then. `stats`, if given, receives the fraction of
+    robot-ticks stepped ("simulated_fraction")."""
     from mujoco import batch
 
     pop = jax.tree.leaves(inds)[0].shape[0]
@@ -247,15 +287,30 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
         start_b, tick_b, finish_b = _batched(idx, scenario, record)
         arrays = lambda: [np.asarray(f) for f in fields]  # noqa: E731
         st = start_b(inds, arrays())
+        stopped, ids, stepped = np.zeros(pop, bool), None, 0  # ids None: all
         for k in range(n):
+            if decided is not None and k and k % segment_ticks == 0:
+                now = np.asarray(_decided_b(decided)(st.metrics))
+                stopped |= now | diverged_in_c(b.warning)
+                ids = np.flatnonzero(~stopped)
+                if not len(ids):
+                    break
+                frozen = st
             st, c, force, trace = tick_b(inds, st, arrays(), k)
+            if stopped.any():  # a stopped robot's state stays as it was
+                st = _keep_b(jnp.asarray(stopped), frozen, st)
             ctrl[:] = np.asarray(c)
             xfrc[:, idx.head_body, :3] = np.asarray(force)
-            b.step(nstep=n_sub)
+            b.step(ids, nstep=n_sub)
+            stepped += pop if ids is None else len(ids)
             if record:
                 recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
                              jax.device_get(trace), np.asarray(force)))
+        if stats is not None:
+            stats["simulated_fraction"] = stepped / (pop * n)
         acc = finish_b(inds, st, arrays())
+        if stopped.any():
+            acc = _keep_b(jnp.asarray(stopped), st.metrics, acc)
     acc = dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(b.warning))
     rec = None
     if record:

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from mjx_cpg import cli, evolve, gait, objectives, tables
+from mjx_cpg import campaign, cli, evolve, gait, objectives, tables
 
 # Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second.
 SMALL = ["--speed", "3", "--population", "16", "--generations", "4", "--duration", "3",
@@ -156,9 +156,9 @@ def test_table_entry_is_the_median_of_passing_runs():
                 "best_genes": {g: value for g in gait.GENES}}
 
     obj = objectives.Gait(s, "flat", 0.0)
-    e = evolve.table_entry(5.0, [run_(2.5, 1.0), run_(1.0, 9.0), run_(2.6, 2.0),
+    e = campaign.table_entry(5.0, [run_(2.5, 1.0), run_(1.0, 9.0), run_(2.6, 2.0),
                                  run_(2.45, 4.0)], s, obj)
     assert e.genes == pytest.approx([2.0] * 10)  # median of 1, 2, 4; the failed run ignored
     assert e.extra["passed"] and e.extra["runs_passed"] == 3 and e.extra["runs"] == 4
-    none = evolve.table_entry(5.0, [run_(1.0, 1.0), run_(2.0, 3.0)], s, obj)
+    none = campaign.table_entry(5.0, [run_(1.0, 1.0), run_(2.0, 3.0)], s, obj)
     assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)

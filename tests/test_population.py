@@ -3,7 +3,6 @@
 import subprocess
 import sys
 import types
-import typing
 
 import jax
 import jax.numpy as jnp
@@ -116,40 +115,37 @@ def test_unknown_impl_is_refused():
         population.PopulationEvaluator(SCENARIO, impl="cuda")
 
 
-class _Result(typing.NamedTuple):
-    overflow: jnp.ndarray
-
-
-def test_out_of_memory_halves_the_chunk_once_and_frees_the_failed_one(evaluator):
-    """A chunk above 8 robots 'runs out of memory': the call settles on 8, drops the failed
-    chunks' compiled calls and buffers, and the next call of the same population starts at 8."""
-    def program(walk, x):
-        return x * 2, _Result(overflow=jnp.zeros(x.shape[0], bool))
-
+def test_out_of_memory_halves_the_chunk_once_and_frees_the_failed_one(evaluator, genes, batch):
+    """A chunk above 2 robots 'runs out of memory': the walk settles on 2, drops the failed
+    chunks' compiled calls, and the next walk of as many robots starts at 2. (The compiled
+    walk is a stand-in returning the batch's metrics: the chunking logic is what is tested.)"""
     tried = []
-    real_compile = evaluator._compile
 
-    def compile_oom_above_8(program, pop, chunk, args):
+    def compiled(key, fn, args, chunk):
         tried.append(chunk)
-        fn, d0 = real_compile(program, pop, chunk, args)
-        if chunk <= 8:
-            return fn, d0
 
-        def oom(*a):
-            raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating")
-        return oom, d0
+        def walk(inds):
+            if chunk > 2:
+                raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating")
+            return batch.metrics, jnp.zeros(len(genes), bool), None
 
-    evaluator._compile = compile_oom_above_8
+        evaluator._cache[(key[0], chunk, key)] = walk
+        return walk
+
+    saved = dict(evaluator._cache)
+    evaluator._compiled = compiled
     try:
-        x = jnp.arange(32.0)
-        out, _ = evaluator.run(program, 32, x)
-        assert tried == [32, 16, 8] and evaluator.chunk_used == 8
-        assert np.array_equal(np.asarray(out), 2 * np.arange(32.0))
-        assert {k[2] for k in evaluator._cache if k[0] is program} == {8}
-        evaluator.run(program, 32, x)
-        assert tried == [32, 16, 8, 8]
+        inds = evaluator.individuals(genes, SPEED)
+        m, _ = evaluator.walk(inds)
+        assert tried == [8, 4, 2] and evaluator.chunk_used == 2
+        assert np.array_equal(np.asarray(m.fall_time), np.asarray(batch.metrics.fall_time))
+        assert {k[1] for k in evaluator._cache if k[0] == "whole"} & {8, 4} == set()
+        evaluator.walk(inds)
+        assert tried == [8, 4, 2, 2]
     finally:
-        del evaluator._compile
+        del evaluator._compiled
+        evaluator._cache = saved
+        evaluator._fitted.clear()
 
 
 def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():

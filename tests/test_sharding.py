@@ -17,13 +17,15 @@ import pytest
 GENERATION = textwrap.dedent("""
     import dataclasses, json, sys
     import jax, numpy as np
-    from mjx_cpg import evolve, ga, objectives, population, rollout, tables
+    from mjx_cpg import campaign, evolve, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection in the second generation) is not all floor.
+    # the fitness (and so selection in the second generation) is not all floor. The second
+    # generation walks with survivor compaction (buckets of 8 and 4 robots on 4 devices).
     settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
-    obj = evolve.objective_of(settings)
-    cfg = evolve.ga_config(settings, obj)
+    obj = campaign.objective_of(settings)
+    cfg = campaign.ga_config(settings, obj)
+    ask, tell = objectives.steps(obj, cfg)
     state = ga.init(jax.random.key(1), cfg)
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
@@ -32,12 +34,15 @@ GENERATION = textwrap.dedent("""
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
         s, rec = state, []
-        for g in range(2):
-            inds, v = ev.individuals(s.population, 3.0), jax.numpy.float32(3.0)
-            s, r = ev.run(objectives.program(obj, cfg), 6, jax.random.key(10 + g), s, inds, v)
+        template = ev.individuals(s.population, 3.0)
+        for g, compaction in enumerate((None, obj.compaction(1.0))):
+            genes, inds = ask(jax.random.key(10 + g), s, template)
+            m, overflow = ev.walk(inds, compaction)
+            s, r = tell(s, genes, m, overflow, jax.numpy.float32(3.0))
             rec.append({"fitness": np.asarray(r.fitness).tolist(),
                         "reason": np.asarray(r.reason).tolist(),
-                        "population": np.asarray(s.population).tolist()})
+                        "population": np.asarray(s.population).tolist(),
+                        "simulated": ev.simulated_fraction})
         out[n] = {"generations": rec, "mesh": 1 if ev.mesh is None else ev.mesh.size,
                   "chunk": ev.chunk_used}
     json.dump(out, sys.stdout)
@@ -57,6 +62,7 @@ def test_one_and_four_devices_give_the_same_generations():
     one, four = out["1"], out["4"]
     assert (one["mesh"], four["mesh"]) == (1, 4)
     assert four["chunk"] == 2  # each device walked its own share
+    assert one["generations"][1]["simulated"] < 1  # compaction dropped the fallen
     for a, b in zip(one["generations"], four["generations"]):
         assert a["reason"] == b["reason"]
         assert max(a["fitness"]) > -2.0  # some accepted walks: selection had something to do
@@ -103,8 +109,9 @@ def genes_of(folder) -> dict:
 
 def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tmp_path):
     # the reference: one process on one of its four devices
+    # (no compaction: a distributed run walks every robot the whole time)
     single = subprocess.run([sys.executable, "-m", "mjx_cpg.evolve", *ARGS, "--out", "run",
-                             "--devices", "1"], cwd=tmp_path, env=cpu_env(4),
+                             "--devices", "1", "--segment", "0"], cwd=tmp_path, env=cpu_env(4),
                             capture_output=True, text=True, timeout=600)
     assert single.returncode == 0, single.stderr[-3000:]
     assert json.loads((tmp_path / "run" / "config.json").read_text())["devices"] == 1

@@ -1,0 +1,296 @@
+"""The GA runs of an evolve run folder (every --speed x --repeats), walked together.
+
+Each generation round, every live GA run asks for its next population; the populations of
+several runs are walked in one batched call (up to `batch_robots` robots a call, so that
+memory stays bounded), with survivor compaction; each run then scores and tells its own part.
+A run keeps its own GA state, key, stop rule, checkpoints and log lines; a run that has
+stopped leaves the batch. A run's walks do not depend on which runs it is walked with (C
+MuJoCo: bit for bit; MJX: up to the float rounding that batch composition causes), so a
+resumed campaign ends with the table of an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_cpg import fitness, ga, multihost, objectives, tables
+from mjx_cpg.runfolder import Checkpoints, RunFolder
+
+
+def world_of(s: dict) -> tuple[str, float]:
+    """(terrain, slope in degrees) of a run's settings (runs from before --world: flat)."""
+    from mjx_cpg import world
+
+    return world.parse_world(s.get("world", "flat"))
+
+
+def objective_of(s: dict) -> objectives.Gait:
+    """What the run's GA searches (objectives.py)."""
+    from mjx_cpg import robot
+
+    return objectives.make(s, *world_of(s), robot.load_model().nbody)
+
+
+def ga_config(s: dict, obj) -> ga.GAConfig:
+    low, high = obj.box()
+    return ga.GAConfig(population=s["population"], generations=s["generations"],
+                       patience=s["patience"], low=tuple(map(float, low)),
+                       high=tuple(map(float, high)))
+
+
+@dataclasses.dataclass
+class GARun:
+    """One GA run of a campaign: (speed, repeat), its key, state and the robots it walks."""
+
+    speed: float
+    repeat: int
+    key: jax.Array
+    state: ga.GAState
+    template: object  # controller.Individual of every walk; the GA replaces genes or gains
+    checkpoints: Checkpoints
+
+
+class Campaign:
+    """Runs every (speed, repeat) of a run folder's settings, resumably."""
+
+    def __init__(self, folder: RunFolder, config: dict, quiet: bool = False,
+                 devices: int | None = None):
+        self.folder, self.config, self.s = folder, config, config["settings"]
+        self.impl = config["backend"]
+        self.obj = objective_of(self.s)
+        self.cfg = ga_config(self.s, self.obj)
+        self.ev = _evaluator(self.obj.scenario(), self.impl, self.s["chunk"], devices)
+        self.ask, self.tell = objectives.steps(self.obj, self.cfg)
+        # compaction reads the batch on every host alike only within one process
+        self.compaction = (self.obj.compaction(self.s["segment"])
+                           if self.s["segment"] > 0 and jax.process_count() == 1 else None)
+        self.quiet = quiet
+        self.root = jax.random.key(self.s["seed"])
+        self.robots = self.cfg.population * self.obj.cases  # walked per run and generation
+
+    def tasks(self):
+        return [(v, r) for v in self.s["speed"] for r in range(self.s["repeats"])]
+
+    def run(self) -> tables.ParamTable:
+        done = {(d["speed_cm_s"], d["repeat"]): d
+                for d in multihost.share(lambda: self.folder.read_lines("runs.jsonl"))}
+        live = [self.start(v, r) for v, r in self.tasks() if (v, r) not in done]
+        with _progress(len(self.tasks()) * self.cfg.generations, self.quiet) as bar:
+            bar.update(sum(d["generations"] for d in done.values())
+                       + sum(int(run.state.generation) for run in live))
+            rounds = []
+            while True:
+                stopped = [r for r in live if ga.should_stop(r.state, self.cfg)[0]]
+                for run in stopped:
+                    done[(run.speed, run.repeat)] = self.finish(run, bar)
+                live = [r for r in live if r not in stopped]
+                if stopped:
+                    self.plot()
+                    write_table(self.folder, self.table(done))
+                if not live:
+                    break
+                t0 = time.perf_counter()
+                for group in self.groups(live):
+                    self.generation(group, bar)
+                rounds.append(time.perf_counter() - t0)
+                left = max(self.cfg.generations - int(r.state.generation) for r in live)
+                bar.set_description(f"{len(live)} GA runs, ETA <= "
+                                    f"{_hms(left * float(np.median(rounds)))}")
+        return self.table(done)
+
+    def start(self, speed: float, repeat: int) -> GARun:
+        """A GA run, from its last checkpoint if it has one."""
+        key = jax.random.fold_in(jax.random.fold_in(self.root, round(speed * 1000)), repeat)
+        ckpt = Checkpoints(self.folder.checkpoints(speed, repeat))
+        state = self.obj.first(ga.init(jax.random.fold_in(key, 0), self.cfg), speed)
+        state = ckpt.latest(state) or state
+        self._trim_log(speed, repeat, int(state.generation))
+        return GARun(speed, repeat, key, state, self.obj.template(self.ev, state, speed), ckpt)
+
+    def groups(self, live: list[GARun]) -> list[list[GARun]]:
+        """The live runs in walks of at most `batch_robots` robots (at least one run each)."""
+        per = max(1, self.s["batch_robots"] // self.robots)
+        return [live[i:i + per] for i in range(0, len(live), per)]
+
+    def generation(self, group: list[GARun], bar) -> None:
+        """One generation of every run of `group`: each asks, all walk in one call, each
+        tells, logs and saves its checkpoint."""
+        t0 = time.perf_counter()
+        asked = [self.ask(jax.random.fold_in(r.key, int(r.state.generation) + 1), r.state,
+                          r.template) for r in group]
+        inds = jax.tree.map(lambda *a: jnp.concatenate(a), *[a[1] for a in asked])
+        acc, overflow = self.ev.walk(inds, self.compaction)
+        walk = {"seconds": None, "compile_s": self.ev.compile_s, "runs_together": len(group),
+                "simulated_fraction": self.ev.simulated_fraction}
+        told = []
+        for i, (run, (genes, _)) in enumerate(zip(group, asked)):
+            part = slice(i * self.robots, (i + 1) * self.robots)
+            run.state, scores = self.tell(run.state, genes, jax.tree.map(lambda a: a[part], acc),
+                                          overflow[part], jnp.asarray(run.speed, jnp.float32))
+            told.append(scores)
+        jax.block_until_ready([r.state for r in group])
+        walk["seconds"] = time.perf_counter() - t0
+        for run, scores in zip(group, told):
+            record = self.log_record(run, scores, walk)
+            self.folder.append_line("log.jsonl", record)
+            run.checkpoints.save(run.state)
+            bar.set_postfix_str(f"best {record['best_so_far']:.3f} ({run.speed:g} cm/s), "
+                                f"{walk['seconds']:.1f} s/generation of {len(group)} run(s)",
+                                refresh=False)
+            bar.update(1)
+
+    def finish(self, run: GARun, bar) -> dict:
+        """The runs.jsonl line of a run that stopped."""
+        stop = ga.should_stop(run.state, self.cfg)[1]
+        bar.update(self.cfg.generations - int(run.state.generation))  # stopped early
+        best = np.asarray(run.state.best_genes)
+        out = {"speed_cm_s": run.speed, "repeat": run.repeat,
+               "generations": int(run.state.generation), "stop": stop,
+               "best_fitness": float(run.state.best_fitness),
+               "passed": bool(float(run.state.best_fitness) >= self.s["threshold"]),
+               "best_genes": dict(zip(self.obj.gene_names, map(float, best)))}
+        self.folder.append_line("runs.jsonl", out)
+        return out
+
+    def log_record(self, run: GARun, scores, walk: dict) -> dict:
+        from mjx_cpg import metrics
+
+        f = np.asarray(scores.fitness)
+        i = int(np.argmax(f))
+        reasons = np.bincount(np.asarray(scores.reason).ravel(), minlength=len(fitness.REASONS))
+        if self.obj.cases == 1:
+            best_metrics = metrics.summary(jax.tree.map(lambda a: a[i, 0], scores.metrics),
+                                           self.s["duration"])
+        else:
+            best_metrics = objectives.best_walks(scores, i, self.s["duration"],
+                                                 self.obj.set.names)
+        walked = walk["seconds"] - walk["compile_s"]
+        state = run.state
+        return {
+            "speed_cm_s": run.speed, "repeat": run.repeat, "generation": int(state.generation),
+            "best": float(f[i]), "mean": float(f.mean()), "median": float(np.median(f)),
+            "best_so_far": float(state.best_fitness),
+            "terms_of_best": {k: float(v[i]) for k, v in scores.terms.items()},
+            "metrics_of_best": best_metrics,
+            "genes_of_best": dict(zip(self.obj.gene_names,
+                                      map(float, np.asarray(state.population)[i]))),
+            "reasons": {name: int(n) for name, n in zip(fitness.REASONS, reasons)},
+            **walk,
+            "robot_seconds_per_second": (walk["runs_together"] * self.robots
+                                         * self.s["duration"] / walked),
+            "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        }
+
+    def _trim_log(self, speed, repeat, generation) -> None:
+        """Drop log lines of generations after the checkpoint (a kill between log and save)."""
+        if not self.folder.writer:
+            return
+        lines = self.folder.read_lines("log.jsonl")
+        keep = [r for r in lines if not (r["speed_cm_s"] == speed and r["repeat"] == repeat
+                                         and r["generation"] > generation)]
+        if len(keep) != len(lines) or (self.folder.path / "log.jsonl").exists():
+            self.folder.rewrite_lines("log.jsonl", keep)
+
+    # -- outputs ----------------------------------------------------------------------------
+
+    def table(self, done: dict) -> tables.ParamTable:
+        """The evolved entries; a feedback search: the whole input table, the searched entries
+        given their gains."""
+        entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
+                   if self.obj.name == "feedback" else {})
+        for v in self.s["speed"]:
+            runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
+            if len(runs) < self.s["repeats"]:
+                continue
+            entries[v] = table_entry(v, runs, self.s, self.obj)
+        return tables.ParamTable(tuple(sorted(entries.values(), key=lambda e: e.speed_cm_s)),
+                                 source=f"mjx_cpg.evolve {self.folder.path}")
+
+    def plot(self) -> None:
+        if not self.folder.writer:
+            return
+        from mjx_cpg import plots
+
+        plots.plot_fitness(self.folder.read_lines("log.jsonl"), self.s["threshold"],
+                           self.folder.path / "fitness.png")
+
+
+def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEntry:
+    """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
+    did, the best run's parameters, marked as not passed. Gait runs give the genes; feedback
+    runs the table's entry with those gains as its `feedback` block."""
+    passed = [r for r in runs if r["passed"]]
+    chosen = passed or [max(runs, key=lambda r: r["best_fitness"])]
+    genes = np.median([[r["best_genes"][g] for g in obj.gene_names] for r in chosen], axis=0)
+    extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
+             "best_fitness": max(r["best_fitness"] for r in runs),
+             "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
+                                          if passed else None)}
+    if obj.name == "feedback":
+        e = obj.table.entry(speed)
+        search = {"worlds": list(s["worlds"]), "cases": obj.cases, "controllers":
+                  list(obj.switches.names()), **extra}
+        return dataclasses.replace(e, extra={**e.extra, "feedback": obj.gains_json(genes),
+                                             "feedback_search": search})
+    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
+    return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
+
+
+def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
+    folder.write_json("table.json", tables.to_json(table))
+    folder.write_file("table.csv", lambda path: tables.write_csv(table, path))
+
+
+_EVALUATORS: dict = {}
+
+
+def _evaluator(scenario, impl, chunk, devices=None):
+    """One evaluator (and its compiled programs) per setting, reused within a process; MJX on the
+    first `devices` devices (default all)."""
+    from mjx_cpg import population
+
+    key = (scenario, impl, chunk, devices)
+    if key not in _EVALUATORS:
+        _EVALUATORS[key] = population.PopulationEvaluator(
+            scenario, impl=impl, chunk=chunk, devices=jax.devices()[:devices])
+    return _EVALUATORS[key]
+
+
+def _hms(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+class _progress:
+    """tqdm bar over generations of all runs (upper bound: early stops jump ahead), or nothing."""
+
+    def __init__(self, total, quiet):
+        self.total, self.quiet = total, quiet
+
+    def __enter__(self):
+        if self.quiet:
+            self.bar = _NoBar()
+        else:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="gen", file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{desc}{bar:20} {n_fmt}/{total_fmt} generations "
+                                       "[{elapsed} elapsed, ETA {remaining}]{postfix}")
+        return self.bar
+
+    def __exit__(self, *exc):
+        self.bar.close()
+
+
+class _NoBar:
+    def update(self, n=1): ...
+    def set_postfix_str(self, s, refresh=True): ...
+    def set_description(self, s): ...
+    def close(self): ...

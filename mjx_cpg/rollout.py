@@ -239,26 +239,21 @@ def _batched(idx: RobotIndex, scenario: Scenario, record: bool):
     the tick returns its Trace only for a record (each output costs a transfer every tick)."""
     obs = lambda arrays: observe(idx, *arrays)  # noqa: E731
 
-    def one_tick(ind, st, a, k):
-        st, ctrl, force, trace = tick(ind, st, obs(a), k, idx, scenario)
+    def one_tick(ind, st, a, k, stopped):  # a stopped robot's state stays as it was
+        new, ctrl, force, trace = tick(ind, st, obs(a), k, idx, scenario)
+        st = jax.tree.map(lambda n, o: jnp.where(stopped, o, n), new, st)
         return st, ctrl, force, (trace if record else None)
 
     start_b = jax.jit(jax.vmap(lambda ind, a: start(ind, obs(a), scenario)))
-    tick_b = jax.jit(jax.vmap(one_tick, in_axes=(0, 0, 0, None)))
-    finish_b = jax.jit(jax.vmap(lambda ind, st, a: finish(ind, st, obs(a), scenario)))
+    tick_b = jax.jit(jax.vmap(one_tick, in_axes=(0, 0, 0, None, 0)))
+    finish_b = jax.jit(jax.vmap(lambda ind, st, a, stopped: jax.tree.map(
+        lambda n, o: jnp.where(stopped, o, n), finish(ind, st, obs(a), scenario), st.metrics)))
     return start_b, tick_b, finish_b
 
 
 @functools.cache
 def _decided_b(decided):
     return jax.jit(jax.vmap(decided))
-
-
-@jax.jit
-def _keep_b(stopped, old, new):
-    """Per robot: `old` where stopped, else `new`."""
-    return jax.tree.map(lambda o, n: jnp.where(stopped.reshape((-1,) + (1,) * (o.ndim - 1)),
-                                               o, n), old, new)
 
 
 def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
@@ -290,15 +285,11 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
         stopped, ids, stepped = np.zeros(pop, bool), None, 0  # ids None: all
         for k in range(n):
             if decided is not None and k and k % segment_ticks == 0:
-                now = np.asarray(_decided_b(decided)(st.metrics))
-                stopped |= now | diverged_in_c(b.warning)
+                stopped |= np.asarray(_decided_b(decided)(st.metrics)) | diverged_in_c(b.warning)
                 ids = np.flatnonzero(~stopped)
                 if not len(ids):
                     break
-                frozen = st
-            st, c, force, trace = tick_b(inds, st, arrays(), k)
-            if stopped.any():  # a stopped robot's state stays as it was
-                st = _keep_b(jnp.asarray(stopped), frozen, st)
+            st, c, force, trace = tick_b(inds, st, arrays(), k, stopped)
             ctrl[:] = np.asarray(c)
             xfrc[:, idx.head_body, :3] = np.asarray(force)
             b.step(ids, nstep=n_sub)
@@ -308,9 +299,7 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
                              jax.device_get(trace), np.asarray(force)))
         if stats is not None:
             stats["simulated_fraction"] = stepped / (pop * n)
-        acc = finish_b(inds, st, arrays())
-        if stopped.any():
-            acc = _keep_b(jnp.asarray(stopped), st.metrics, acc)
+        acc = finish_b(inds, st, arrays(), stopped)
     acc = dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(b.warning))
     rec = None
     if record:

@@ -1,0 +1,141 @@
+"""Real GA generations: how long one generation's walk takes when most robots fall.
+
+    python benchmarks/generations.py --runs 1 4 16 50 --uncompacted-runs 1 4
+    python benchmarks/generations.py --late runs/<evolve run folder> --runs 1 4
+
+Workloads, at 7 cm/s (Table IV's K_f and xi), `--population` robots per GA run:
+* `first`: random Table VI populations, a first generation (one seed per run);
+* `late`: the population of the newest checkpoint of an evolve run folder (`--late`), the
+  same for every run (a late generation: most robots still fall, fewer than at first).
+Each row walks R runs' populations together in one batched call, with survivor compaction
+(`--segment`, default 1 s) and, for R in `--uncompacted-runs`, without. A row's walk is timed
+once; its compile time is measured and reported apart (`compile_s`, outside `walk_s`).
+`--check N` first walks N robots of the first workload with and without compaction and reports
+how far their scores differ (the tolerance batch composition causes).
+
+Writes benchmarks/results/generations-<device>-<date>.json after every row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+import jax
+import numpy as np
+
+import records  # benchmarks/ is the script's folder
+from mjx_cpg import fitness, population, rollout, tables
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+SPEED = 7.0
+
+
+def first_generation(pop: int, runs: int) -> np.ndarray:
+    """(runs * pop, 10) genes drawn uniformly from Table VI, one seed per run."""
+    return np.concatenate([np.random.default_rng(r).uniform(
+        tables.GENE_LOW, tables.GENE_HIGH, (pop, len(tables.GENE_LOW))) for r in range(runs)]
+    ).astype(np.float32)
+
+
+def late_generation(folder: pathlib.Path, pop: int, runs: int) -> np.ndarray:
+    """The newest checkpointed population of an evolve run folder's first GA run, tiled."""
+    import orbax.checkpoint as ocp
+
+    path = sorted(p for p in (folder / "checkpoints").iterdir() if p.is_dir())[0]
+    mgr = ocp.CheckpointManager(path.absolute())
+    state = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore())
+    genes = np.asarray(state["population"], np.float32)
+    if len(genes) != pop:
+        raise SystemExit(f"--late: its population is {len(genes)}, not --population {pop}")
+    return np.tile(genes, (runs, 1))
+
+
+def walk_row(ev, genes, compaction, label: str, runs: int) -> dict:
+    inds = ev.individuals(genes, SPEED)
+    if ev.impl == "mujoco":  # its jitted controller compiles in the first walk, untracked
+        ev.walk(inds, compaction)
+    t0 = time.perf_counter()
+    m, _ = ev.walk(inds, compaction)
+    seconds = time.perf_counter() - t0
+    walk_s = seconds - ev.compile_s
+    code = np.asarray(fitness.score(m, SPEED, ev.scenario.duration)[1])
+    return {"workload": label, "runs": runs, "robots": len(genes),
+            "compaction_segment_s": compaction.segment_s if compaction else None,
+            "walk_s": walk_s, "compile_s": ev.compile_s,
+            "walk_s_per_run": walk_s / runs,
+            "simulated_fraction": ev.simulated_fraction,
+            "robot_seconds_per_second": len(genes) * ev.scenario.duration / walk_s,
+            "fell_fraction": float((code == 2).mean()), "chunk": ev.chunk_used}
+
+
+def check(ev, n: int, compaction) -> dict:
+    """Scores of n robots walked with and without compaction."""
+    genes = first_generation(n, 1)
+    plain = ev.evaluate(genes, SPEED)
+    comp = ev.evaluate(genes, SPEED, compaction=compaction)
+    fa, fb = np.asarray(plain.fitness), np.asarray(comp.fitness)
+    ra, rb = np.asarray(plain.reason), np.asarray(comp.reason)
+    ta, tb = np.asarray(plain.metrics.fall_time), np.asarray(comp.metrics.fall_time)
+    ok = (ra == 0) & (rb == 0)
+    fell = np.isfinite(ta) & np.isfinite(tb)
+    return {"robots": n, "accepted_both": int(ok.sum()),
+            "accepted_either": int(((ra == 0) | (rb == 0)).sum()),
+            "max_abs_fitness_diff_accepted": float(np.abs(fa - fb)[ok].max()) if ok.any() else None,
+            "floor_agrees": float(((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).mean()),
+            "fell_both": int(fell.sum()),
+            "max_abs_fall_time_diff_s": float(np.abs(ta - tb)[fell].max()) if fell.any() else None,
+            "simulated_fraction": ev.simulated_fraction}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--population", type=int, default=12000, help="robots per GA run")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds")
+    p.add_argument("--runs", type=int, nargs="+", default=[1, 4, 16, 50],
+                   help="GA runs walked together, one row each")
+    p.add_argument("--uncompacted-runs", type=int, nargs="*", default=[1, 4],
+                   help="of those, the rows also walked without compaction")
+    p.add_argument("--segment", type=float, default=1.0, help="compaction segment, s")
+    p.add_argument("--late", type=pathlib.Path, help="evolve run folder: also its late "
+                                                     "generation")
+    p.add_argument("--check", type=int, default=0, metavar="N",
+                   help="first compare scores of N robots with and without compaction")
+    p.add_argument("--impl", default=None, help="warp (default on a GPU), jax or mujoco")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    args = p.parse_args()
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=args.duration), impl=args.impl)
+    compaction = population.Compaction(segment_s=args.segment)
+    rec = records.record(population.device_name(), impl=ev.impl, population=args.population,
+                         duration_s=args.duration, speed_cm_s=SPEED, rows=[])
+    name = records.stem("generations", rec)
+    if args.check:
+        rec["check"] = check(ev, args.check, compaction)
+        print(rec["check"], file=sys.stderr, flush=True)
+        records.write(args.out, name, rec)
+    loads = [("first", lambda r: first_generation(args.population, r))]
+    if args.late:
+        loads.append(("late", lambda r: late_generation(args.late, args.population, r)))
+    for label, make in loads:
+        for runs in args.runs:
+            genes = make(runs)
+            for comp in ([compaction, None] if runs in args.uncompacted_runs else [compaction]):
+                rec["rows"].append(walk_row(ev, genes, comp, label, runs))
+                print(rec["rows"][-1], file=sys.stderr, flush=True)
+                records.write(args.out, name, rec)
+    lines = ["| workload | runs | robots | compaction | walk s | s per run | simulated | "
+             "robot-s / s | compile s |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['workload']} | {r['runs']} | {r['robots']:,} | "
+              f"{'off' if r['compaction_segment_s'] is None else str(r['compaction_segment_s']) + ' s'} | "
+              f"{r['walk_s']:.2f} | {r['walk_s_per_run']:.2f} | {r['simulated_fraction']:.3f} | "
+              f"{r['robot_seconds_per_second']:,.0f} | {r['compile_s']:.1f} |" for r in rec["rows"]]
+    print("\n".join(lines))
+    (args.out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

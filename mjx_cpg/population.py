@@ -230,8 +230,8 @@ class PopulationEvaluator:
         self.chunk_used = chunk
         inds = _pad(inds, rows)
         fn = self._compiled(("whole", chunk, rows), lambda i, d0: self._advance(
-            i, None, d0, 0, chunk, self.scenario.n_ticks(), finish=True), (inds,), chunk)
-        acc, overflow, _ = fn(inds)
+            i, None, d0, 0, chunk, self.scenario.n_ticks()), (inds,), chunk)
+        acc, overflow = fn(inds)
         return jax.tree.map(lambda a: np.asarray(a)[:pop], (acc, overflow))
 
     def _walk_compacted(self, inds, compaction: "Compaction", cap):
@@ -244,8 +244,9 @@ class PopulationEvaluator:
         out_m, out_ovf, walked = None, np.zeros(pop, bool), 0
         rows = np.arange(pop)  # population index of each row of the walking batch
         alive = rows  # rows (of the walking batch) that walk on
-        carry, k0 = None, 0
         self.chunk_used = None
+        start = self._compiled(("start",), self._start, (inds,), 1)
+        carry, k0 = start(inds), 0
         while k0 < n_ticks and len(alive):
             n = min(seg, n_ticks - k0)
             last = k0 + n == n_ticks
@@ -253,12 +254,11 @@ class PopulationEvaluator:
             chunk, padded = self._chunking(size, cap)
             self.chunk_used = max(self.chunk_used or 0, chunk)
             sel = np.concatenate([alive, np.repeat(alive[-1:], padded - len(alive))])
-            key = ("segment", chunk, padded, n, last, compaction.lean, carry is None)
-            fn = self._compiled(key, functools.partial(
-                self._segment, chunk=chunk, n=n, last=last, lean=compaction.lean,
-                first=carry is None), (inds, carry, sel, k0), chunk)
-            inds, carry, m, ovf, dec = fn(inds, carry, jnp.asarray(sel, jnp.int32),
-                                          jnp.asarray(k0, jnp.int32))
+            args = (inds, carry, jnp.asarray(sel, jnp.int32), jnp.asarray(k0, jnp.int32),
+                    jnp.asarray(last))
+            fn = self._compiled(("segment", chunk, padded, n, compaction.lean), functools.partial(
+                self._segment, chunk=chunk, n=n, lean=compaction.lean), args, chunk)
+            inds, carry, m, ovf, dec = fn(*args)
             rows = rows[sel]
             real = np.arange(padded) < len(alive)
             done = real & (np.asarray(dec) | last)
@@ -274,27 +274,34 @@ class PopulationEvaluator:
         self.simulated_fraction = walked / (pop * n_ticks)
         return out_m, out_ovf
 
-    def _segment(self, inds, carry, sel, k0, d0, *, chunk, n, last, lean, first):
-        """Jittable: gather rows `sel` of (inds, carry) (the first segment has no carry: the
-        robots start there), walk them n ticks from tick k0; returns (inds, carry, Metrics,
-        overflow, decided) of the rows walked."""
-        inds, carry = jax.tree.map(lambda a: a[sel], (inds, None if first else carry))
-        m, overflow, carry = self._advance(inds, carry, d0, k0, chunk, n, finish=last)
-        dec = fitness.decided(m, lean)
-        return (None, None, m, overflow, dec) if last else (inds, carry, m, overflow, dec)
+    def _start(self, inds, d0):
+        """Jittable: every robot's Carry at t = 0 (without its world's shared fields)."""
+        return jax.vmap(lambda i: _strip(rollout.mjx_start(d0, self.idx, i, self.scenario),
+                                         self.impl))(inds)
 
-    def _advance(self, inds, carry, d0, k0, chunk: int, n: int, finish: bool):
-        """(Metrics, overflow, carry) of robots walked n ticks from k0, each device walking its
-        share in chunks of `chunk` (`lax.map`); carry None: from the start."""
+    def _segment(self, inds, carry, sel, k0, last, d0, *, chunk, n, lean):
+        """Jittable: gather rows `sel` of (inds, carry), walk them n ticks from tick k0.
+        Returns (inds, carry, Metrics, overflow, decided) of the rows walked; the Metrics are
+        the finished ones (the walk's last sample) where `last`, else the running ones."""
+        inds, carry = jax.tree.map(lambda a: a[sel], (inds, carry))
+        fin, run, overflow, carry = self._advance(inds, carry, d0, k0, chunk, n)
+        m = jax.tree.map(lambda f, r: jnp.where(last, f, r), fin, run)
+        return inds, carry, m, overflow, fitness.decided(m, lean)
+
+    def _advance(self, inds, carry, d0, k0, chunk: int, n: int):
+        """Robots walked n ticks from k0, each device walking its share in chunks of `chunk`
+        (`lax.map`). From the start (carry None): (finished Metrics, overflow); from a carry:
+        (finished Metrics, running Metrics, overflow, carry)."""
         def local(inds, carry, d0, k0):
             def one(ind, c):
-                c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if c is None
+                c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if carry is None
                      else _restore(c, d0, self.impl))
                 c, _ = rollout.mjx_advance(self._mx, self.idx, ind, c, k0, n, self.scenario,
                                            self.n_substeps)
-                m = (rollout.mjx_finish(self.idx, ind, c, self.scenario) if finish
-                     else c.walk.metrics)
-                return m, c.overflow, (None if finish else _strip(c, self.impl))
+                fin = rollout.mjx_finish(self.idx, ind, c, self.scenario)
+                if carry is None:
+                    return fin, c.overflow
+                return fin, c.walk.metrics, c.overflow, _strip(c, self.impl)
 
             batch = jax.vmap(one)
             n_chunks = _population(inds) // chunk

@@ -13,8 +13,10 @@ import pytest
 
 from mjx_cpg import campaign, cli, evolve, gait, objectives, tables
 
-# Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second.
-SMALL = ["--speed", "3", "--population", "16", "--generations", "4", "--duration", "3",
+# Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second:
+# four GA runs (two speeds, two repeats) walked together in each generation.
+SMALL = ["--speed", "3", "5", "--repeats", "2", "--population", "16", "--generations", "4",
+         "--duration", "3",
          "--backend", "mujoco", "--seed", "3", "--video-seconds", "0", "--quiet"]
 
 
@@ -36,27 +38,59 @@ def uninterrupted(tmp_path_factory):
     return out
 
 
+def lines(folder: pathlib.Path, name: str = "log.jsonl") -> list[dict]:
+    return [json.loads(x) for x in (folder / name).read_text().splitlines()]
+
+
+def by_run(log: list[dict]) -> dict:
+    """(speed, repeat) -> that GA run's log lines, in order."""
+    out = {}
+    for r in log:
+        out.setdefault((r["speed_cm_s"], r["repeat"]), []).append(r)
+    return out
+
+
 def test_run_folder_holds_config_log_checkpoints_table_and_plot(uninterrupted):
     d = uninterrupted
     config = json.loads((d / "config.json").read_text())
     assert config["settings"]["population"] == 16 and config["backend"] == "mujoco"
-    log = [json.loads(x) for x in (d / "log.jsonl").read_text().splitlines()]
-    assert [r["generation"] for r in log] == list(range(1, len(log) + 1))
-    for r in log:
-        assert set(r["terms_of_best"]) == {"velocity", "distance", "deviation", "stability"}
-        assert r["best"] >= r["median"] and sum(r["reasons"].values()) == 16
-        assert r["seconds"] > 0 and r["robot_seconds_per_second"] > 0
-    best = [r["best_so_far"] for r in log]
-    assert best == sorted(best)  # elitism
-    assert (d / "checkpoints" / "v3_r0" / str(len(log))).is_dir()
+    runs = by_run(lines(d))
+    assert sorted(runs) == [(3.0, 0), (3.0, 1), (5.0, 0), (5.0, 1)]
+    for (v, rep), log in runs.items():
+        assert [r["generation"] for r in log] == list(range(1, len(log) + 1))
+        for r in log:
+            assert set(r["terms_of_best"]) == {"velocity", "distance", "deviation", "stability"}
+            assert r["best"] >= r["median"] and sum(r["reasons"].values()) == 16
+            assert r["seconds"] > 0 and r["robot_seconds_per_second"] > 0
+            assert r["runs_together"] >= 1 and 0 < r["simulated_fraction"] <= 1
+        best = [r["best_so_far"] for r in log]
+        assert best == sorted(best)  # elitism
+        assert (d / "checkpoints" / f"v{v:g}_r{rep}" / str(len(log))).is_dir()
+    assert runs[(3.0, 0)][0]["runs_together"] == 4  # the first generation: all four at once
+    assert runs[(3.0, 0)][0]["simulated_fraction"] < 0.9  # the fallen stopped early
     table = tables.load_table(str(d / "table.json"))
     e = table.entry(3.0)
     assert (e.K_f, e.xi) == pytest.approx(tables.kf_xi_for_speed(3.0))
-    assert e.extra["best_fitness"] == pytest.approx(best[-1])
+    assert e.extra["best_fitness"] == max(r[-1]["best_so_far"] for k, r in runs.items()
+                                          if k[0] == 3.0)
     assert e.extra["check_reason_c_mujoco"] in ("ok", "fell", "torso_inclination", "swing_foot")
     assert tables.load_table(str(d / "table.csv")).entry(3.0).genes == pytest.approx(e.genes,
                                                                                      abs=1e-5)
     assert (d / "fitness.png").stat().st_size > 1000
+
+
+def test_compaction_changes_no_score(uninterrupted, tmp_path):
+    """The same campaign with every robot walked the whole time (--segment 0): C MuJoCo gives
+    the same table and the same generations, bit for bit."""
+    out = tmp_path / "whole"
+    assert cli.run(evolve.main, SMALL + ["--out", str(out), "--segment", "0"]) == 0
+    assert lines(out, "runs.jsonl") and all(r["simulated_fraction"] == 1 for r in lines(out))
+    a, b = (tables.load_table(str(d / "table.json")) for d in (out, uninterrupted))
+    for v in (3.0, 5.0):
+        assert a.entry(v).genes == b.entry(v).genes
+        assert a.entry(v).extra["best_fitness"] == b.entry(v).extra["best_fitness"]
+    key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
+    assert sorted(map(key, lines(out))) == sorted(map(key, lines(uninterrupted)))
 
 
 def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsys):
@@ -89,10 +123,8 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     b = json.loads((uninterrupted / "table.json").read_text())["speeds"][0]
     assert [a[g] for g in gait.GENES] == [b[g] for g in gait.GENES]
     assert a["best_fitness"] == b["best_fitness"]
-    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
-    full = [json.loads(x) for x in (uninterrupted / "log.jsonl").read_text().splitlines()]
-    assert [r["generation"] for r in log] == [r["generation"] for r in full]
-    assert [r["best"] for r in log] == [r["best"] for r in full]
+    key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
+    assert sorted(map(key, lines(out))) == sorted(map(key, lines(uninterrupted)))
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -101,6 +133,10 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     (["--speed", "5", "--duration", "0"], "positive"),
     (["--speed", "5", "--duration", "-2"], "positive"),
     (["--population", "8"], "--speed"),
+    (["--paper", "--speed", "3"], "drop --speed"),
+    (["--paper", "--repeats", "3"], "drop --repeats"),
+    (["--speed", "5", "--segment", "-1"], "--segment"),
+    (["--speed", "5", "--batch-robots", "0"], "--batch-robots"),
     (["--resume", "."], "not a run folder"),
     (["--speed", "5", "--devices", "0"], "--devices must be within"),
     (["--speed", "5", "--devices", "99"], "--devices must be within"),
@@ -144,7 +180,8 @@ def test_help_explains_every_option():
     text = evolve.parser().format_help()
     for opt in ("--speed", "--population", "--generations", "--duration", "--repeats",
                 "--threshold", "--seed", "--out", "--resume", "--backend", "--chunk",
-                "--video-seconds", "--extrapolate", "--quiet"):
+                "--video-seconds", "--extrapolate", "--quiet", "--paper", "--segment",
+                "--batch-robots"):
         assert opt in text
 
 

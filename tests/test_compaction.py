@@ -1,0 +1,73 @@
+"""Survivor compaction: robots whose score is decided stop being walked, and every score is the
+one the whole walk gives (C MuJoCo: bit for bit; MJX-JAX: within batch composition's rounding).
+The MJX-Warp path (shared contact buffers taken from each bucket's initial data) is measured on
+the GPU: benchmarks/generations.py --check."""
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_cpg import fitness, population, rollout, tables
+
+SPEED = 3.0
+
+
+def genes(n_random: int, seed: int = 7) -> np.ndarray:
+    """The paper's 1 and 3 cm/s gaits (they walk), then random Table VI points (most fall)."""
+    rng = np.random.default_rng(seed)
+    paper = [tables.paper_table().entry(v).genes for v in (1.0, 3.0)]
+    box = rng.uniform(tables.GENE_LOW, tables.GENE_HIGH, size=(n_random, len(tables.GENE_LOW)))
+    return np.vstack([paper, box]).astype(np.float32)
+
+
+@pytest.mark.parametrize("pop, unit", [(12000, 1), (6, 4), (1, 1), (100, 3)])
+def test_buckets_halve_down_to_the_smallest_and_fit_the_devices(pop, unit):
+    b = population.Compaction().buckets(pop, unit)
+    assert b[0] >= pop and b[0] - pop < unit  # the whole population, padded to the devices
+    assert all(x % unit == 0 for x in b) and list(b) == sorted(set(b), reverse=True)
+    assert all(b[i + 1] >= b[i] / 2 - unit for i in range(len(b) - 1))  # halves, no gaps
+    assert b[-1] <= max(unit, np.ceil(pop / 32) + unit)
+
+
+def scores(r):
+    return np.asarray(r.fitness), np.asarray(r.reason)
+
+
+def test_c_mujoco_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
+    g = genes(14)
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=4.0), impl="mujoco", threads=2)
+    plain = ev.evaluate(g, SPEED)
+    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=0.5))
+    assert ev.simulated_fraction < 0.6  # most of them fell early and were dropped
+    (fa, ra), (fb, rb) = scores(plain), scores(comp)
+    np.testing.assert_array_equal(fa, fb)
+    walked = ra == 0
+    assert walked[:2].all()  # the paper gaits walked the whole time, in both
+    for leaf_a, leaf_b in zip(jax.tree.leaves(plain.metrics), jax.tree.leaves(comp.metrics)):
+        np.testing.assert_array_equal(np.asarray(leaf_a)[walked], np.asarray(leaf_b)[walked])
+    # a robot dropped for its fall fell at the same instant in both walks
+    fell = np.isfinite(np.asarray(comp.metrics.fall_time))
+    np.testing.assert_array_equal(np.asarray(plain.metrics.fall_time)[fell],
+                                  np.asarray(comp.metrics.fall_time)[fell])
+    # one dropped for its lean: in the whole walk it went on to fall (a later reason)
+    lean = rb == fitness.REASONS.index("torso_inclination")
+    assert (ra[lean] != 0).all() and (fa[lean] == fitness.FLOOR).all()
+
+
+def test_mjx_compacted_walk_scores_like_the_whole_walk():
+    """Two buckets (8 robots; after 1 s, when five have fallen, 4): two compiled segments."""
+    g = genes(6)
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax")
+    plain = ev.evaluate(g, SPEED)
+    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))
+    (fa, ra), (fb, rb) = scores(plain), scores(comp)
+    assert ev.simulated_fraction == pytest.approx(0.75)
+    assert ((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).all()
+    # batch composition changes float32 sums: the tolerance of test_population's vmapped-alone
+    np.testing.assert_allclose(fa, fb, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(plain.metrics.last_pos)[ra == 0],
+                               np.asarray(comp.metrics.last_pos)[rb == 0], atol=1e-3)
+    fell = np.isfinite(np.asarray(comp.metrics.fall_time))
+    assert fell.any()
+    np.testing.assert_allclose(np.asarray(plain.metrics.fall_time)[fell],
+                               np.asarray(comp.metrics.fall_time)[fell], atol=0.011)

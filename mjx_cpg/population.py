@@ -228,7 +228,7 @@ class PopulationEvaluator:
         pop = _population(inds)
         chunk, rows = self._chunking(pop, cap)
         self.chunk_used = chunk
-        inds = _pad(inds, rows)
+        inds = self._on_mesh(_pad(inds, rows))
         fn = self._compiled(("whole", chunk, rows), lambda i, d0: self._advance(
             i, None, d0, 0, chunk, self.scenario.n_ticks()), (inds,), chunk)
         acc, overflow = fn(inds)
@@ -245,6 +245,7 @@ class PopulationEvaluator:
         rows = np.arange(pop)  # population index of each row of the walking batch
         alive = rows  # rows (of the walking batch) that walk on
         self.chunk_used = None
+        inds = self._on_mesh(inds)
         start = self._compiled(("start",), self._start, (inds,), 1)
         carry, k0 = start(inds), 0
         while k0 < n_ticks and len(alive):
@@ -254,8 +255,8 @@ class PopulationEvaluator:
             chunk, padded = self._chunking(size, cap)
             self.chunk_used = max(self.chunk_used or 0, chunk)
             sel = np.concatenate([alive, np.repeat(alive[-1:], padded - len(alive))])
-            args = (inds, carry, jnp.asarray(sel, jnp.int32), jnp.asarray(k0, jnp.int32),
-                    jnp.asarray(last))
+            args = self._on_mesh((inds, carry, jnp.asarray(sel, jnp.int32),
+                                  jnp.asarray(k0, jnp.int32), jnp.asarray(last)))
             fn = self._compiled(("segment", chunk, padded, n, compaction.lean), functools.partial(
                 self._segment, chunk=chunk, n=n, lean=compaction.lean), args, chunk)
             inds, carry, m, ovf, dec = fn(*args)
@@ -318,11 +319,22 @@ class PopulationEvaluator:
                                   out_specs=pop)
         return local(inds, carry, d0, jnp.asarray(k0, jnp.int32))
 
+    def _on_mesh(self, tree):
+        """With several devices: every leaf not yet spread over them, replicated (the mesh's
+        outputs stay as they are)."""
+        if self.mesh is None:
+            return tree
+        n = self.n_devices
+        return jax.tree.map(lambda a: a if isinstance(a, jax.Array) and len(a.devices()) == n
+                            else multihost.replicate(a, self._replicated), tree)
+
     def _compiled(self, key, fn, args, chunk: int):
-        """fn(*args, d0) jitted, compiled ahead of time once per key and argument shapes, with
-        this chunk's initial data bound; `compile_s` adds the compile time."""
-        shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.result_type(a)),
-                              args)
+        """fn(*args, d0) jitted, compiled ahead of time once per key, argument shapes (and, on
+        a mesh, shardings), with this chunk's initial data bound; `compile_s` adds the compile
+        time."""
+        shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(
+            jnp.shape(a), jnp.result_type(a),
+            sharding=a.sharding if self.mesh is not None else None), args)
         full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
         if full not in self._cache:
             d0 = self._initial(chunk)

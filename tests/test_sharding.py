@@ -20,8 +20,8 @@ GENERATION = textwrap.dedent("""
     from mjx_cpg import campaign, evolve, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection in the second generation) is not all floor. The second
-    # generation walks with survivor compaction (buckets of 8 and 4 robots on 4 devices).
+    # the fitness (and so selection) is not all floor; the three random gaits fall within 1 s,
+    # so survivor compaction walks the last second in a smaller bucket (4 robots on 4 devices).
     settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -35,9 +35,9 @@ GENERATION = textwrap.dedent("""
                                             devices=jax.devices()[:n])
         s, rec = state, []
         template = ev.individuals(s.population, 3.0)
-        for g, compaction in enumerate((None, obj.compaction(1.0))):
+        for g in range(1):
             genes, inds = ask(jax.random.key(10 + g), s, template)
-            m, overflow = ev.walk(inds, compaction)
+            m, overflow = ev.walk(inds, obj.compaction(1.0))
             s, r = tell(s, genes, m, overflow, jax.numpy.float32(3.0))
             rec.append({"fitness": np.asarray(r.fitness).tolist(),
                         "reason": np.asarray(r.reason).tolist(),
@@ -62,7 +62,9 @@ def test_one_and_four_devices_give_the_same_generations():
     one, four = out["1"], out["4"]
     assert (one["mesh"], four["mesh"]) == (1, 4)
     assert four["chunk"] == 2  # each device walked its own share
-    assert one["generations"][1]["simulated"] < 1  # compaction dropped the fallen
+    assert one["generations"][0]["simulated"] == 0.75  # the fallen stopped after 1 s
+    # four devices: 8 rows (6 and padding) for 1 s, then 4: what the 6 alone would cost
+    assert four["generations"][0]["simulated"] == 1.0
     for a, b in zip(one["generations"], four["generations"]):
         assert a["reason"] == b["reason"]
         assert max(a["fitness"]) > -2.0  # some accepted walks: selection had something to do

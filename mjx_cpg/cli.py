@@ -53,6 +53,21 @@ def writable_file(path) -> None:
         raise UserError(f"cannot write {path}: folder {parent} is not writable")
 
 
+def write_atomic(path, text: str) -> None:
+    """Write a text file at once (a temporary file, then a rename): never half a file."""
+    import os
+    import pathlib
+
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise UserError(f"cannot write {path}: {e.strerror}") from None
+
+
 def new_folder(path):
     """Create an output folder (and its parents); refuse one that exists and is not empty, so
     that nothing is overwritten."""

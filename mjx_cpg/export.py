@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import pathlib
 import sys
 
@@ -79,16 +78,6 @@ def render(fmt: str, t, q, entry, table: str, k5: float) -> str:
     return json.dumps(doc) + "\n"
 
 
-def write_atomic(path: pathlib.Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise cli.UserError(f"cannot write {path}: {e.strerror}") from None
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if not (math.isfinite(args.seconds) and 0.01 <= args.seconds <= MAX_SECONDS):
@@ -103,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     cli.writable_file(out)
     entry = tables.load_table(args.table).entry(args.speed)  # TableError: one line
     t, q = trajectory(entry, args.seconds, args.turn)
-    write_atomic(out, render(args.format, t, q, entry, args.table, args.turn))
+    cli.write_atomic(out, render(args.format, t, q, entry, args.table, args.turn))
     print(f"wrote {out}: {len(t)} ticks x {q.shape[1]} joints, {args.format}")
     return 0
 

@@ -10,7 +10,8 @@ the 10 genes a..f, bias1..bias4 (Table VII). Two file forms, both read and writt
 * CSV in the paper's Table VII layout: first row `Velocity [cm/s],1,3,...`, then one row per
   parameter (`K_f`, `xi`, `a`, ..., `bias4`), one column per speed.
 
-The paper's own table (Tables IV + VII) is available as `load_table("paper")`.
+The paper's own table (Tables IV + VII) is available as `load_table("paper")`; a gait for any
+speed in range as `load_table("fitted")` / `gait_for_speed(v)` (speedfit.py).
 """
 
 from __future__ import annotations
@@ -199,10 +200,21 @@ def read_csv(path) -> ParamTable:
     return ParamTable(tuple(entries), source=str(path))
 
 
+FITTED = "fitted.json"  # data/: the built-in speed fit (speedfit.py)
+
+
 def load_table(name_or_path: str) -> ParamTable:
-    """`paper`, or a .json / .csv parameter-table file."""
+    """`paper`, `fitted` (a gait for any speed in the fitted range, speedfit.py), or a .json /
+    .csv parameter-table file (a speed fit's file too)."""
+    from mjx_cpg import speedfit
+
     if name_or_path == "paper":
         return paper_table()
+    if name_or_path == "fitted":
+        path = pathlib.Path(__file__).resolve().parent / "data" / FITTED
+        if not path.is_file():
+            raise TableError("this install ships no fitted table (data/fitted.json)")
+        return speedfit.load(path)
     path = pathlib.Path(name_or_path)
     if not path.is_file():
         raise TableError(f"no such table file: {name_or_path} (or use the name 'paper')")
@@ -212,4 +224,11 @@ def load_table(name_or_path: str) -> ParamTable:
         doc = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise TableError(f"{path}: not valid JSON ({e})") from None
+    if isinstance(doc, dict) and doc.get("schema") == speedfit.SCHEMA:
+        return speedfit.load(path)
     return from_json(doc)
+
+
+def gait_for_speed(speed_cm_s: float) -> TableEntry:
+    """The built-in speed fit's gait for any speed in its range (TableError outside it)."""
+    return load_table("fitted").entry(speed_cm_s)

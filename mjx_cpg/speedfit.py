@@ -1,0 +1,202 @@
+"""Gaits for any speed in range: each gene a smooth function of the walking speed.
+
+    python -m mjx_cpg.speedfit RUN_DIR [RUN_DIR ...] [--hold-out 2.5 6.5] [--out FILE]
+
+The points are the best genes of every GA run that passed its threshold (runs.jsonl of evolve
+run folders), each speed weighted alike whatever its number of passing runs. Per gene, a
+polynomial of `--degree` (default 2) in the speed is fitted by weighted least squares in the
+unit box (each gene's Table VI range mapped to [0, 1], so that one error scale fits every gene);
+K_f and xi stay Table IV's (linear between its speeds). The fit error is reported twice, per gene
+in its own units: the RMS residual over the points, and the RMS error at each speed of a fit
+made without that speed (leave one speed out). `--hold-out` keeps speeds out of the fit entirely,
+for validation walks. A gait is clipped to Table VI's box.
+
+The file written (default `fitted.json`, schema `mjx_cpg.speedfit/1`) holds the coefficients,
+the speed range fitted, the errors and the provenance (run folders, their commit and device);
+the package ships one as the built-in table `fitted` (`tables.gait_for_speed`), with a plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import functools
+import json
+import pathlib
+import sys
+
+import numpy as np
+
+from mjx_cpg import cli, tables
+from mjx_cpg.gait import GENES
+
+SCHEMA = "mjx_cpg.speedfit/1"
+DEGREE = 2
+
+
+def passed_runs(folders) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+    """(speeds (N,), genes (N, 10), provenance per folder) of the passing GA runs."""
+    speeds, genes, prov = [], [], []
+    for folder in map(pathlib.Path, folders):
+        path, config = folder / "runs.jsonl", folder / "config.json"
+        if not path.is_file() or not config.is_file():
+            raise cli.UserError(f"{folder}: not an evolve run folder with finished runs "
+                                "(runs.jsonl, config.json)")
+        cfg = json.loads(config.read_text())
+        if cfg["settings"].get("evolve", "gait") != "gait":
+            raise cli.UserError(f"{folder}: a feedback-gains search, not a gait run")
+        rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+        ok = [r for r in rows if r["passed"]]
+        speeds += [r["speed_cm_s"] for r in ok]
+        genes += [[r["best_genes"][g] for g in GENES] for r in ok]
+        prov.append({"folder": str(folder), "runs": len(rows), "passed": len(ok),
+                     "device": cfg.get("device"), "backend": cfg.get("backend"),
+                     "command": cfg.get("command"), "commit": cfg.get("commit")})
+    return np.asarray(speeds, float), np.asarray(genes, float).reshape(-1, len(GENES)), prov
+
+
+def _unit(genes):
+    return (genes - tables.GENE_LOW) / (tables.GENE_HIGH - tables.GENE_LOW)
+
+
+def _weights(speeds: np.ndarray) -> np.ndarray:
+    """Each speed weighs alike: 1 / (its number of points)."""
+    _, inverse, counts = np.unique(speeds, return_inverse=True, return_counts=True)
+    return 1.0 / counts[inverse]
+
+
+def fit_unit(speeds: np.ndarray, genes: np.ndarray, degree: int) -> np.ndarray:
+    """Coefficients (10, degree + 1), highest power first, of each gene in the unit box."""
+    if len(np.unique(speeds)) <= degree:
+        raise cli.UserError(f"a degree-{degree} fit needs more than {degree} speeds with "
+                            f"passing runs (got {len(np.unique(speeds))})")
+    w = np.sqrt(_weights(speeds))
+    vander = np.vander(speeds, degree + 1) * w[:, None]
+    coef, *_ = np.linalg.lstsq(vander, _unit(genes) * w[:, None], rcond=None)
+    return coef.T
+
+
+def evaluate_unit(coef: np.ndarray, speed) -> np.ndarray:
+    """Genes (..., 10) at `speed` from unit-box coefficients, clipped to Table VI's box."""
+    u = np.stack([np.polyval(c, np.asarray(speed, float)) for c in coef], -1)
+    return tables.GENE_LOW + np.clip(u, 0.0, 1.0) * (tables.GENE_HIGH - tables.GENE_LOW)
+
+
+def fit_errors(speeds, genes, degree: int) -> dict:
+    """Per gene, in its own units: RMS residual, and leave-one-speed-out RMS error."""
+    coef = fit_unit(speeds, genes, degree)
+    w = _weights(speeds)
+    resid = evaluate_unit(coef, speeds) - genes
+    rms = np.sqrt((w[:, None] * resid ** 2).sum(0) / w.sum())
+    loo = []
+    for v in np.unique(speeds):
+        keep = speeds != v
+        if len(np.unique(speeds[keep])) <= degree:
+            continue
+        c = fit_unit(speeds[keep], genes[keep], degree)
+        loo.append(((evaluate_unit(c, v) - genes[~keep]) ** 2).mean(0))
+    cv = np.sqrt(np.mean(loo, 0)) if loo else np.full(len(GENES), np.nan)
+    return {"rms_residual": dict(zip(GENES, rms.round(5).tolist())),
+            "leave_one_speed_out_rms": dict(zip(GENES, np.round(cv, 5).tolist())),
+            "rms_residual_unit_box": float(np.sqrt((w[:, None] * (_unit(genes) - _unit(
+                evaluate_unit(coef, speeds))) ** 2).sum() / (w.sum() * len(GENES))))}
+
+
+def fit_document(folders, hold_out=(), degree: int = DEGREE) -> dict:
+    speeds, genes, prov = passed_runs(folders)
+    held = np.isin(np.round(speeds, 6), np.round(np.asarray(hold_out, float), 6))
+    s, g = speeds[~held], genes[~held]
+    if not len(s):
+        raise cli.UserError("no passing GA run in those folders (outside --hold-out)")
+    coef = fit_unit(s, g, degree)
+    lo, hi = float(s.min()), float(s.max())
+    return {"schema": SCHEMA, "degree": degree, "speed_range_cm_s": [lo, hi],
+            "coefficients_unit_box": {name: c.tolist() for name, c in zip(GENES, coef)},
+            "fit_speeds_cm_s": sorted(set(map(float, s))), "points": int(len(s)),
+            "held_out_cm_s": sorted(set(map(float, speeds[held]))),
+            "errors": fit_errors(s, g, degree), "provenance": prov,
+            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
+class FittedTable(tables.ParamTable):
+    """A table with an entry for any speed within its fitted range (tables.load_table)."""
+
+    def __init__(self, doc: dict, source: str):
+        set_ = functools.partial(object.__setattr__, self)  # ParamTable is frozen
+        set_("doc", doc)
+        set_("range", tuple(doc["speed_range_cm_s"]))
+        set_("coef", np.asarray([doc["coefficients_unit_box"][g] for g in GENES]))
+        super().__init__(tuple(self.entry(v) for v in doc["fit_speeds_cm_s"]), source)
+
+    def entry(self, speed: float) -> tables.TableEntry:
+        lo, hi = self.range
+        if not (lo - 1e-9 <= speed <= hi + 1e-9):
+            raise tables.TableError(f"{speed:g} cm/s is outside the fitted range "
+                                    f"{lo:g}..{hi:g} cm/s")
+        k_f, xi = tables.kf_xi_for_speed(speed)
+        genes = tuple(map(float, evaluate_unit(self.coef, speed)))
+        return tables.TableEntry(float(speed), k_f, xi, genes, {"fitted": True})
+
+
+def load(path) -> FittedTable:
+    doc = json.loads(pathlib.Path(path).read_text())
+    if doc.get("schema") != SCHEMA:
+        raise tables.TableError(f"{path}: not a speed fit (schema {SCHEMA})")
+    return FittedTable(doc, f"speed fit {pathlib.Path(path).name}")
+
+
+def plot(doc: dict, folders, path) -> None:
+    """Each gene against speed: the passing runs' points and the fitted curve."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    speeds, genes, _ = passed_runs(folders)
+    table = FittedTable(doc, "")
+    v = np.linspace(*table.range, 100)
+    curve = evaluate_unit(table.coef, v)
+    fig, axes = plt.subplots(2, 5, figsize=(16, 6), sharex=True)
+    held = np.isin(speeds, doc["held_out_cm_s"])
+    for i, (ax, name) in enumerate(zip(axes.flat, GENES)):
+        ax.plot(speeds[~held], genes[~held, i], "o", ms=3, alpha=0.5, label="passing runs")
+        ax.plot(speeds[held], genes[held, i], "x", ms=5, color="C3", label="held out")
+        ax.plot(v, curve[:, i], "k-", label=f"degree-{doc['degree']} fit")
+        ax.set_title(name)
+        ax.set_ylim(tables.TABLE_VI[name])
+    for ax in axes[1]:
+        ax.set_xlabel("speed (cm/s)")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mjx_cpg.speedfit",
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("folders", nargs="+", metavar="RUN_DIR", help="evolve run folders")
+    p.add_argument("--hold-out", type=float, nargs="*", default=[], metavar="V",
+                   help="speeds left out of the fit (validate gaits there)")
+    p.add_argument("--degree", type=int, default=DEGREE, help="polynomial degree (default 2)")
+    p.add_argument("--out", default="fitted.json", help="file to write (and a .png beside)")
+    args = p.parse_args(argv)
+    if not 0 <= args.degree <= 5:
+        raise cli.UserError("--degree must be within 0..5")
+    doc = fit_document(args.folders, args.hold_out, args.degree)
+    out = pathlib.Path(args.out)
+    cli.write_atomic(out, json.dumps(doc, indent=2) + "\n")
+    plot(doc, args.folders, out.with_suffix(".png"))
+    e = doc["errors"]
+    print(f"fitted {doc['points']} runs over {len(doc['fit_speeds_cm_s'])} speeds "
+          f"({doc['speed_range_cm_s'][0]:g}..{doc['speed_range_cm_s'][1]:g} cm/s), degree "
+          f"{doc['degree']}: RMS residual {e['rms_residual_unit_box']:.3f} of the box")
+    for g in GENES:
+        print(f"  {g:6} residual {e['rms_residual'][g]:.4f}  leave-one-speed-out "
+              f"{e['leave_one_speed_out_rms'][g]:.4f}")
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli.run(main))

@@ -1,0 +1,74 @@
+"""The speed fit: genes as smooth functions of speed, a table with an entry for any speed."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mjx_cpg import cli, speedfit, tables
+from mjx_cpg.gait import GENES
+
+SPEEDS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
+
+
+def truth(v):
+    """A known quadratic per gene inside Table VI's box."""
+    u = 0.2 + 0.6 * ((np.asarray(v)[..., None] - 1) / 8) ** 2 * np.linspace(0.2, 1, len(GENES))
+    return tables.GENE_LOW + u * (tables.GENE_HIGH - tables.GENE_LOW)
+
+
+def run_folder(path, speeds, noise, seed=0, passed=True):
+    rng = np.random.default_rng(seed)
+    path.mkdir()
+    (path / "config.json").write_text(json.dumps({"settings": {"evolve": "gait"},
+                                                  "device": "cpu", "backend": "mujoco"}))
+    rows = []
+    for i, v in enumerate(speeds):
+        g = truth(v) + noise * rng.normal(size=len(GENES)) * (tables.GENE_HIGH - tables.GENE_LOW)
+        rows.append({"speed_cm_s": v, "repeat": i, "passed": passed,
+                     "best_genes": dict(zip(GENES, map(float, g)))})
+    (path / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return path
+
+
+def test_fit_recovers_smooth_genes_and_gives_any_speed_in_range(tmp_path):
+    a = run_folder(tmp_path / "a", SPEEDS, 0.01, seed=1)
+    b = run_folder(tmp_path / "b", SPEEDS + (3.0, 3.0), 0.01, seed=2)  # 3 cm/s has 4 runs
+    failed = run_folder(tmp_path / "c", (5.0,), 0.0, passed=False)
+    out = tmp_path / "fit.json"
+    assert cli.run(speedfit.main, [str(a), str(b), str(failed), "--hold-out", "6",
+                                   "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["held_out_cm_s"] == [6.0] and 6.0 not in doc["fit_speeds_cm_s"]
+    assert doc["points"] == 2 * 9 + 2 - 2  # failed runs and the held-out speed left out
+    assert doc["errors"]["rms_residual_unit_box"] < 0.02  # the noise is 1 % of the box
+    assert all(e < 0.05 * (tables.TABLE_VI[g][1] - tables.TABLE_VI[g][0])
+               for g, e in doc["errors"]["leave_one_speed_out_rms"].items())
+    t = tables.load_table(str(out))
+    e = t.entry(6.3)  # any speed in range, the held-out one too
+    np.testing.assert_allclose(e.genes, truth(6.3), atol=0.03 * (tables.GENE_HIGH -
+                                                                 tables.GENE_LOW).max())
+    assert (e.K_f, e.xi) == pytest.approx(tables.kf_xi_for_speed(6.3))
+    assert (out.with_suffix(".png")).stat().st_size > 10_000
+    with pytest.raises(tables.TableError, match="outside the fitted range"):
+        t.entry(9.5)
+
+
+def test_fitted_gaits_stay_in_the_box():
+    coef = np.zeros((len(GENES), 3))
+    coef[:, 0] = 1.0  # u = v^2: far outside [0, 1] at 9 cm/s
+    g = speedfit.evaluate_unit(coef, 9.0)
+    np.testing.assert_allclose(g, tables.GENE_HIGH)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p, "not an evolve run folder"),
+    (lambda p: run_folder(p / "x", (1.0, 5.0), 0.0), "needs more than 2 speeds"),
+    (lambda p: run_folder(p / "x", SPEEDS, 0.0, passed=False), "no passing GA run"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, make, message):
+    folder = make(tmp_path)
+    assert cli.run(speedfit.main, [str(folder), "--out", str(tmp_path / "f.json")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "f.json").exists()

@@ -3,7 +3,7 @@
 Each experiment writes PNGs and the numbers behind them (CSV or JSON) into
 runs/experiments/<name>-<id>/ (or --out); `--list` lists them. Sweeps are one batched walk
 (MJX-Warp on an NVIDIA GPU, C MuJoCo on every CPU core elsewhere); `--quick` shortens the walks
-for a CPU. Done so far (the others of the paper, Figs. 3 and 8-11 and Table VII, are not yet):
+for a CPU. Done so far (the others of the paper, Figs. 3 and 8-11, are not yet):
 * cpg (Fig. 2): the four CPG outputs over time.
 * xi-sweep (Fig. 4): straight-line velocity against xi, 0 to 2.5 in 26 steps, falls marked.
 * kf-sweep (Fig. 6): velocity against K_f from 0.5 to 1.2 (the paper's gaits use 0.60-1.00).
@@ -11,6 +11,8 @@ for a CPU. Done so far (the others of the paper, Figs. 3 and 8-11 and Table VII,
   footprints of the left (blue) and right (red) soles from above, to scale.
 * turning (Fig. 7): turning in place (xi = 0) counterclockwise, k5 = 0.5: the torso path and
   footprints from above and the heading over time; the turning rate against k5, both signs.
+* table-vii (Tables IV and VII): the gaits of a table (an evolve run's table.json) beside the
+  paper's, each walked, with its measured speed and fitness.
 """
 
 from __future__ import annotations
@@ -275,6 +277,67 @@ def turning_in_place(ctx: Context) -> dict:
     return {"k5": k5.tolist(), "turning_rate_deg_s": rate.round(3).tolist(),
             "fell": fell.tolist(), "heading_after_walk_deg": float(np.rad2deg(yaw[-1] - yaw[0])),
             "footprints": len(prints), "sides": "".join(p[0] for p in prints)}
+
+
+@experiment("table-vii", "Tables IV and VII: a table's gaits beside the paper's, each walked")
+def table_vii(ctx: Context) -> dict:
+    """Every gait of --table (an evolve run's table.json) and of the paper's Table VII, walked
+    in one batch for 30 s (10 with --quick): measured speed and fitness beside the genes."""
+    import jax
+
+    from mjx_cpg import controller, fitness, gait, metrics, population, rollout
+
+    duration = 10.0 if ctx.quick else 30.0
+    sets = {"table": tables.load_table(ctx.table).entries, "paper": tables.paper_table().entries}
+    entries = [(k, e) for k, es in sets.items() for e in es]
+    ctx.say(f"{len(entries)} gaits, {duration:g} s walks, one batch ({ctx.impl})")
+    arr = lambda f: np.asarray([f(e) for _, e in entries], np.float32)  # noqa: E731
+    inds = controller.Individual.build(arr(lambda e: e.genes), arr(lambda e: e.xi),
+                                       arr(lambda e: e.K_f))
+    speeds = arr(lambda e: e.speed_cm_s)
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=duration), impl=ctx.impl)
+    r = ev.evaluate(inds, speeds)
+    q = jax.tree.map(np.asarray, metrics.derived(r.metrics, duration))
+    rows = [{"from": k, "speed_cm_s": e.speed_cm_s, "K_f": e.K_f, "xi": e.xi,
+             **dict(zip(gait.GENES, map(float, e.genes))),
+             "measured_cm_s": round(float(q["velocity_cm_s"][i]), 3),
+             "fell": bool(q["fell"][i]), "fitness": round(float(r.fitness[i]), 3),
+             "reason": fitness.REASONS[int(r.reason[i])]} for i, (k, e) in enumerate(entries)]
+    cols = ["from", "speed_cm_s", "K_f", "xi", *gait.GENES, "measured_cm_s", "fell", "fitness",
+            "reason"]
+    (ctx.out / "table-vii.csv").write_text("\n".join(
+        [",".join(cols)] + [",".join(str(row[c]) for c in cols) for row in rows]) + "\n")
+    fmt = lambda x: f"{x:.4f}" if isinstance(x, float) else str(x)  # noqa: E731
+    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    md += ["| " + " | ".join(fmt(row[c]) for c in cols) + " |" for row in rows]
+    (ctx.out / "table-vii.md").write_text("\n".join(md) + "\n")
+    plt = _plt()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    for k, marker in (("table", "o"), ("paper", "s")):
+        sel = [row for row in rows if row["from"] == k]
+        v = [row["speed_cm_s"] for row in sel]
+        ax.plot(v, [row["measured_cm_s"] for row in sel], marker + "-", label=f"{k}")
+        for row in sel:
+            if row["fell"]:
+                ax.plot(row["speed_cm_s"], row["measured_cm_s"], "rx", ms=10)
+        low, high = tables.GENE_LOW, tables.GENE_HIGH
+        for row in sel:
+            u = (np.asarray([row[g] for g in gait.GENES]) - low) / (high - low)
+            bx.plot(range(len(gait.GENES)), u, marker, ls="-" if k == "table" else ":",
+                    color=plt.cm.viridis(row["speed_cm_s"] / 10), ms=4, alpha=0.8)
+    lim = max(row["speed_cm_s"] for row in rows) + 1
+    ax.plot([0, lim], [0, lim], "k:", lw=0.7, label="requested")
+    ax.set(xlabel="requested speed (cm/s)", ylabel="measured speed (cm/s)",
+           title=f"{duration:g} s walks ({ctx.impl}); x: fell")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    bx.set_xticks(range(len(gait.GENES)), gait.GENES, fontsize=8)
+    bx.set(ylabel="gene in Table VI's box (0..1)",
+           title="genes: table (solid) and paper (dotted), colour = speed")
+    fig.tight_layout()
+    fig.savefig(ctx.out / "table-vii.png", dpi=100)
+    plt.close(fig)
+    return {"rows": rows, "duration_s": duration}
 
 
 def parser() -> argparse.ArgumentParser:

@@ -64,3 +64,20 @@ def test_unknown_experiment_is_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown experiment 'fig99'" in err[0]
     assert not (tmp_path / "x").exists()
+
+
+def test_table_vii_walks_a_table_beside_the_papers(tmp_path):
+    """The paper's own table as --table: both halves walk the same gaits alike, and the
+    measured speed rises with the requested one."""
+    out = tmp_path / "t7"
+    assert experiments.main(["table-vii", "--quick", "--backend", "mujoco", "--out",
+                             str(out)]) == 0
+    rows = json.loads((out / "result.json").read_text())["rows"]
+    ours = [r for r in rows if r["from"] == "table"]
+    paper = [r for r in rows if r["from"] == "paper"]
+    assert len(ours) == len(paper) == 5
+    assert [r["measured_cm_s"] for r in ours] == [r["measured_cm_s"] for r in paper]
+    v = [r["measured_cm_s"] for r in paper]
+    assert v == sorted(v) and v[-1] > 3 * v[0]
+    assert (out / "table-vii.png").stat().st_size > 10_000
+    assert (out / "table-vii.md").read_text().count("\n") == 2 + len(rows)

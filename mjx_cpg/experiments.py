@@ -3,8 +3,10 @@
 Each experiment writes PNGs and the numbers behind them (CSV or JSON) into
 runs/experiments/<name>-<id>/ (or --out); `--list` lists them. Sweeps are one batched walk
 (MJX-Warp on an NVIDIA GPU, C MuJoCo on every CPU core elsewhere); `--quick` shortens the walks
-for a CPU. Done so far (the others of the paper, Figs. 3 and 8-11, are not yet):
+for a CPU. Done so far (the push figures, Figs. 8-11, are not yet):
 * cpg (Fig. 2): the four CPG outputs over time.
+* workspace (Fig. 3): the workspace crossed with feedback and in open loop: torso path over the
+  terrain, pitch, a strip of snapshots.
 * xi-sweep (Fig. 4): straight-line velocity against xi, 0 to 2.5 in 26 steps, falls marked.
 * kf-sweep (Fig. 6): velocity against K_f from 0.5 to 1.2 (the paper's gaits use 0.60-1.00).
 * footsteps (Fig. 5): xi changed online from 0.676 to 2.176 halfway through one walk; the
@@ -277,6 +279,75 @@ def turning_in_place(ctx: Context) -> dict:
     return {"k5": k5.tolist(), "turning_rate_deg_s": rate.round(3).tolist(),
             "fell": fell.tolist(), "heading_after_walk_deg": float(np.rad2deg(yaw[-1] - yaw[0])),
             "footprints": len(prints), "sides": "".join(p[0] for p in prints)}
+
+
+def _walk(ctx: Context, duration: float, feedback_on: str, world_name: str):
+    """One recorded walk of the entry in C MuJoCo (evaluate.py): (result, Record, model)."""
+    from mjx_cpg import evaluate, feedback, world
+
+    terrain, slope = world.parse_world(world_name)
+    req = evaluate.Request(ctx.table, ctx.speed, duration, "mujoco",
+                           feedback.Switches.parse(feedback_on), world=world_name,
+                           terrain=terrain, slope_deg=slope)
+    return evaluate.evaluate(req)
+
+
+def _pitch_deg(qpos: np.ndarray) -> np.ndarray:
+    """The torso's pitch (rotation about y, + = leaning forward) from its free-joint quaternion."""
+    w, x, y, z = qpos[:, 3:7].T
+    return np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1, 1)))
+
+
+@experiment("workspace", "Fig. 3: the workspace crossed with feedback; snapshots, path, pitch")
+def workspace(ctx: Context) -> dict:
+    """The workspace (flat, a 10-degree ascent, a top, a descent) walked for 60 s (25 s with
+    --quick) with every feedback controller and the entry's gains, and in open loop: the torso
+    path over the terrain's profile, pitch over time, a strip of snapshots of the closed loop."""
+    from mjx_cpg import video, world
+
+    duration = 25.0 if ctx.quick else 60.0
+    walks = {}
+    for label, fb in (("feedback", "all"), ("open loop", "none")):
+        ctx.say(f"{label}: {duration:g} s on the workspace (C MuJoCo)")
+        result, rec, m = _walk(ctx, duration, fb, "workspace")
+        walks[label] = (result, np.asarray(rec.qpos), m)
+    dt = 0.01
+    finish = world.WORKSPACE.finish_x
+    plt = _plt()
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 6))
+    xs = np.linspace(-0.2, finish + 0.3, 300)
+    ax.fill_between(xs, np.asarray(world.surface_height("workspace", xs)), -0.05,
+                    color="0.85", label="terrain")
+    summary = {}
+    for label, (result, qpos, _) in walks.items():
+        t = np.arange(1, len(qpos) + 1) * dt
+        fell = result.get("fall_time_s")
+        up = t < (fell if fell is not None else np.inf)
+        ax.plot(qpos[up, 0], qpos[up, 2], lw=1, label=f"torso, {label}")
+        bx.plot(t[up], _pitch_deg(qpos)[up], lw=0.8, label=label)
+        crossed = bool(np.any(qpos[up, 0] >= finish))
+        summary[label] = {"crossed": crossed, "fell_s": fell,
+                          "farthest_x_m": round(float(qpos[up, 0].max()), 3),
+                          "time_to_cross_s": (round(float(t[up][qpos[up, 0] >= finish][0]), 2)
+                                              if crossed else None)}
+        ctx.write_csv(f"path-{label.replace(' ', '-')}.csv", "t,x,y,z,pitch_deg",
+                      [t, qpos[:, 0], qpos[:, 1], qpos[:, 2], _pitch_deg(qpos)])
+    ax.axvline(finish, color="k", ls=":", lw=0.7, label="finish")
+    ax.set(xlabel="x (m)", ylabel="height (m)", title=f"{ctx.table} {ctx.speed:g} cm/s gait "
+           "on the workspace (C MuJoCo)")
+    ax.legend(fontsize=8)
+    bx.set(xlabel="time (s)", ylabel="torso pitch (deg, + forward)")
+    bx.legend(fontsize=8)
+    bx.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "workspace.png", dpi=100)
+    plt.close(fig)
+    _, qpos, m = walks["feedback"]
+    fell = walks["feedback"][0].get("fall_time_s") or duration
+    times = np.round(np.linspace(0, min(fell, duration), 6), 1)
+    video.write_strip(m, qpos, dt, times, ctx.out / "workspace-snapshots.png")
+    return {"duration_s": duration, "finish_x_m": finish, "walks": summary,
+            "snapshot_times_s": times.tolist()}
 
 
 @experiment("table-vii", "Tables IV and VII: a table's gaits beside the paper's, each walked")

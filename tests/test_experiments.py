@@ -81,3 +81,17 @@ def test_table_vii_walks_a_table_beside_the_papers(tmp_path):
     assert v == sorted(v) and v[-1] > 3 * v[0]
     assert (out / "table-vii.png").stat().st_size > 10_000
     assert (out / "table-vii.md").read_text().count("\n") == 2 + len(rows)
+
+
+def test_workspace_draws_path_pitch_and_snapshots(tmp_path):
+    out, r = run("workspace", tmp_path)
+    assert set(r["walks"]) == {"feedback", "open loop"}
+    for label, w in r["walks"].items():
+        path = np.loadtxt(out / f"path-{label.replace(' ', '-')}.csv", delimiter=",",
+                          skiprows=1)
+        assert path.shape == (2500, 5)
+        if w["fell_s"] is None:  # it climbed the ascent: the torso rose with the terrain
+            assert w["farthest_x_m"] > 0.6 and path[:, 3].max() > path[0, 3] + 0.04
+    assert (out / "workspace.png").stat().st_size > 20_000
+    assert (out / "workspace-snapshots.png").stat().st_size > 50_000
+    assert r["snapshot_times_s"][0] == 0.0 and len(r["snapshot_times_s"]) == 6

@@ -3,7 +3,7 @@
 Each experiment writes PNGs and the numbers behind them (CSV or JSON) into
 runs/experiments/<name>-<id>/ (or --out); `--list` lists them. Sweeps are one batched walk
 (MJX-Warp on an NVIDIA GPU, C MuJoCo on every CPU core elsewhere); `--quick` shortens the walks
-for a CPU. Done so far (the push figures, Figs. 8-11, are not yet):
+for a CPU:
 * cpg (Fig. 2): the four CPG outputs over time.
 * workspace (Fig. 3): the workspace crossed with feedback and in open loop: torso path over the
   terrain, pitch, a strip of snapshots.
@@ -13,6 +13,8 @@ for a CPU. Done so far (the push figures, Figs. 8-11, are not yet):
   footprints of the left (blue) and right (red) soles from above, to scale.
 * turning (Fig. 7): turning in place (xi = 0) counterclockwise, k5 = 0.5: the torso path and
   footprints from above and the heading over time; the turning rate against k5, both signs.
+* push (Figs. 8-11): the paper's head push without, with in open loop and with phase resetting:
+  the accelerometer at 500 Hz (2 ms physics steps), the CPG outputs, snapshot strips.
 * table-vii (Tables IV and VII): the gaits of a table (an evolve run's table.json) beside the
   paper's, each walked, with its measured speed and fitness.
 """
@@ -348,6 +350,114 @@ def workspace(ctx: Context) -> dict:
     video.write_strip(m, qpos, dt, times, ctx.out / "workspace-snapshots.png")
     return {"duration_s": duration, "finish_x_m": finish, "walks": summary,
             "snapshot_times_s": times.tolist()}
+
+
+PUSH_TIMESTEP_S = 0.002  # physics step of the push walks: accelerometer samples at 500 Hz
+
+
+def _push_walks(ctx: Context, duration: float, switches, gains, forces):
+    """Walks of the entry in C MuJoCo at a 2 ms physics step, one per head-push force (the
+    paper's push otherwise), recorded with the accelerometer at every physics step."""
+    import jax
+
+    from mjx_cpg import controller, robot, rollout, world
+
+    m = robot.load_model(imu=True)
+    m.opt.timestep = PUSH_TIMESTEP_S
+    idx = robot.RobotIndex.resolve(m)
+    e = ctx.entry
+    one_each = world.pushes(*[world.push(**{**world.PAPER_PUSH, "force_n": f}) for f in forces])
+    push = jax.tree.map(lambda a: a[:, None], one_each)  # (robots, K = 1)
+    inds = controller.Individual.build(np.tile(np.asarray(e.genes, np.float32), (len(forces), 1)),
+                                       e.xi, e.K_f, gains=gains, push=push)
+    sc = rollout.Scenario(duration=duration, feedback=switches)
+    acc, rec = rollout.walk_mujoco(m, idx, inds, sc, record=True, substep_accel=True)
+    return acc, rec, m
+
+
+@experiment("push", "Figs. 8-11: a head push, open loop and with phase resetting")
+def push(ctx: Context) -> dict:
+    """The paper's push (25 N for 0.1 s from the left, at its gait event after 10 s): the
+    accelerometer at 500 Hz without a push, with it in open loop and with phase resetting (the
+    hand-set gains; Fig. 8); the CPG outputs without and with the reset (Fig. 9); snapshot
+    strips of both (Figs. 10 and 11); detection and reset instants marked."""
+    import jax
+
+    from mjx_cpg import feedback, metrics, video, world
+
+    duration = 14.0 if ctx.quick else 20.0
+    force = 25.0
+    ctx.say(f"open loop, without and with the push: {duration:g} s, 2 ms steps (C MuJoCo)")
+    acc_o, rec_o, m = _push_walks(ctx, duration, feedback.Switches(), None, (0.0, force))
+    ctx.say("phase resetting, with the push")
+    acc_r, rec_r, _ = _push_walks(ctx, duration, feedback.Switches(reset=True),
+                                  feedback.load_gains(feedback.HAND_SET), (force,))
+    onset = float(np.asarray(acc_o.push_onset)[1, 0])
+    dt = 0.01
+    walks = {"no push": (acc_o, rec_o, 0), "push, open loop": (acc_o, rec_o, 1),
+             "push, phase resetting": (acc_r, rec_r, 0)}
+    lo, hi = onset - 1.0, min(duration, onset + 3.0)
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    summary, csv = {}, {}
+    for label, (acc, rec, i) in walks.items():
+        a = np.asarray(rec.substep_accel)[i].reshape(-1, 3)
+        t = np.arange(len(a)) * PUSH_TIMESTEP_S
+        w = (t >= lo) & (t <= hi)
+        csv[label] = (t[w], a[w])
+        for k, ax in enumerate(axes):
+            ax.plot(t[w], a[w, k], lw=0.7, label=label)
+        q = metrics.summary(jax.tree.map(lambda x: np.asarray(x)[i], acc), duration)
+        tr = rec.trace
+        det = np.flatnonzero(np.asarray(tr.detected)[i]) * dt
+        rst = np.flatnonzero(np.asarray(tr.reset)[i]) * dt
+        summary[label] = {"fell": q["fell"], "fall_time_s": q["fall_time_s"],
+                          "detected_s": det.round(3).tolist(), "reset_s": rst.round(3).tolist()}
+        if label == "push, phase resetting":
+            for ax in axes:
+                for x in det:
+                    ax.axvline(x, color="C2", ls="--", lw=0.8)
+                for x in rst:
+                    ax.axvline(x, color="C3", ls="-.", lw=0.8)
+    for k, ax in enumerate(axes):
+        ax.axvspan(onset, onset + world.PAPER_PUSH["duration_s"], color="0.85")
+        ax.set_ylabel(f"accel {'xyz'[k]} (m/s^2)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time (s); grey: the push, dashed: detection, dash-dot: reset")
+    axes[0].set_title(f"{ctx.table} {ctx.speed:g} cm/s gait, {force:g} N head push from the "
+                      "left, accelerometer at 500 Hz (C MuJoCo)")
+    fig.tight_layout()
+    fig.savefig(ctx.out / "push-accelerometer.png", dpi=100)
+    plt.close(fig)
+    t0, a0 = csv["no push"]
+    ctx.write_csv("push-accelerometer.csv", "t,ax_none,ay_none,az_none,ax_open,ay_open,az_open,"
+                  "ax_reset,ay_reset,az_reset", [t0, a0, csv["push, open loop"][1],
+                                                 csv["push, phase resetting"][1]])
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    for ax, (label, (acc, rec, i)) in zip(axes, list(walks.items())[1:]):
+        y = np.asarray(rec.trace.y)[i]
+        t = np.arange(1, len(y) + 1) * dt
+        w = (t >= lo) & (t <= hi)
+        ax.plot(t[w], y[w], lw=0.9)
+        ax.axvspan(onset, onset + world.PAPER_PUSH["duration_s"], color="0.85")
+        for x in summary[label]["reset_s"]:
+            ax.axvline(x, color="C3", ls="-.", lw=0.8)
+        ax.set(ylabel="CPG outputs", title=label)
+        ax.legend(["y1", "y2", "y3", "y4"], fontsize=7, ncol=4, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(ctx.out / "push-cpg.png", dpi=100)
+    plt.close(fig)
+    times = np.round(onset + np.array([-0.5, 0.05, 0.5, 1.0, 1.5, 2.5]), 2)  # 0.05: its peak
+    for label, name in (("push, open loop", "push-open-loop-snapshots.png"),
+                        ("push, phase resetting", "push-reset-snapshots.png")):
+        acc, rec, i = walks[label]
+        video.write_strip(m, np.asarray(rec.qpos)[i], dt, times, ctx.out / name,
+                          push_force=np.asarray(rec.push_force)[i], head_body=m.body("Head").id)
+    return {"duration_s": duration, "force_n": force, "push_onset_s": round(onset, 3),
+            "timestep_s": PUSH_TIMESTEP_S, "accelerometer_hz": 1 / PUSH_TIMESTEP_S,
+            "walks": summary, "snapshot_times_s": times.tolist()}
 
 
 @experiment("table-vii", "Tables IV and VII: a table's gaits beside the paper's, each walked")

@@ -61,6 +61,8 @@ class Record:
     qpos: jax.Array  # (n, nq)
     trace: controller.Trace  # leaves (n, ...)
     push_force: jax.Array  # (n, 3) force on the head over the tick, N (world frame)
+    substep_accel: jax.Array | None = None  # (n, n_substeps, 3) accelerometer at every
+    #       physics step: [k, j] at time k * control_dt + j * timestep (walk_mujoco)
 
 
 @jax.tree_util.register_dataclass
@@ -258,13 +260,15 @@ def _decided_b(decided):
 
 def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
                 scenario: Scenario, threads: int | None = None, record: bool = False,
-                decided=None, segment_ticks: int | None = None, stats: dict | None = None):
+                decided=None, segment_ticks: int | None = None, stats: dict | None = None,
+                substep_accel: bool = False):
     """Walk a batch of robots (leading axis of `inds`) in C MuJoCo on `threads` cores.
     Returns (Metrics, Record or None), batched; the controller and metrics run on the CPU.
     With `decided` (Metrics -> bool per robot, jittable), every `segment_ticks` ticks the robots
     it marks stop: the batch steps only the others (bit-identical to stepping all of them), and
     a stopped robot keeps the metrics it had then. `stats`, if given, receives the fraction of
-    robot-ticks stepped ("simulated_fraction")."""
+    robot-ticks stepped ("simulated_fraction"). `substep_accel` (with `record`, a model with
+    an IMU) also records the accelerometer after every physics step, not only every tick."""
     from mujoco import batch
 
     pop = jax.tree.leaves(inds)[0].shape[0]
@@ -292,21 +296,31 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
             st, c, force, trace = tick_b(inds, st, arrays(), k, stopped)
             ctrl[:] = np.asarray(c)
             xfrc[:, idx.head_body, :3] = np.asarray(force)
-            b.step(ids, nstep=n_sub)
+            sub = []
+            if substep_accel:  # one physics step at a time: the same steps; the sensors after
+                # step j describe the state before it, at tick time + j physics steps
+                sensordata = fields[OBSERVED_FIELDS.index("sensordata")]
+                for _ in range(n_sub):
+                    b.step(ids, nstep=1)
+                    sub.append(np.array(sensordata[:, idx.accel_adr:idx.accel_adr + 3]))
+            else:
+                b.step(ids, nstep=n_sub)
             stepped += pop if ids is None else len(ids)
             if record:
                 recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
-                             jax.device_get(trace), np.asarray(force)))
+                             jax.device_get(trace), np.asarray(force), np.stack(sub, 1)
+                             if sub else None))
         if stats is not None:
             stats["simulated_fraction"] = stepped / (pop * n)
         acc = finish_b(inds, st, arrays(), stopped)
     acc = dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(b.warning))
     rec = None
     if record:
-        qpos, traces, force = zip(*recs)
+        qpos, traces, force, sub = zip(*recs)
         rec = Record(qpos=np.stack(qpos, 1),
                      trace=jax.tree.map(lambda *a: np.stack(a, 1), *traces),
-                     push_force=np.stack(force, 1))
+                     push_force=np.stack(force, 1),
+                     substep_accel=np.stack(sub, 1) if substep_accel else None)
     return acc, rec
 
 

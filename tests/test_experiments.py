@@ -95,3 +95,18 @@ def test_workspace_draws_path_pitch_and_snapshots(tmp_path):
     assert (out / "workspace.png").stat().st_size > 20_000
     assert (out / "workspace-snapshots.png").stat().st_size > 50_000
     assert r["snapshot_times_s"][0] == 0.0 and len(r["snapshot_times_s"]) == 6
+
+
+def test_push_is_survived_with_phase_resetting_and_sampled_at_500_hz(tmp_path):
+    out, r = run("push", tmp_path)
+    w = r["walks"]
+    assert not w["no push"]["fell"] and not w["push, phase resetting"]["fell"]
+    assert w["push, open loop"]["fell"]  # the paper's Figs. 10 and 11
+    onset = r["push_onset_s"]
+    det, rst = w["push, phase resetting"]["detected_s"], w["push, phase resetting"]["reset_s"]
+    assert det and rst and onset <= det[0] <= rst[0] < onset + 0.3
+    a = np.loadtxt(out / "push-accelerometer.csv", delimiter=",", skiprows=1)
+    assert np.allclose(np.diff(a[:, 0]), 0.002) and a.shape[1] == 10  # 500 Hz, three walks
+    for name in ("push-accelerometer.png", "push-cpg.png", "push-open-loop-snapshots.png",
+                 "push-reset-snapshots.png"):
+        assert (out / name).stat().st_size > 20_000

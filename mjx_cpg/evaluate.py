@@ -75,6 +75,8 @@ def parser() -> argparse.ArgumentParser:
                    help="write per tick: t, y1..y4, theta_hat, F_L, F_R, mu_X, accelerometer x/y/z, "
                         "the modulated xi and bias1, push signal, push detected, reset")
     p.add_argument("--video", metavar="PATH", help="render the walk offscreen into this .mp4")
+    p.add_argument("--strip", metavar="PATH",
+                   help="six snapshots of the walk, evenly spaced from start to end, as one PNG")
     p.add_argument("--plot", metavar="PATH",
                    help="plot the torso path and distance, and the controller's signals (PNG)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -155,7 +157,7 @@ def resolve(args) -> Request:
             world.parse_push(text)
     except ValueError as e:
         raise cli.UserError(str(e)) from None
-    for path in (args.video, args.plot, args.trace):
+    for path in (args.video, args.plot, args.trace, args.strip):
         if path:
             cli.writable_file(path)
     if args.radius is not None:  # last: it may walk the curve first
@@ -277,6 +279,14 @@ def main(argv: list[str] | None = None) -> int:
                                              push_force=np.asarray(rec.push_force),
                                              slope_deg=req.slope_deg, head_body=m.body("Head").id)
         result["video"] = args.video
+    if args.strip:
+        from mjx_cpg.video import write_strip
+
+        qpos = np.asarray(rec.qpos)
+        write_strip(m, qpos, dt, np.round(np.linspace(0, len(qpos) * dt, 6), 1), args.strip,
+                    push_force=np.asarray(rec.push_force), slope_deg=req.slope_deg,
+                    head_body=m.body("Head").id)
+        result["strip"] = args.strip
     print(json.dumps(result) if args.json else report(result))
     return 0
 

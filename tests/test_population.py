@@ -127,7 +127,7 @@ def test_out_of_memory_halves_the_chunk_once_and_frees_the_failed_one(evaluator,
         def walk(inds):
             if chunk > 2:
                 raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating")
-            return batch.metrics, jnp.zeros(len(genes), bool), None
+            return batch.metrics, jnp.zeros(len(genes), bool)
 
         evaluator._cache[(key[0], chunk, key)] = walk
         return walk

@@ -146,9 +146,9 @@ def test_path_length_follows_a_swaying_arc_not_its_sway():
 
 
 def test_evaluate_json_output(capsys, tmp_path):
-    video, plot = tmp_path / "walk.mp4", tmp_path / "walk.png"
+    video, plot, strip = tmp_path / "walk.mp4", tmp_path / "walk.png", tmp_path / "strip.png"
     assert evaluate.main(["paper", "--speed", "5", "--duration", "2", "--json",
-                          "--video", str(video), "--plot", str(plot)]) == 0
+                          "--video", str(video), "--plot", str(plot), "--strip", str(strip)]) == 0
     r = json.loads(capsys.readouterr().out)
     for key, kind in (("velocity_cm_s", float), ("distance_m", float),
                       ("lateral_deviation_m", float), ("fell", bool),
@@ -157,6 +157,7 @@ def test_evaluate_json_output(capsys, tmp_path):
     assert r["fall_time_s"] is None and r["fell"] is False
     assert r["video_frames"] == 50  # 2 s at 25 fps
     assert video.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
+    assert r["strip"] == str(strip) and strip.stat().st_size > 50_000
 
 
 @pytest.mark.parametrize("args, message", [

@@ -1,7 +1,7 @@
 """Survivor compaction: robots whose score is decided stop being walked, and every score is the
-one the whole walk gives (C MuJoCo: bit for bit; MJX-JAX: within batch composition's rounding).
-The MJX-Warp path (shared contact buffers taken from each bucket's initial data) is measured on
-the GPU: benchmarks/generations.py --check."""
+one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX: test_population.py (within batch
+composition's rounding); sharded: test_sharding.py. The MJX-Warp path (shared contact buffers
+taken from each bucket's initial data) is checked on the GPU: benchmarks/generations.py --check."""
 
 import jax
 import numpy as np
@@ -52,22 +52,3 @@ def test_c_mujoco_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     # one dropped for its lean: in the whole walk it went on to fall (a later reason)
     lean = rb == fitness.REASONS.index("torso_inclination")
     assert (ra[lean] != 0).all() and (fa[lean] == fitness.FLOOR).all()
-
-
-def test_mjx_compacted_walk_scores_like_the_whole_walk():
-    """Two buckets (8 robots; after 1 s, when five have fallen, 4): two compiled segments."""
-    g = genes(6)
-    ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax")
-    plain = ev.evaluate(g, SPEED)
-    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))
-    (fa, ra), (fb, rb) = scores(plain), scores(comp)
-    assert ev.simulated_fraction == pytest.approx(0.75)
-    assert ((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).all()
-    # batch composition changes float32 sums: the tolerance of test_population's vmapped-alone
-    np.testing.assert_allclose(fa, fb, atol=1e-4)
-    np.testing.assert_allclose(np.asarray(plain.metrics.last_pos)[ra == 0],
-                               np.asarray(comp.metrics.last_pos)[rb == 0], atol=1e-3)
-    fell = np.isfinite(np.asarray(comp.metrics.fall_time))
-    assert fell.any()
-    np.testing.assert_allclose(np.asarray(plain.metrics.fall_time)[fell],
-                               np.asarray(comp.metrics.fall_time)[fell], atol=0.011)

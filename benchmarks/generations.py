@@ -23,7 +23,6 @@ import pathlib
 import sys
 import time
 
-import jax
 import numpy as np
 
 import records  # benchmarks/ is the script's folder

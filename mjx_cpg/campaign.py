@@ -68,12 +68,16 @@ class Campaign:
         self.cfg = ga_config(self.s, self.obj)
         self.ev = _evaluator(self.obj.scenario(), self.impl, self.s["chunk"], devices)
         self.ask, self.tell = objectives.steps(self.obj, self.cfg)
-        # compaction reads the batch on every host alike only within one process
-        self.compaction = (self.obj.compaction(self.s["segment"])
-                           if self.s["segment"] > 0 and jax.process_count() == 1 else None)
         self.quiet = quiet
         self.root = jax.random.key(self.s["seed"])
         self.robots = self.cfg.population * self.obj.cases  # walked per run and generation
+        # compaction needs one process (its host reads every robot's decision); one bucket
+        # ladder, from the largest walk, for every walk: no new programs as runs stop
+        self.compaction = None
+        if self.s["segment"] > 0 and jax.process_count() == 1:
+            largest = min(self.runs_per_walk(), len(self.tasks())) * self.robots
+            self.compaction = dataclasses.replace(self.obj.compaction(self.s["segment"]),
+                                                  top=largest)
 
     def tasks(self):
         return [(v, r) for v in self.s["speed"] for r in range(self.s["repeats"])]
@@ -82,6 +86,7 @@ class Campaign:
         done = {(d["speed_cm_s"], d["repeat"]): d
                 for d in multihost.share(lambda: self.folder.read_lines("runs.jsonl"))}
         live = [self.start(v, r) for v, r in self.tasks() if (v, r) not in done]
+        self._trim(done, live)
         with _progress(len(self.tasks()) * self.cfg.generations, self.quiet) as bar:
             bar.update(sum(d["generations"] for d in done.values())
                        + sum(int(run.state.generation) for run in live))
@@ -111,12 +116,15 @@ class Campaign:
         ckpt = Checkpoints(self.folder.checkpoints(speed, repeat))
         state = self.obj.first(ga.init(jax.random.fold_in(key, 0), self.cfg), speed)
         state = ckpt.latest(state) or state
-        self._trim_log(speed, repeat, int(state.generation))
         return GARun(speed, repeat, key, state, self.obj.template(self.ev, state, speed), ckpt)
 
+    def runs_per_walk(self) -> int:
+        """GA runs walked in one call: at most `batch_robots` robots, at least one run."""
+        return max(1, self.s["batch_robots"] // self.robots)
+
     def groups(self, live: list[GARun]) -> list[list[GARun]]:
-        """The live runs in walks of at most `batch_robots` robots (at least one run each)."""
-        per = max(1, self.s["batch_robots"] // self.robots)
+        """The live runs in walks of `runs_per_walk`."""
+        per = self.runs_per_walk()
         return [live[i:i + per] for i in range(0, len(live), per)]
 
     def generation(self, group: list[GARun], bar) -> None:
@@ -188,15 +196,17 @@ class Campaign:
             "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
 
-    def _trim_log(self, speed, repeat, generation) -> None:
-        """Drop log lines of generations after the checkpoint (a kill between log and save)."""
+    def _trim(self, done: dict, live: list[GARun]) -> None:
+        """On resume, the line files as the checkpoints left them: runs.jsonl without a line
+        cut short by a kill, log.jsonl without generations after a live run's checkpoint (a
+        kill between its log line and its save)."""
         if not self.folder.writer:
             return
-        lines = self.folder.read_lines("log.jsonl")
-        keep = [r for r in lines if not (r["speed_cm_s"] == speed and r["repeat"] == repeat
-                                         and r["generation"] > generation)]
-        if len(keep) != len(lines) or (self.folder.path / "log.jsonl").exists():
-            self.folder.rewrite_lines("log.jsonl", keep)
+        self.folder.rewrite_lines("runs.jsonl", list(done.values()))
+        at = {(r.speed, r.repeat): int(r.state.generation) for r in live}
+        keep = [x for x in self.folder.read_lines("log.jsonl")
+                if x["generation"] <= at.get((x["speed_cm_s"], x["repeat"]), x["generation"])]
+        self.folder.rewrite_lines("log.jsonl", keep)
 
     # -- outputs ----------------------------------------------------------------------------
 

@@ -12,11 +12,12 @@ scenario set `--worlds` in the same batched walk (objectives.py); the table writ
 table with the searched entries' `feedback` blocks.
 
 Everything goes into a run folder, written as it happens so a killed run loses at most the
-generation in flight: config.json, log.jsonl (one line per generation), checkpoints/ (orbax, after
-every generation), runs.jsonl (one line per finished GA run), table.json and table.csv (after every
-speed), fitness.png, and walk_v<speed>.mp4 of each table gait when offscreen rendering works.
-`--resume RUN_DIR` continues a killed run from its last checkpoint, with its own settings; the
-result is the same as that of an uninterrupted run on the same device.
+generation in flight (runfolder.py): config.json, log.jsonl (one line per generation of each GA
+run), checkpoints/ (orbax, after every generation), runs.jsonl (one line per finished GA run),
+table.json and table.csv (whenever a GA run finishes), fitness.png, and walk_v<speed>.mp4 of each
+table gait when offscreen rendering works. `--resume RUN_DIR` continues a killed run from its
+last checkpoints, with its own settings; the table is that of an uninterrupted run on the same
+device (C MuJoCo: bit for bit; MJX: up to the rounding of another batch composition).
 
 Each generation's batched walk is spread over every GPU jax sees (population.py). With
 `--distributed`, one process per host runs under `jax.distributed` and the walk spans the GPUs of
@@ -49,9 +50,9 @@ DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 
             "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
             "batch_robots": 240_000}
 PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
-OLDER_RUNS = {"world": "flat", "evolve": "gait", "table": "paper", "worlds": ["search"],
-              "feedback": "all", "patience": 3, "segment": 0.0,
-              "batch_robots": 240_000}  # options a run folder from before them walked as
+OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", "feedback",
+                                           "patience", "batch_robots")},
+              "segment": 0.0}  # what a run folder from before these options walked with
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
 
@@ -87,7 +88,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--paper", action="store_true",
                    help="the paper's whole protocol: speeds 1 3 5 7 9, 50 GA runs each, 12,000 "
                         "robots x 30 s, at most 8 generations, threshold 2.4, the median table "
-                        "(Table VII); give no --speed or --repeats with it")
+                        "(Table VII); it refuses --speed, --repeats, --population, --duration, "
+                        "--generations, --threshold and --evolve")
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
                         "best possible 3.0; with --evolve feedback of 4.0)")
@@ -187,7 +189,7 @@ def settings_from_args(args) -> dict:
     if s["evolve"] == "feedback":
         if "population" not in given:
             s["population"] = FEEDBACK_POPULATION
-        if s["table"] != "paper":  # a resume from another folder finds the same table
+        if s["table"] not in ("paper", "fitted"):  # a resume elsewhere finds the same table
             s["table"] = str(pathlib.Path(s["table"]).resolve())
     check_settings(s)
     return s
@@ -388,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{population.device_name()}, {jax.process_count()} process(es)")
         print(f"run folder: {folder.path} ({where})", file=sys.stderr)
     table = Campaign(folder, config, quiet=args.quiet or not folder.writer,
-                      devices=args.devices).run()
+                     devices=args.devices).run()
     if not folder.writer:
         return 0
     table = check_and_render(folder, table, config["settings"])

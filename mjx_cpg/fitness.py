@@ -116,8 +116,7 @@ def robust_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float, n
     individual-major). Fitness = scenario_fitness + survival, at best 4.0."""
     fit, code, _ = score(m, speed_cm_s, duration_s)
     fit, code = fit.reshape(-1, n_cases), code.reshape(-1, n_cases)
-    # fall_time is also the first non-finite sample's: a walk stood until it fell or diverged,
-    # whatever came after (so a compacted walk, which stops there, scores the same)
+    standing = jnp.where(m.diverged, 0.0, m.fall_time)  # a diverged walk stood for nothing
     terms = {"scenario_fitness": scenario_fitness_term(fit),
-             "survival": survival_term(m.fall_time.reshape(-1, n_cases), duration_s)}
+             "survival": survival_term(standing.reshape(-1, n_cases), duration_s)}
     return terms["scenario_fitness"] + terms["survival"], terms, fit, code

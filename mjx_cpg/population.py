@@ -1,9 +1,12 @@
-"""A whole GA population walked in one batched MJX rollout and scored by the paper's fitness.
+"""A whole GA population (or several) walked in batched MJX rollouts and scored.
 
-`PopulationEvaluator(scenario).evaluate(individuals, speed)` runs `rollout.rollout_mjx` (written
-for one robot) under `jax.vmap` for every individual at once (a `controller.Individual` pytree
-with a leading population axis: genes, xi, K_f, k5, feedback gains, push), keeping running
-metrics only, then scores them (fitness.py). On NVIDIA GPUs the physics is MJX's Warp
+`PopulationEvaluator(scenario).walk(individuals, compaction)` walks every individual of a
+`controller.Individual` pytree (leading population axis: genes, xi, K_f, k5, feedback gains,
+push, ground) with the one-robot walk of rollout.py (`mjx_advance`) under `jax.vmap`, keeping
+running metrics only; `evaluate` also scores them (fitness.py). Without compaction the whole
+walk is one jitted call; with it (`Compaction`, docs/design.md) the walk runs in segments, and
+after each the robots whose score is decided leave and the rest are gathered into a smaller
+bucket. On NVIDIA GPUs the physics is MJX's Warp
 implementation (`impl="warp"`), elsewhere MJX's JAX implementation (`"jax"`); the rollout code is
 the same. `impl="mujoco"` walks the same population in C MuJoCo on every CPU core
 (`rollout.walk_mujoco`, the same control tick): the CPU baseline.
@@ -16,13 +19,14 @@ there); if the device runs out of memory the chunk is halved and the call repeat
 
 Devices: with several devices (GPUs of a host, or of several hosts under jax.distributed), the
 population axis is split over a 1-D mesh ("pop") with `shard_map`: each device walks its share,
-chunk by chunk; the scores come back replicated, so GA selection and crossover see the whole
+chunk by chunk; the metrics come back whole, so GA selection and crossover see the whole
 population. Padding fills every device's chunks, so results do not depend on the device count.
+Compaction needs one process (its host reads every robot's decision).
 
 Warp buffers are sized from the model so they cannot overflow: `naconmax` = (contact pairs) x
 (robots per chunk), since each sole-sphere/floor pair yields at most one contact; `njmax` = the
 largest number of constraint rows one world can have (`max_constraint_rows`). Any overflow bit
-Warp still reports marks the individual (`overflow`) and `evaluate` refuses the result.
+Warp still reports marks the individual (`overflow`) and `walk` refuses the result.
 """
 
 from __future__ import annotations
@@ -150,6 +154,7 @@ class PopulationEvaluator:
         self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
         self.simulated_fraction = 1.0  # robot-ticks the last walk simulated / robots x ticks
         self.chunk_used = None
+        self._in_flight = None  # the chunk of the compiled call running (walk's OOM retry)
         self._cache = {}  # (kind, chunk, key, shapes) -> compiled call, initial data bound
         self._fitted = {}  # robots walked -> the chunk that last fitted in device memory
         self.n_devices = max(1, len(self.devices))
@@ -186,7 +191,9 @@ class PopulationEvaluator:
         overflowed is refused (BufferOverflow). `compile_s` is the time this walk spent
         compiling (0 when every program was cached)."""
         pop = _population(inds)
-        self.compile_s, self.simulated_fraction = 0.0, 1.0
+        self.compile_s, self.simulated_fraction, self._in_flight = 0.0, 1.0, None
+        if compaction is not None and jax.process_count() > 1:
+            raise ValueError("survivor compaction needs a single process")
         if self.impl == "mujoco":
             stats = {}
             acc, _ = rollout.walk_mujoco(self.model, self.idx, inds, self.scenario, self.threads,
@@ -204,8 +211,8 @@ class PopulationEvaluator:
                     acc, overflow = self._walk_compacted(inds, compaction, chunk)
                 break
             except jax.errors.JaxRuntimeError as e:
-                used = self.chunk_used
-                if "RESOURCE_EXHAUSTED" not in str(e) or used == 1:
+                used = self._in_flight  # the chunk of the call that failed
+                if "RESOURCE_EXHAUSTED" not in str(e) or used in (None, 1):
                     raise
                 self._cache = {k: v for k, v in self._cache.items() if k[1] != used}
                 chunk = -(-used // 2)
@@ -227,7 +234,7 @@ class PopulationEvaluator:
         """Every robot for the whole duration in one jitted call."""
         pop = _population(inds)
         chunk, rows = self._chunking(pop, cap)
-        self.chunk_used = chunk
+        self.chunk_used = self._in_flight = chunk
         inds = self._on_mesh(_pad(inds, rows))
         fn = self._compiled(("whole", chunk, rows), lambda i, d0: self._advance(
             i, None, d0, 0, chunk, self.scenario.n_ticks()), (inds,), chunk)
@@ -240,7 +247,7 @@ class PopulationEvaluator:
         a decided robot keeps the metrics it had at that boundary."""
         pop, n_ticks = _population(inds), self.scenario.n_ticks()
         seg = compaction.ticks(self.scenario)
-        buckets = compaction.buckets(pop, self.n_devices)
+        buckets = compaction.buckets(max(pop, compaction.top or 0), self.n_devices)
         out_m, out_ovf, walked = None, np.zeros(pop, bool), 0
         rows = np.arange(pop)  # population index of each row of the walking batch
         alive = rows  # rows (of the walking batch) that walk on
@@ -257,8 +264,10 @@ class PopulationEvaluator:
             sel = np.concatenate([alive, np.repeat(alive[-1:], padded - len(alive))])
             args = self._on_mesh((inds, carry, jnp.asarray(sel, jnp.int32),
                                   jnp.asarray(k0, jnp.int32), jnp.asarray(last)))
-            fn = self._compiled(("segment", chunk, padded, n, compaction.lean), functools.partial(
-                self._segment, chunk=chunk, n=n, lean=compaction.lean), args, chunk)
+            fn = self._compiled(("segment", chunk, padded, n, compaction.decided),
+                                functools.partial(self._segment, chunk=chunk, n=n,
+                                                  decided=compaction.decided), args, chunk)
+            self._in_flight = chunk
             inds, carry, m, ovf, dec = fn(*args)
             rows = rows[sel]
             real = np.arange(padded) < len(alive)
@@ -280,14 +289,14 @@ class PopulationEvaluator:
         return jax.vmap(lambda i: _strip(rollout.mjx_start(d0, self.idx, i, self.scenario),
                                          self.impl))(inds)
 
-    def _segment(self, inds, carry, sel, k0, last, d0, *, chunk, n, lean):
+    def _segment(self, inds, carry, sel, k0, last, d0, *, chunk, n, decided):
         """Jittable: gather rows `sel` of (inds, carry), walk them n ticks from tick k0.
         Returns (inds, carry, Metrics, overflow, decided) of the rows walked; the Metrics are
         the finished ones (the walk's last sample) where `last`, else the running ones."""
         inds, carry = jax.tree.map(lambda a: a[sel], (inds, carry))
         fin, run, overflow, carry = self._advance(inds, carry, d0, k0, chunk, n)
         m = jax.tree.map(lambda f, r: jnp.where(last, f, r), fin, run)
-        return inds, carry, m, overflow, fitness.decided(m, lean)
+        return inds, carry, m, overflow, jax.vmap(decided)(m)
 
     def _advance(self, inds, carry, d0, k0, chunk: int, n: int):
         """Robots walked n ticks from k0, each device walking its share in chunks of `chunk`
@@ -392,12 +401,14 @@ class Compaction:
     """Survivor compaction (docs/design.md): walk in segments of `segment_s`; after each, the
     robots whose score is decided (fitness.decided; a sustained lean decides with `lean`, the
     paper's fitness, not for the survival term of the gains search) stop, and the others are
-    gathered into the smallest bucket that holds them. Buckets are the population halved again
-    and again down to `smallest` of it, so that a walk compiles a few programs, cached."""
+    gathered into the smallest bucket that holds them. Buckets are `top` (default: the robots
+    walked) halved again and again down to `smallest` of it, so that walks compile a few
+    programs, cached; walks of fewer robots than `top` use the same ladder."""
 
     segment_s: float = 1.0
     lean: bool = True
     smallest: float = 1 / 32
+    top: int | None = None  # the ladder's largest bucket (default: the walk's robots)
 
     def ticks(self, scenario: rollout.Scenario) -> int:
         return max(1, int(round(self.segment_s / scenario.control_dt)))

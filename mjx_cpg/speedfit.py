@@ -36,19 +36,24 @@ DEGREE = 2
 
 def passed_runs(folders) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """(speeds (N,), genes (N, 10), provenance per folder) of the passing GA runs."""
+    from mjx_cpg.runfolder import RunFolder
+
     speeds, genes, prov = [], [], []
     for folder in map(pathlib.Path, folders):
-        path, config = folder / "runs.jsonl", folder / "config.json"
-        if not path.is_file() or not config.is_file():
+        if not (folder / "runs.jsonl").is_file() or not (folder / "config.json").is_file():
             raise cli.UserError(f"{folder}: not an evolve run folder with finished runs "
                                 "(runs.jsonl, config.json)")
-        cfg = json.loads(config.read_text())
-        if cfg["settings"].get("evolve", "gait") != "gait":
-            raise cli.UserError(f"{folder}: a feedback-gains search, not a gait run")
-        rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-        ok = [r for r in rows if r["passed"]]
-        speeds += [r["speed_cm_s"] for r in ok]
-        genes += [[r["best_genes"][g] for g in GENES] for r in ok]
+        try:
+            cfg = json.loads((folder / "config.json").read_text())
+            if cfg["settings"].get("evolve", "gait") != "gait":
+                raise cli.UserError(f"{folder}: a feedback-gains search, not a gait run")
+            rows = RunFolder(folder, writer=False).read_lines("runs.jsonl")
+            ok = [r for r in rows if r["passed"]]
+            speeds += [float(r["speed_cm_s"]) for r in ok]
+            genes += [[float(r["best_genes"][g]) for g in GENES] for r in ok]
+        except (KeyError, TypeError, ValueError, AttributeError) as e:  # JSONDecodeError too
+            raise cli.UserError(f"{folder}: config.json or runs.jsonl is damaged "
+                                f"({type(e).__name__}: {e})") from None
         prov.append({"folder": str(folder), "runs": len(rows), "passed": len(ok),
                      "device": cfg.get("device"), "backend": cfg.get("backend"),
                      "command": cfg.get("command"), "commit": cfg.get("commit")})

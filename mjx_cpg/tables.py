@@ -217,7 +217,8 @@ def load_table(name_or_path: str) -> ParamTable:
         return speedfit.load(path)
     path = pathlib.Path(name_or_path)
     if not path.is_file():
-        raise TableError(f"no such table file: {name_or_path} (or use the name 'paper')")
+        raise TableError(f"no such table file: {name_or_path} (or use the name 'paper' or "
+                         "'fitted')")
     if path.suffix.lower() == ".csv":
         return read_csv(path)
     try:

@@ -62,7 +62,9 @@ def write_video(m: mujoco.MjModel, qpos: np.ndarray, dt: float, path, fps: int =
     every = max(1, int(round(1.0 / (fps * dt))))
     n = 0
     images = frames(m, qpos, range(0, len(qpos), every), size, **kw)
-    first = next(images)  # a missing OpenGL is refused before any file is made
+    first = next(images, None)  # a missing OpenGL is refused before any file is made
+    if first is None:
+        return 0
     with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
         for image in (first, *images):
             w.append_data(image)

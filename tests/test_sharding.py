@@ -35,14 +35,13 @@ GENERATION = textwrap.dedent("""
                                             devices=jax.devices()[:n])
         s, rec = state, []
         template = ev.individuals(s.population, 3.0)
-        for g in range(1):
-            genes, inds = ask(jax.random.key(10 + g), s, template)
-            m, overflow = ev.walk(inds, obj.compaction(1.0))
-            s, r = tell(s, genes, m, overflow, jax.numpy.float32(3.0))
-            rec.append({"fitness": np.asarray(r.fitness).tolist(),
-                        "reason": np.asarray(r.reason).tolist(),
-                        "population": np.asarray(s.population).tolist(),
-                        "simulated": ev.simulated_fraction})
+        genes, inds = ask(jax.random.key(10), s, template)
+        m, overflow = ev.walk(inds, obj.compaction(1.0))
+        s, r = tell(s, genes, m, overflow, jax.numpy.float32(3.0))
+        rec.append({"fitness": np.asarray(r.fitness).tolist(),
+                    "reason": np.asarray(r.reason).tolist(),
+                    "population": np.asarray(s.population).tolist(),
+                    "simulated": ev.simulated_fraction})
         out[n] = {"generations": rec, "mesh": 1 if ev.mesh is None else ev.mesh.size,
                   "chunk": ev.chunk_used}
     json.dump(out, sys.stdout)

@@ -61,8 +61,15 @@ def test_fitted_gaits_stay_in_the_box():
     np.testing.assert_allclose(g, tables.GENE_HIGH)
 
 
+def damaged(path):
+    folder = run_folder(path / "x", SPEEDS, 0.0)
+    (folder / "config.json").write_text("{not json")
+    return folder
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda p: p, "not an evolve run folder"),
+    (damaged, "is damaged"),
     (lambda p: run_folder(p / "x", (1.0, 5.0), 0.0), "needs more than 2 speeds"),
     (lambda p: run_folder(p / "x", SPEEDS, 0.0, passed=False), "no passing GA run"),
 ])

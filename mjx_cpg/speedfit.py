@@ -12,8 +12,9 @@ made without that speed (leave one speed out). `--hold-out` keeps speeds out of 
 for validation walks. A gait is clipped to Table VI's box.
 
 The file written (default `fitted.json`, schema `mjx_cpg.speedfit/1`) holds the coefficients,
-the speed range fitted, the errors and the provenance (run folders, their commit and device);
-the package ships one as the built-in table `fitted` (`tables.gait_for_speed`), with a plot.
+the speed range fitted, the errors and the provenance (run folders, their commit and device),
+with a plot beside it; shipped as data/fitted.json it is the built-in table `fitted`
+(`tables.gait_for_speed`).
 """
 
 from __future__ import annotations

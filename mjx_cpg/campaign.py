@@ -200,8 +200,8 @@ class Campaign:
         """On resume, the line files as the checkpoints left them: runs.jsonl without a line
         cut short by a kill, log.jsonl without generations after a live run's checkpoint (a
         kill between its log line and its save)."""
-        if not self.folder.writer:
-            return
+        if not self.folder.writer or not (self.folder.path / "log.jsonl").exists():
+            return  # a new run folder
         self.folder.rewrite_lines("runs.jsonl", list(done.values()))
         at = {(r.speed, r.repeat): int(r.state.generation) for r in live}
         keep = [x for x in self.folder.read_lines("log.jsonl")

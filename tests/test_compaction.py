@@ -1,6 +1,6 @@
 """Survivor compaction: robots whose score is decided stop being walked, and every score is the
-one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX: test_population.py (within batch
-composition's rounding); sharded: test_sharding.py. The MJX-Warp path (shared contact buffers
+one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX, on one device and on four (within
+batch composition's rounding): test_sharding.py. The MJX-Warp path (shared contact buffers
 taken from each bucket's initial data) is checked on the GPU: benchmarks/generations.py --check."""
 
 import jax

@@ -49,24 +49,6 @@ def test_vmapped_result_equals_evaluating_alone(evaluator, genes, batch):
                 np.testing.assert_allclose(alone.terms[name][0], batch.terms[name][i], atol=1e-4)
 
 
-def test_compacted_walk_scores_like_the_whole_walk(evaluator, genes, batch):
-    """Survivor compaction on MJX-JAX: the six random gaits fall within 2 s, so the last 2 s
-    walk the two paper gaits alone (a bucket of 2); every score is the whole walk's, within the
-    rounding that batch composition causes (the tolerance of the test above)."""
-    comp = evaluator.evaluate(genes, SPEED, compaction=population.Compaction(segment_s=2.0))
-    assert evaluator.simulated_fraction == pytest.approx((8 + 2) / 16)
-    fa, fb = np.asarray(batch.fitness), np.asarray(comp.fitness)
-    assert ((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).all()
-    np.testing.assert_allclose(fa, fb, atol=1e-4)
-    walked = np.asarray(batch.reason) == 0
-    np.testing.assert_allclose(np.asarray(batch.metrics.last_pos)[walked],
-                               np.asarray(comp.metrics.last_pos)[walked], atol=1e-3)
-    fell = np.isfinite(np.asarray(comp.metrics.fall_time))
-    assert fell.sum() == 6
-    np.testing.assert_allclose(np.asarray(batch.metrics.fall_time)[fell],
-                               np.asarray(comp.metrics.fall_time)[fell], atol=0.011)
-
-
 def test_diverging_individual_is_floored_and_isolated(evaluator, genes, batch):
     k_f = np.full(len(genes), tables.kf_xi_for_speed(SPEED)[0], np.float32)
     k_f[1] = 1e-4  # tau 1e4 times too short: the CPG's RK4 step explodes to NaN

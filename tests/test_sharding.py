@@ -21,7 +21,8 @@ GENERATION = textwrap.dedent("""
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
     # the fitness (and so selection) is not all floor; the three random gaits fall within 1 s,
-    # so survivor compaction walks the last second in a smaller bucket (4 robots on 4 devices).
+    # so survivor compaction walks the last second in a smaller bucket (4 robots on 4 devices);
+    # on one device the walk is also made uncompacted.
     settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -37,11 +38,17 @@ GENERATION = textwrap.dedent("""
         template = ev.individuals(s.population, 3.0)
         genes, inds = ask(jax.random.key(10), s, template)
         m, overflow = ev.walk(inds, obj.compaction(1.0))
+        simulated = ev.simulated_fraction
+        if n == 1:  # the same walk uncompacted
+            whole = ev.evaluate(inds, 3.0)
+            out["whole"] = {"fitness": np.asarray(whole.fitness).tolist(),
+                            "fall_time": np.asarray(whole.metrics.fall_time).tolist(),
+                            "compacted_fall_time": np.asarray(m.fall_time).tolist()}
         s, r = tell(s, genes, m, overflow, jax.numpy.float32(3.0))
         rec.append({"fitness": np.asarray(r.fitness).tolist(),
                     "reason": np.asarray(r.reason).tolist(),
                     "population": np.asarray(s.population).tolist(),
-                    "simulated": ev.simulated_fraction})
+                    "simulated": simulated})
         out[n] = {"generations": rec, "mesh": 1 if ev.mesh is None else ev.mesh.size,
                   "chunk": ev.chunk_used}
     json.dump(out, sys.stdout)
@@ -64,6 +71,14 @@ def test_one_and_four_devices_give_the_same_generations():
     assert one["generations"][0]["simulated"] == 0.75  # the fallen stopped after 1 s
     # four devices: 8 rows (6 and padding) for 1 s, then 4: what the 6 alone would cost
     assert four["generations"][0]["simulated"] == 1.0
+    # compaction changes no score beyond the rounding of another batch composition (float32
+    # sums vectorised over 6 and 3 robots), and a fallen robot fell at the same tick
+    whole = out["whole"]
+    np.testing.assert_allclose(one["generations"][0]["fitness"], whole["fitness"], atol=1e-4)
+    fell = np.isfinite(whole["fall_time"])
+    assert fell.sum() == 3
+    np.testing.assert_allclose(np.asarray(whole["compacted_fall_time"])[fell],
+                               np.asarray(whole["fall_time"])[fell], atol=0.011)
     for a, b in zip(one["generations"], four["generations"]):
         assert a["reason"] == b["reason"]
         assert max(a["fitness"]) > -2.0  # some accepted walks: selection had something to do

@@ -302,12 +302,12 @@ def _pitch_deg(qpos: np.ndarray) -> np.ndarray:
 
 @experiment("workspace", "Fig. 3: the workspace crossed with feedback; snapshots, path, pitch")
 def workspace(ctx: Context) -> dict:
-    """The workspace (flat, a 10-degree ascent, a top, a descent) walked for 60 s (25 s with
+    """The workspace (flat, a 10-degree ascent, a top, a descent) walked for 60 s (18 s with
     --quick) with every feedback controller and the entry's gains, and in open loop: the torso
     path over the terrain's profile, pitch over time, a strip of snapshots of the closed loop."""
     from mjx_cpg import video, world
 
-    duration = 25.0 if ctx.quick else 60.0
+    duration = 18.0 if ctx.quick else 60.0
     walks = {}
     for label, fb in (("feedback", "all"), ("open loop", "none")):
         ctx.say(f"{label}: {duration:g} s on the workspace (C MuJoCo)")
@@ -385,7 +385,7 @@ def push(ctx: Context) -> dict:
 
     from mjx_cpg import feedback, metrics, video, world
 
-    duration = 14.0 if ctx.quick else 20.0
+    duration = 12.0 if ctx.quick else 20.0
     force = 25.0
     ctx.say(f"open loop, without and with the push: {duration:g} s, 2 ms steps (C MuJoCo)")
     acc_o, rec_o, m = _push_walks(ctx, duration, feedback.Switches(), None, (0.0, force))

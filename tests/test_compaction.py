@@ -1,6 +1,6 @@
 """Survivor compaction: robots whose score is decided stop being walked, and every score is the
-one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX, on one device and on four (within
-batch composition's rounding): test_sharding.py. The MJX-Warp path (shared contact buffers
+one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX (within batch composition's
+rounding): test_sharding.py, against the whole walk on four devices. The MJX-Warp path (shared contact buffers
 taken from each bucket's initial data) is checked on the GPU: benchmarks/generations.py --check."""
 
 import jax

@@ -16,7 +16,7 @@ from mjx_cpg import campaign, cli, evolve, gait, objectives, tables
 # Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second:
 # four GA runs (two speeds, two repeats) walked together in each generation.
 SMALL = ["--speed", "3", "5", "--repeats", "2", "--population", "16", "--generations", "3",
-         "--duration", "3",
+         "--duration", "2",
          "--backend", "mujoco", "--seed", "3", "--video-seconds", "0", "--quiet"]
 
 

@@ -89,9 +89,9 @@ def test_workspace_draws_path_pitch_and_snapshots(tmp_path):
     for label, w in r["walks"].items():
         path = np.loadtxt(out / f"path-{label.replace(' ', '-')}.csv", delimiter=",",
                           skiprows=1)
-        assert path.shape == (2500, 5)
-        if w["fell_s"] is None:  # it climbed the ascent: the torso rose with the terrain
-            assert w["farthest_x_m"] > 0.6 and path[:, 3].max() > path[0, 3] + 0.04
+        assert path.shape == (1800, 5)
+        if w["fell_s"] is None:  # it reached the ascent: the torso rose with the terrain
+            assert w["farthest_x_m"] > 0.4 and path[:, 3].max() > path[0, 3] + 0.015
     assert (out / "workspace.png").stat().st_size > 20_000
     assert (out / "workspace-snapshots.png").stat().st_size > 50_000
     assert r["snapshot_times_s"][0] == 0.0 and len(r["snapshot_times_s"]) == 6

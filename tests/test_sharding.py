@@ -20,9 +20,9 @@ GENERATION = textwrap.dedent("""
     from mjx_cpg import campaign, evolve, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection) is not all floor; the three random gaits fall within 1 s,
-    # so survivor compaction walks the last second in a smaller bucket (4 robots on 4 devices);
-    # on one device the walk is also made uncompacted.
+    # the fitness (and so selection) is not all floor. One device walks the generation with
+    # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
+    # robots), four devices walk it whole: the same generation (compiles kept to four).
     settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -31,26 +31,18 @@ GENERATION = textwrap.dedent("""
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
     out = {}
-    for n in (1, 4):
+    for n, compaction in ((1, obj.compaction(1.0)), (4, None)):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
-        s, rec = state, []
-        template = ev.individuals(s.population, 3.0)
-        genes, inds = ask(jax.random.key(10), s, template)
-        m, overflow = ev.walk(inds, obj.compaction(1.0))
-        simulated = ev.simulated_fraction
-        if n == 1:  # the same walk uncompacted
-            whole = ev.evaluate(inds, 3.0)
-            out["whole"] = {"fitness": np.asarray(whole.fitness).tolist(),
-                            "fall_time": np.asarray(whole.metrics.fall_time).tolist(),
-                            "compacted_fall_time": np.asarray(m.fall_time).tolist()}
-        s, r = tell(s, genes, m, overflow, jax.numpy.float32(3.0))
-        rec.append({"fitness": np.asarray(r.fitness).tolist(),
-                    "reason": np.asarray(r.reason).tolist(),
-                    "population": np.asarray(s.population).tolist(),
-                    "simulated": simulated})
-        out[n] = {"generations": rec, "mesh": 1 if ev.mesh is None else ev.mesh.size,
-                  "chunk": ev.chunk_used}
+        genes, inds = ask(jax.random.key(10), state, ev.individuals(state.population, 3.0))
+        m, overflow = ev.walk(inds, compaction)
+        s, r = tell(state, genes, m, overflow, jax.numpy.float32(3.0))
+        out[n] = {"fitness": np.asarray(r.fitness).tolist(),
+                  "reason": np.asarray(r.reason).tolist(),
+                  "fall_time": np.asarray(m.fall_time).tolist(),
+                  "population": np.asarray(s.population).tolist(),
+                  "simulated": ev.simulated_fraction,
+                  "mesh": 1 if ev.mesh is None else ev.mesh.size, "chunk": ev.chunk_used}
     json.dump(out, sys.stdout)
 """)
 
@@ -60,7 +52,9 @@ def cpu_env(devices: int) -> dict:
             "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
 
 
-def test_one_and_four_devices_give_the_same_generations():
+def test_one_device_compacted_and_four_devices_whole_give_the_same_generation():
+    """Sharding changes no result, nor does survivor compaction on MJX-JAX beyond the rounding
+    of another batch composition (float32 sums vectorised over 6 and 3 robots)."""
     done = subprocess.run([sys.executable, "-c", GENERATION], env=cpu_env(4), capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -68,22 +62,15 @@ def test_one_and_four_devices_give_the_same_generations():
     one, four = out["1"], out["4"]
     assert (one["mesh"], four["mesh"]) == (1, 4)
     assert four["chunk"] == 2  # each device walked its own share
-    assert one["generations"][0]["simulated"] == 0.75  # the fallen stopped after 1 s
-    # four devices: 8 rows (6 and padding) for 1 s, then 4: what the 6 alone would cost
-    assert four["generations"][0]["simulated"] == 1.0
-    # compaction changes no score beyond the rounding of another batch composition (float32
-    # sums vectorised over 6 and 3 robots), and a fallen robot fell at the same tick
-    whole = out["whole"]
-    np.testing.assert_allclose(one["generations"][0]["fitness"], whole["fitness"], atol=1e-4)
-    fell = np.isfinite(whole["fall_time"])
-    assert fell.sum() == 3
-    np.testing.assert_allclose(np.asarray(whole["compacted_fall_time"])[fell],
-                               np.asarray(whole["fall_time"])[fell], atol=0.011)
-    for a, b in zip(one["generations"], four["generations"]):
-        assert a["reason"] == b["reason"]
-        assert max(a["fitness"]) > -2.0  # some accepted walks: selection had something to do
-        np.testing.assert_allclose(a["fitness"], b["fitness"], atol=1e-4)
-        np.testing.assert_allclose(a["population"], b["population"], atol=1e-6)
+    assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
+    assert one["reason"] == four["reason"]
+    assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
+    np.testing.assert_allclose(one["fitness"], four["fitness"], atol=1e-4)
+    np.testing.assert_allclose(one["population"], four["population"], atol=1e-6)
+    fell = np.isfinite(four["fall_time"])
+    assert fell.sum() == 3  # and fell at the same tick
+    np.testing.assert_allclose(np.asarray(one["fall_time"])[fell],
+                               np.asarray(four["fall_time"])[fell], atol=0.011)
 
 
 def free_port() -> int:

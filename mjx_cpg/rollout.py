@@ -3,9 +3,12 @@
 `tick` is that control tick, written once in jax for one robot, and both backends loop over it
 (the world's gravity, `world.gravity`, is each robot's own: its slope):
 * `rollout_mjx`: a `lax.scan` over ticks with MJX physics substeps, for one robot (vmap it over a
-  population outside); running metrics in the carry, a record only when asked.
+  population outside); running metrics in the carry, a record only when asked. It is
+  `mjx_start` -> `mjx_advance` (any run of ticks, from any tick) -> `mjx_finish`, the pieces
+  population.py's segmented walk (survivor compaction) calls one segment at a time.
 * `walk_mujoco`: C MuJoCo (`mujoco.batch`, every core) steps any number of robots, the same tick
-  jitted and vmapped over them once per tick. One robot is a batch of one (`rollout_mujoco`).
+  jitted and vmapped over them once per tick, only the undecided ones with compaction. One robot
+  is a batch of one (`rollout_mujoco`).
 
 Start: the `stand` keyframe; the CPG at its fixed limit-cycle state; the gait blends in from the
 stand pose over `Scenario.ramp_s`. FIRST_READING: in both engines the sensor reading at t = 0

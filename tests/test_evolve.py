@@ -15,7 +15,7 @@ from mjx_cpg import campaign, cli, evolve, gait, objectives, tables
 
 # Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second:
 # four GA runs (two speeds, two repeats) walked together in each generation.
-SMALL = ["--speed", "3", "5", "--repeats", "2", "--population", "16", "--generations", "3",
+SMALL = ["--speed", "3", "5", "--repeats", "2", "--population", "12", "--generations", "3",
          "--duration", "2",
          "--backend", "mujoco", "--seed", "3", "--video-seconds", "0", "--quiet"]
 
@@ -53,14 +53,14 @@ def by_run(log: list[dict]) -> dict:
 def test_run_folder_holds_config_log_checkpoints_table_and_plot(uninterrupted):
     d = uninterrupted
     config = json.loads((d / "config.json").read_text())
-    assert config["settings"]["population"] == 16 and config["backend"] == "mujoco"
+    assert config["settings"]["population"] == 12 and config["backend"] == "mujoco"
     runs = by_run(lines(d))
     assert sorted(runs) == [(3.0, 0), (3.0, 1), (5.0, 0), (5.0, 1)]
     for (v, rep), log in runs.items():
         assert [r["generation"] for r in log] == list(range(1, len(log) + 1))
         for r in log:
             assert set(r["terms_of_best"]) == {"velocity", "distance", "deviation", "stability"}
-            assert r["best"] >= r["median"] and sum(r["reasons"].values()) == 16
+            assert r["best"] >= r["median"] and sum(r["reasons"].values()) == 12
             assert r["seconds"] > 0 and r["robot_seconds_per_second"] > 0
             assert r["runs_together"] >= 1 and 0 < r["simulated_fraction"] <= 1
         best = [r["best_so_far"] for r in log]

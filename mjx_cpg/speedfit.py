@@ -8,8 +8,9 @@ polynomial of `--degree` (default 2) in the speed is fitted by weighted least sq
 unit box (each gene's Table VI range mapped to [0, 1], so that one error scale fits every gene);
 K_f and xi stay Table IV's (linear between its speeds). The fit error is reported twice, per gene
 in its own units: the RMS residual over the points, and the RMS error at each speed of a fit
-made without that speed (leave one speed out). `--hold-out` keeps speeds out of the fit entirely,
-for validation walks. A gait is clipped to Table VI's box.
+made without that speed (leave one speed out). `--hold-out` keeps speeds out of the fit entirely;
+`--validate` walks the fitted gait at each held-out speed for 30 s on each physics backend named
+and records its measured speed and whether it stayed up. A gait is clipped to Table VI's box.
 
 The file written (default `fitted.json`, schema `mjx_cpg.speedfit/1`) holds the coefficients,
 the speed range fitted, the errors and the provenance (run folders, their commit and device),
@@ -144,6 +145,37 @@ class FittedTable(tables.ParamTable):
         return tables.TableEntry(float(speed), k_f, xi, genes, {"fitted": True})
 
 
+TOLERANCE = 0.10  # issue 20: a held-out gait walks within 10 % of the request
+
+
+def validate(table: FittedTable, speeds, impls, duration: float = 30.0) -> list[dict]:
+    """Walk the fitted gait at each speed on each backend (one batch per backend): the
+    measured speed, its error against the request, and whether the robot stayed up."""
+    import jax
+
+    from mjx_cpg import controller, fitness, metrics, population, rollout
+
+    entries = [table.entry(float(v)) for v in speeds]
+    arr = lambda f: np.asarray([f(e) for e in entries], np.float32)  # noqa: E731
+    inds = controller.Individual.build(arr(lambda e: e.genes), arr(lambda e: e.xi),
+                                       arr(lambda e: e.K_f))
+    rows = []
+    for impl in impls:
+        ev = population.PopulationEvaluator(rollout.Scenario(duration=duration), impl=impl)
+        r = ev.evaluate(inds, arr(lambda e: e.speed_cm_s))
+        q = jax.tree.map(np.asarray, metrics.derived(r.metrics, duration))
+        for i, e in enumerate(entries):
+            measured = float(q["velocity_cm_s"][i])
+            error = (measured - e.speed_cm_s) / e.speed_cm_s
+            rows.append({"speed_cm_s": e.speed_cm_s, "backend": impl,
+                         "device": population.device_name() if impl != "mujoco" else "cpu",
+                         "measured_cm_s": round(measured, 3), "error": round(error, 4),
+                         "fell": bool(q["fell"][i]), "fitness": round(float(r.fitness[i]), 3),
+                         "reason": fitness.REASONS[int(r.reason[i])],
+                         "ok": bool(abs(error) <= TOLERANCE and not q["fell"][i])})
+    return rows
+
+
 def load(path) -> FittedTable:
     doc = json.loads(pathlib.Path(path).read_text())
     if doc.get("schema") != SCHEMA:
@@ -185,11 +217,25 @@ def main(argv=None) -> int:
     p.add_argument("--hold-out", type=float, nargs="*", default=[], metavar="V",
                    help="speeds left out of the fit (validate gaits there)")
     p.add_argument("--degree", type=int, default=DEGREE, help="polynomial degree (default 2)")
+    p.add_argument("--validate", nargs="*", choices=("mujoco", "jax", "warp"), metavar="IMPL",
+                   help="walk the fitted gait at every --hold-out speed for 30 s on these "
+                        "physics backends (mujoco, jax, warp; none named: mujoco and jax) and "
+                        "record the measured speeds in the file")
     p.add_argument("--out", default="fitted.json", help="file to write (and a .png beside)")
     args = p.parse_args(argv)
     if not 0 <= args.degree <= 5:
         raise cli.UserError("--degree must be within 0..5")
+    if args.validate is not None and not args.hold_out:
+        raise cli.UserError("--validate walks the --hold-out speeds: name some")
     doc = fit_document(args.folders, args.hold_out, args.degree)
+    if args.validate is not None:
+        lo, hi = doc["speed_range_cm_s"]
+        outside = [v for v in args.hold_out if not lo <= v <= hi]
+        if outside:
+            raise cli.UserError(f"--hold-out {outside[0]:g} is outside the fitted range "
+                                f"{lo:g}..{hi:g} cm/s: nothing to validate there")
+        doc["validation"] = validate(FittedTable(doc, ""), sorted(args.hold_out),
+                                     args.validate or ("mujoco", "jax"))
     out = pathlib.Path(args.out)
     cli.write_atomic(out, json.dumps(doc, indent=2) + "\n")
     plot(doc, args.folders, out.with_suffix(".png"))
@@ -200,6 +246,10 @@ def main(argv=None) -> int:
     for g in GENES:
         print(f"  {g:6} residual {e['rms_residual'][g]:.4f}  leave-one-speed-out "
               f"{e['leave_one_speed_out_rms'][g]:.4f}")
+    for r in doc.get("validation", []):
+        print(f"  held out {r['speed_cm_s']:g} cm/s on {r['backend']:6}: walked "
+              f"{r['measured_cm_s']:.2f} cm/s ({100 * r['error']:+.1f} %), "
+              f"{'fell' if r['fell'] else 'stayed up'}{'' if r['ok'] else '  NOT OK'}")
     print(f"wrote {out} and {out.with_suffix('.png')}")
     return 0
 

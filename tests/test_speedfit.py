@@ -79,3 +79,36 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, make, message):
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "f.json").exists()
+
+
+def test_validation_walks_the_fitted_gait_and_judges_it_by_its_measured_speed(tmp_path):
+    """Each row is the walk of the fitted entry at that speed (the same as walking it alone),
+    and `ok` is "within 10 % of the request and upright"."""
+    from mjx_cpg import controller, metrics, robot, rollout
+
+    folder = run_folder(tmp_path / "a", SPEEDS, 0.0)
+    table = speedfit.FittedTable(speedfit.fit_document([folder]), "")
+    rows = speedfit.validate(table, [2.5, 6.5], ["mujoco"], duration=2.0)
+    assert [(r["speed_cm_s"], r["backend"]) for r in rows] == [(2.5, "mujoco"), (6.5, "mujoco")]
+    m = robot.load_model()
+    for r in rows:
+        e = table.entry(r["speed_cm_s"])
+        alone, _ = rollout.rollout_mujoco(m, robot.RobotIndex.resolve(m), controller.Individual.build(
+            e.genes, e.xi, e.K_f), rollout.Scenario(duration=2.0))
+        s = metrics.summary(alone, 2.0)
+        assert r["measured_cm_s"] == pytest.approx(s["velocity_cm_s"], abs=1e-3)
+        assert r["fell"] == s["fell"]
+        assert r["error"] == pytest.approx(s["velocity_cm_s"] / r["speed_cm_s"] - 1, abs=1e-3)
+        assert r["ok"] == (abs(r["error"]) <= 0.10 and not r["fell"])
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--validate"], "name some"),
+    (["--hold-out", "9.5", "--validate", "mujoco"], "outside the fitted range"),
+])
+def test_validation_needs_held_out_speeds_in_range(tmp_path, capsys, extra, message):
+    folder = run_folder(tmp_path / "a", SPEEDS, 0.0)
+    assert cli.run(speedfit.main, [str(folder), *extra, "--out", str(tmp_path / "f.json")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "f.json").exists()

@@ -5,30 +5,10 @@ from __future__ import annotations
 
 import datetime
 import json
-import os
 import pathlib
-import subprocess
 import sys
 
-
-def commit() -> str | None:
-    """$MJX_CPG_COMMIT (set it where the tree is a copy without .git), else git's HEAD."""
-    return os.environ.get("MJX_CPG_COMMIT") or subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-        cwd=pathlib.Path(__file__).parent).stdout.strip() or None
-
-
-def versions() -> dict:
-    """Versions of the libraries a timing depends on (None: not installed)."""
-    from importlib import metadata
-
-    out = {}
-    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "warp-lang", "numpy"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+from mjx_cpg.provenance import commit, versions
 
 
 def record(device: str, **fields) -> dict:

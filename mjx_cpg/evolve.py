@@ -37,7 +37,7 @@ import sys
 
 import jax
 
-from mjx_cpg import cli, fitness, multihost, tables
+from mjx_cpg import cli, fitness, multihost, provenance, tables
 from mjx_cpg.campaign import Campaign, ga_config, objective_of, world_of, write_table
 from mjx_cpg.runfolder import SCHEMA, RunFolder
 # Settings a run folder records; --resume takes them from there.
@@ -375,7 +375,8 @@ def main(argv: list[str] | None = None) -> int:
                       "command": " ".join(["python -m mjx_cpg.evolve",
                                            *(sys.argv[1:] if argv is None else argv)]),
                       "created": datetime.datetime.now(datetime.timezone.utc)
-                      .isoformat(timespec="seconds")}
+                      .isoformat(timespec="seconds"),
+                      "commit": provenance.commit(), "versions": provenance.versions()}
             obj = objective_of(settings)
             if obj.name == "feedback":  # the cases as walked, checked again on --resume
                 config["cases"] = list(obj.set.names)

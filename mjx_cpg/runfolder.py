@@ -1,8 +1,9 @@
 """An evolve run folder: its files, each written atomically, and each GA run's checkpoints.
 
-config.json (settings, backend, device, command), log.jsonl (one line per generation of each GA
-run), runs.jsonl (one line per finished GA run), checkpoints/v<speed>_r<repeat>/ (orbax, after
-every generation, the last two kept), table.json and table.csv, fitness.png, videos.
+config.json (settings, backend, device, command, commit, library versions), log.jsonl (one line
+per generation of each GA run), runs.jsonl (one line per finished GA run),
+checkpoints/v<speed>_r<repeat>/ (orbax, after every generation, the last two kept), table.json
+and table.csv, fitness.png, videos.
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from mjx_cpg import cli, tables
+from mjx_cpg import cli, provenance, tables
 from mjx_cpg.gait import GENES
 
 SCHEMA = "mjx_cpg.speedfit/1"
@@ -122,6 +122,7 @@ def fit_document(folders, hold_out=(), degree: int = DEGREE) -> dict:
             "fit_speeds_cm_s": sorted(set(map(float, s))), "points": int(len(s)),
             "held_out_cm_s": sorted(set(map(float, speeds[held]))),
             "errors": fit_errors(s, g, degree), "provenance": prov,
+            "fitted_by": {"commit": provenance.commit(), "versions": provenance.versions()},
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
 
 
@@ -249,7 +250,8 @@ def main(argv=None) -> int:
     for r in doc.get("validation", []):
         print(f"  held out {r['speed_cm_s']:g} cm/s on {r['backend']:6}: walked "
               f"{r['measured_cm_s']:.2f} cm/s ({100 * r['error']:+.1f} %), "
-              f"{'fell' if r['fell'] else 'stayed up'}{'' if r['ok'] else '  NOT OK'}")
+              f"{'fell' if r['fell'] else 'stayed up'}{'' if r['ok'] else '  NOT OK'}; fitness "
+              f"{r['fitness']:.3f} ({r['reason']})")
     print(f"wrote {out} and {out.with_suffix('.png')}")
     return 0
 

@@ -112,3 +112,19 @@ def test_validation_needs_held_out_speeds_in_range(tmp_path, capsys, extra, mess
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "f.json").exists()
+
+
+def test_the_shipped_fitted_table_walks_a_held_out_speed(capsys):
+    """data/fitted.json: `evaluate fitted` takes any speed in range, and at a speed left out of
+    the fit its gait walks within 10 % of the request for 30 s without falling (C MuJoCo)."""
+    from mjx_cpg import evaluate
+
+    doc = tables.load_table("fitted").doc
+    held = doc["held_out_cm_s"]
+    assert held and not set(held) & set(doc["fit_speeds_cm_s"])
+    assert doc["provenance"][0]["commit"] and doc["fitted_by"]["versions"]["mujoco"]
+    v = 6.5 if 6.5 in held else held[-1]
+    assert cli.run(evaluate.main, ["fitted", "--speed", str(v), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert not r["fell"] and abs(r["velocity_cm_s"] / v - 1) <= 0.10
+    assert tables.gait_for_speed(6.3).genes == tables.load_table("fitted").entry(6.3).genes

@@ -152,7 +152,9 @@ class PopulationEvaluator:
         self.n_substeps = scenario.n_substeps(self.model)
         self.njmax = max_constraint_rows(self.model)
         self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
-        self.simulated_fraction = 1.0  # robot-ticks the last walk simulated / robots x ticks
+        # robot-ticks the last walk simulated / robots x ticks (on MJX the padding of a bucket
+        # counts: it is simulated too)
+        self.simulated_fraction = 1.0
         self.chunk_used = None
         self._in_flight = None  # the chunk of the compiled call running (walk's OOM retry)
         self._cache = {}  # (kind, chunk, key, shapes) -> compiled call, initial data bound
@@ -319,7 +321,9 @@ class PopulationEvaluator:
                 return batch(inds, carry)
             split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
             out = jax.lax.map(lambda x: batch(*x), jax.tree.map(split, (inds, carry)))
-            return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
+            # explicit sizes: some MJX leaves have a zero-sized axis, where -1 is undefined
+            merge = lambda a: a.reshape((a.shape[0] * a.shape[1],) + a.shape[2:])  # noqa: E731
+            return jax.tree.map(merge, out)
 
         if self.mesh is not None:
             pop = PartitionSpec("pop")

@@ -1,6 +1,7 @@
 """Gaits for any speed in range: each gene a smooth function of the walking speed.
 
-    python -m mjx_cpg.speedfit RUN_DIR [RUN_DIR ...] [--hold-out 2.5 6.5] [--out FILE]
+    python -m mjx_cpg.speedfit RUN_DIR [RUN_DIR ...] [--hold-out 2.5 6.5] [--search 12]
+                               [--validate] [--out FILE]
 
 The points are the best genes of every GA run that passed its threshold (runs.jsonl of evolve
 run folders), each speed weighted alike whatever its number of passing runs. Per gene, a
@@ -8,13 +9,16 @@ polynomial of `--degree` (default 2) in the speed is fitted by weighted least sq
 unit box (each gene's Table VI range mapped to [0, 1], so that one error scale fits every gene);
 K_f and xi stay Table IV's (linear between its speeds). The fit error is reported twice, per gene
 in its own units: the RMS residual over the points, and the RMS error at each speed of a fit
-made without that speed (leave one speed out). `--hold-out` keeps speeds out of the fit entirely;
-`--validate` walks the fitted gait at each held-out speed for 30 s on each physics backend named
-and records its measured speed and whether it stayed up. A gait is clipped to Table VI's box.
+made without that speed (leave one speed out). `--hold-out` keeps speeds out of the fit entirely.
+`--search` then tunes the curve for walking rather than closeness (`search_curve`: the GA over
+its values at the knots, scored by eq. (3) at every fit speed); `--validate` walks the fitted
+gait at each held-out speed for 30 s on each physics backend named and records its measured
+speed and whether it stayed up. A gait is clipped to Table VI's box.
 
 The file written (default `fitted.json`, schema `mjx_cpg.speedfit/1`) holds the coefficients,
-the speed range fitted, the errors and the provenance (run folders, their commit and device),
-with a plot beside it; shipped as data/fitted.json it is the built-in table `fitted`
+the speed range fitted, the errors, the search and validation results and the provenance (run
+folders, their commit and device; the fit's commit and library versions), with a plot beside
+it; shipped as data/fitted.json it is the built-in table `fitted`
 (`tables.gait_for_speed`).
 """
 

@@ -93,8 +93,9 @@ def test_validation_walks_the_fitted_gait_and_judges_it_by_its_measured_speed(tm
     m = robot.load_model()
     for r in rows:
         e = table.entry(r["speed_cm_s"])
-        alone, _ = rollout.rollout_mujoco(m, robot.RobotIndex.resolve(m), controller.Individual.build(
-            e.genes, e.xi, e.K_f), rollout.Scenario(duration=2.0))
+        ind = controller.Individual.build(e.genes, e.xi, e.K_f)
+        alone, _ = rollout.rollout_mujoco(m, robot.RobotIndex.resolve(m), ind,
+                                          rollout.Scenario(duration=2.0))
         s = metrics.summary(alone, 2.0)
         assert r["measured_cm_s"] == pytest.approx(s["velocity_cm_s"], abs=1e-3)
         assert r["fell"] == s["fell"]

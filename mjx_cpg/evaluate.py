@@ -219,11 +219,19 @@ def evaluate(req: Request):
                           "impulse_Ns": float(j)}
                          for text, t, j in zip(req.pushes, np.asarray(acc.push_onset),
                                                np.asarray(acc.push_impulse))],
-              **metrics.summary(acc, req.duration), "wall_s": wall}
+              **metrics.summary(acc, req.duration), **score_summary(acc, req.speed, req.duration),
+              "wall_s": wall}
     if req.terrain == "workspace":
         result["workspace_crossed"] = bool(
             not result["fell"] and float(np.asarray(acc.max_x)) >= world.WORKSPACE.finish_x)
     return result, rec, m
+
+
+def score_summary(acc, speed: float, duration: float) -> dict:
+    """The walk's fitness (eq. (3)), why it was rejected if it was, and its four terms."""
+    fit, code, terms = fitness.score(acc, speed, duration)
+    return {"fitness": float(fit), "fitness_reason": fitness.REASONS[int(code)],
+            "fitness_terms": {k: float(v) for k, v in terms.items()}}
 
 
 def report(r: dict) -> str:
@@ -244,6 +252,9 @@ def report(r: dict) -> str:
         f"  max sustained lean  {r['max_posture_inclination_deg']:8.2f} deg  (moving average; "
         f"the fitness rejects over {fitness.MAX_INCLINATION_DEG:g})",
         f"  fell                {fell}",
+        f"  fitness (eq. 3)     {r['fitness']:8.3f}  ("
+        + ("accepted" if r["fitness_reason"] == "ok" else f"rejected: {r['fitness_reason']}")
+        + "; 3 at best)",
         *[f"  push {p['spec']:14} at {p['time_s']:.2f} s, {p['impulse_Ns']:.3f} N s"
           if p["time_s"] is not None else f"  push {p['spec']:14} never came"
           for p in r["pushes"]],

@@ -155,6 +155,11 @@ def test_evaluate_json_output(capsys, tmp_path):
                       ("min_torso_height_m", float), ("max_torso_inclination_deg", float)):
         assert isinstance(r[key], kind), key
     assert r["fall_time_s"] is None and r["fell"] is False
+    # the fitness of the walk: its four terms summed, or the floor with the reason
+    total = sum(r["fitness_terms"].values())
+    assert r["fitness"] == pytest.approx(total if r["fitness_reason"] == "ok" else -2.0, abs=1e-5)
+    assert r["fitness_terms"]["velocity"] == pytest.approx(
+        np.exp(-0.5 * ((r["velocity_cm_s"] - 5.0) / (0.25 * 5.0)) ** 2), abs=1e-5)
     assert r["video_frames"] == 50  # 2 s at 25 fps
     assert video.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
     assert r["strip"] == str(strip) and strip.stat().st_size > 50_000

@@ -128,6 +128,7 @@ def test_the_shipped_fitted_table_walks_a_held_out_speed(capsys):
     assert cli.run(evaluate.main, ["fitted", "--speed", str(v), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert not r["fell"] and abs(r["velocity_cm_s"] / v - 1) <= 0.10
+    assert r["fitness_reason"] == "ok" and r["fitness"] > 2.0  # and the fitness accepts it
     assert tables.gait_for_speed(6.3).genes == tables.load_table("fitted").entry(6.3).genes
 
 

@@ -108,7 +108,8 @@ def parser() -> argparse.ArgumentParser:
                         "whose score is already decided (fell, diverged, leaned too long) stop "
                         "being simulated and the rest walk on in a smaller batch; 0: walk every "
                         "robot for the whole --duration. Scores do not depend on it (C MuJoCo: "
-                        "bit for bit)")
+                        "bit for bit). Default 0 on MJX-Warp until its compacted walk is checked "
+                        "on a GPU (benchmarks/generations.py --check)")
     p.add_argument("--batch-robots", type=int, metavar="N",
                    help="at most N robots walked in one batched call (default 240000: 20 GA runs "
                         "of 12,000); the runs of --repeats and --speed beyond it walk in further "
@@ -366,6 +367,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             backend = resolve_backend(settings["backend"])
             refuse_c_mujoco(backend)
+            if args.segment is None and not population.compacts_by_default(backend):
+                settings["segment"] = 0.0
             folder = RunFolder.create(args.out, settings)
             config = {"schema": SCHEMA, "settings": settings, "backend": backend,
                       "ga": dataclasses.asdict(ga_config(settings, objective_of(settings))),

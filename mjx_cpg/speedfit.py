@@ -189,7 +189,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
                        generation=jnp.asarray(0, jnp.int32),
                        history=jnp.full(generations, jnp.nan))
     ev = pop_mod.PopulationEvaluator(rollout.Scenario(duration=duration), impl=impl)
-    compaction = pop_mod.Compaction()
+    compaction = pop_mod.Compaction() if pop_mod.compacts_by_default(ev.impl) else None
     key = jax.random.key(seed)
     per_speed = None
     for g in range(generations):

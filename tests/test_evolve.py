@@ -199,3 +199,22 @@ def test_table_entry_is_the_median_of_passing_runs():
     assert e.extra["passed"] and e.extra["runs_passed"] == 3 and e.extra["runs"] == 4
     none = campaign.table_entry(5.0, [run_(1.0, 1.0), run_(2.0, 3.0)], s, obj)
     assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
+
+
+@pytest.mark.parametrize("given, expected", [([], 0.0), (["--segment", "1"], 1.0)])
+def test_mjx_warp_walks_whole_unless_segment_is_given(given, expected, tmp_path, monkeypatch):
+    """Survivor compaction is off on MJX-Warp by default (not yet checked on a GPU), and on when
+    asked for; the run folder records what was walked with."""
+    class Stop(Exception):
+        pass
+
+    def campaign(folder, config, **_):
+        raise Stop(config["settings"]["segment"])
+
+    monkeypatch.setattr(evolve, "resolve_backend", lambda name: "warp")
+    monkeypatch.setattr(evolve, "Campaign", campaign)
+    with pytest.raises(Stop) as stop:
+        evolve.main(["--speed", "5", "--out", str(tmp_path / "run"), *given])
+    assert stop.value.args[0] == expected
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["settings"]["segment"] \
+        == expected

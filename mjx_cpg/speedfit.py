@@ -147,15 +147,15 @@ def coef_from_knots(u: np.ndarray, ks: np.ndarray) -> np.ndarray:
 
 
 def curve_walks(coefs, speeds):
-    """Genes (C * S, 10), their individuals and requested speeds: every curve at every speed."""
+    """(Individuals, requested speeds) of every curve's gait at every speed, curve by curve:
+    genes from the curve, K_f and xi from Table IV."""
     from mjx_cpg import controller
 
     speeds = np.asarray(speeds, float)
     genes = np.concatenate([evaluate_unit(c, speeds) for c in coefs]).astype(np.float32)
     v = np.tile(speeds, len(coefs))
     kf_xi = np.asarray([tables.kf_xi_for_speed(float(x)) for x in v], np.float32)
-    return genes, controller.Individual.build(genes, kf_xi[:, 1], kf_xi[:, 0]), v.astype(
-        np.float32)
+    return controller.Individual.build(genes, kf_xi[:, 1], kf_xi[:, 0]), v.astype(np.float32)
 
 
 def search_curve(doc: dict, speeds, genes, generations: int, population: int, impl=None,
@@ -196,7 +196,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
         key, k = jax.random.split(key)
         cand = np.asarray(ga.ask(k, state, cfg))
         coefs = [coef_from_knots(c.reshape(len(GENES), len(ks)), ks) for c in cand]
-        _, inds, v = curve_walks(coefs, fit_v)
+        inds, v = curve_walks(coefs, fit_v)
         fit = np.asarray(ev.evaluate(inds, v, compaction=compaction).fitness).reshape(
             population, len(fit_v))
         if g == 0:
@@ -251,21 +251,20 @@ def validate(table: FittedTable, speeds, impls, duration: float = 30.0) -> list[
     measured speed, its error against the request, and whether the robot stayed up."""
     import jax
 
-    from mjx_cpg import controller, fitness, metrics, population, rollout
+    from mjx_cpg import fitness, metrics, population, rollout
 
-    entries = [table.entry(float(v)) for v in speeds]
-    arr = lambda f: np.asarray([f(e) for e in entries], np.float32)  # noqa: E731
-    inds = controller.Individual.build(arr(lambda e: e.genes), arr(lambda e: e.xi),
-                                       arr(lambda e: e.K_f))
+    for v in speeds:
+        table.entry(float(v))  # refuses a speed outside the fitted range
+    inds, requested = curve_walks([table.coef], speeds)
     rows = []
     for impl in impls:
         ev = population.PopulationEvaluator(rollout.Scenario(duration=duration), impl=impl)
-        r = ev.evaluate(inds, arr(lambda e: e.speed_cm_s))
+        r = ev.evaluate(inds, requested)
         q = jax.tree.map(np.asarray, metrics.derived(r.metrics, duration))
-        for i, e in enumerate(entries):
+        for i, v in enumerate(map(float, speeds)):
             measured = float(q["velocity_cm_s"][i])
-            error = (measured - e.speed_cm_s) / e.speed_cm_s
-            rows.append({"speed_cm_s": e.speed_cm_s, "backend": impl,
+            error = (measured - v) / v
+            rows.append({"speed_cm_s": v, "backend": impl,
                          "device": population.device_name() if impl != "mujoco" else "cpu",
                          "measured_cm_s": round(measured, 3), "error": round(error, 4),
                          "fell": bool(q["fell"][i]), "fitness": round(float(r.fitness[i]), 3),

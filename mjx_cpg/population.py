@@ -323,15 +323,7 @@ class PopulationEvaluator:
                     return fin, c.overflow
                 return fin, c.walk.metrics, c.overflow, _strip(c, self.impl)
 
-            batch = jax.vmap(one)
-            n_chunks = _population(inds) // chunk
-            if n_chunks == 1:
-                return batch(inds, carry)
-            split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
-            out = jax.lax.map(lambda x: batch(*x), jax.tree.map(split, (inds, carry)))
-            # explicit sizes: some MJX leaves have a zero-sized axis, where -1 is undefined
-            merge = lambda a: a.reshape((a.shape[0] * a.shape[1],) + a.shape[2:])  # noqa: E731
-            return jax.tree.map(merge, out)
+            return in_chunks(jax.vmap(one), _population(inds) // chunk, chunk)(inds, carry)
 
         if self.mesh is not None:
             pop = PartitionSpec("pop")
@@ -396,6 +388,20 @@ class PopulationEvaluator:
             xi = xi_t if xi is None else xi
             k_f = kf_t if k_f is None else k_f
         return controller.Individual.build(genes, xi, k_f, **inputs)
+
+
+def in_chunks(batch, n_chunks: int, chunk: int):
+    """`batch` (vmapped over robots) applied to n_chunks chunks of `chunk` robots one after the
+    other (`lax.map`), the outputs merged back. Sizes are explicit: some MJX leaves have a
+    zero-sized axis, where a reshape to -1 is undefined."""
+    if n_chunks == 1:
+        return batch
+
+    def run(*args):
+        split = lambda a: a.reshape((n_chunks, chunk) + a.shape[1:])  # noqa: E731
+        out = jax.lax.map(lambda x: batch(*x), jax.tree.map(split, args))
+        return jax.tree.map(lambda a: a.reshape((n_chunks * chunk,) + a.shape[2:]), out)
+    return run
 
 
 def _population(inds) -> int:

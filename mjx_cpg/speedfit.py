@@ -38,6 +38,7 @@ from mjx_cpg.gait import GENES
 
 SCHEMA = "mjx_cpg.speedfit/1"
 DEGREE = 2
+WALK_S = 30.0  # the walks of the search and the validation: the paper's evaluation period
 
 
 def passed_runs(folders) -> tuple[np.ndarray, np.ndarray, list[dict]]:
@@ -159,10 +160,10 @@ def curve_walks(coefs, speeds):
 
 
 def search_curve(doc: dict, speeds, genes, generations: int, population: int, impl=None,
-                 seed: int = 0, report=None, duration: float = 30.0) -> dict:
+                 seed: int = 0, report=None) -> dict:
     """The polynomial curve searched for walking, not only for closeness to the points: the
     paper's GA over its values at the knots (unit box), each candidate scored by the mean
-    fitness (eq. (3)) of its gaits walked `duration` s at every fit speed. Seeded with the
+    fitness (eq. (3)) of its gaits walked 30 s (WALK_S) at every fit speed. Seeded with the
     least-squares curve, each passing run's genes held flat over the range, and the
     least-squares curve jittered. `report(generation, best)` after every generation."""
     import jax
@@ -188,7 +189,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
                        best_genes=first[0], best_fitness=jnp.asarray(-jnp.inf),
                        generation=jnp.asarray(0, jnp.int32),
                        history=jnp.full(generations, jnp.nan))
-    ev = pop_mod.PopulationEvaluator(rollout.Scenario(duration=duration), impl=impl)
+    ev = pop_mod.PopulationEvaluator(rollout.Scenario(duration=WALK_S), impl=impl)
     compaction = pop_mod.Compaction() if pop_mod.compacts_by_default(ev.impl) else None
     key = jax.random.key(seed)
     per_speed = None
@@ -243,10 +244,10 @@ class FittedTable(tables.ParamTable):
         return tables.TableEntry(float(speed), k_f, xi, genes, {"fitted": True})
 
 
-TOLERANCE = 0.10  # issue 20: a held-out gait walks within 10 % of the request
+TOLERANCE = 0.10  # validation: a held-out gait must walk within 10 % of the request, upright
 
 
-def validate(table: FittedTable, speeds, impls, duration: float = 30.0) -> list[dict]:
+def validate(table: FittedTable, speeds, impls, duration: float = WALK_S) -> list[dict]:
     """Walk the fitted gait at each speed on each backend (one batch per backend): the
     measured speed, its error against the request, and whether the robot stayed up."""
     import jax

@@ -167,3 +167,17 @@ def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
     assert (int(chunk), shape) == (population.CPU_CHUNK, "(60,)")
     assert float(spread) < 1e-5  # the same gait, another slot or chunk: the same walk
     assert float(between) > 1e-4  # and the gaits do differ
+
+
+def test_chunks_are_walked_one_after_the_other_and_merged_in_order():
+    """population.in_chunks: the vmapped function over 3 chunks of 2 equals it over all 6, also
+    for an output with a zero-sized axis (MJX data has such leaves; a reshape to -1 failed)."""
+    def one(x, y):
+        return x * 2 + y, jnp.zeros((0, 3)), {"sum": x + y}
+
+    x, y = jnp.arange(6.0), jnp.arange(6.0) * 10
+    whole = jax.vmap(one)(x, y)
+    chunked = population.in_chunks(jax.vmap(one), 3, 2)(x, y)
+    assert jax.tree.map(jnp.shape, chunked) == jax.tree.map(jnp.shape, whole)
+    assert all(bool((a == b).all()) for a, b in zip(jax.tree.leaves(chunked),
+                                                    jax.tree.leaves(whole)))

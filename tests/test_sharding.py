@@ -20,10 +20,9 @@ GENERATION = textwrap.dedent("""
     from mjx_cpg import campaign, evolve, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection) is not all floor. One device walks the generation in chunks
-    # of 2 with survivor compaction (the three random gaits fall within 1 s, so the last second
-    # walks 3 robots, padded to 4), four devices walk it whole: the same generation (compiles
-    # kept to four).
+    # the fitness (and so selection) is not all floor. One device walks the generation with
+    # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
+    # robots), four devices walk it whole: the same generation (compiles kept to four).
     settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -34,7 +33,7 @@ GENERATION = textwrap.dedent("""
     out = {}
     for n, compaction in ((1, obj.compaction(1.0)), (4, None)):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
-                                            devices=jax.devices()[:n], chunk=2 if n == 1 else None)
+                                            devices=jax.devices()[:n])
         genes, inds = ask(jax.random.key(10), state, ev.individuals(state.population, 3.0))
         m, overflow = ev.walk(inds, compaction)
         s, r = tell(state, genes, m, overflow, jax.numpy.float32(3.0))
@@ -62,9 +61,8 @@ def test_one_device_compacted_and_four_devices_whole_give_the_same_generation():
     out = json.loads(done.stdout)
     one, four = out["1"], out["4"]
     assert (one["mesh"], four["mesh"]) == (1, 4)
-    assert one["chunk"] == four["chunk"] == 2  # in chunks; each device walked its own share
-    # the fallen stopped after 1 s: the last second walked the 3 others padded to 4 (chunks of 2)
-    assert one["simulated"] == pytest.approx((6 + 4) / 12) and four["simulated"] == 1.0
+    assert four["chunk"] == 2  # each device walked its own share
+    assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
     assert one["reason"] == four["reason"]
     assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
     np.testing.assert_allclose(one["fitness"], four["fitness"], atol=1e-4)

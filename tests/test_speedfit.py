@@ -139,10 +139,11 @@ def test_knots_give_the_polynomial_through_them():
     np.testing.assert_allclose(np.stack([np.polyval(c, ks) for c in coef]), u, atol=1e-9)
 
 
-def test_the_curve_search_keeps_the_best_curve_and_the_table_uses_it(tmp_path):
+def test_the_curve_search_keeps_the_best_curve_and_the_table_uses_it(tmp_path, capsys):
     """Seeded with the least-squares curve and elitist, the search ends no worse than that
-    curve; its score is the mean over the fit speeds; the written table walks the searched
-    curve. Points: the paper's Table VII gaits, so that some walks are accepted."""
+    curve, and its best never drops from one generation to the next; its score is the mean
+    over the fit speeds; the written table walks the searched curve. Points: the paper's Table
+    VII gaits, so that some walks are accepted."""
     folder = tmp_path / "paper"
     folder.mkdir()
     (folder / "config.json").write_text(json.dumps({"settings": {"evolve": "gait"}}))
@@ -150,21 +151,20 @@ def test_the_curve_search_keeps_the_best_curve_and_the_table_uses_it(tmp_path):
              "best_genes": dict(zip(GENES, map(float, e.genes)))}
             for e in tables.paper_table().entries]
     (folder / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    doc = speedfit.fit_document([folder])
-    speeds, genes, _ = speedfit.passed_runs([folder])
-    seen = []
-    found = speedfit.search_curve(doc, speeds, genes, 2, 6, "mujoco", duration=2.0,
-                                  report=lambda g, best: seen.append((g, best)))
-    assert [g for g, _ in seen] == [1, 2] and seen[1][1] >= seen[0][1]
-    assert found["mean_fitness"] >= found["least_squares_mean_fitness"] - 1e-6
-    assert found["mean_fitness"] == pytest.approx(np.mean(found["fitness_per_speed"]), abs=1e-3)
-    assert found["speeds_cm_s"] == doc["fit_speeds_cm_s"]
-
     out = tmp_path / "fit.json"
-    assert cli.run(speedfit.main, [str(folder), "--search", "1", "--search-population", "4",
+    assert cli.run(speedfit.main, [str(folder), "--search", "2", "--search-population", "4",
                                    "--backend", "mujoco", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    best = [float(line.split()[-1]) for line in err.splitlines() if "search generation" in line]
+    assert len(best) == 2 and best[1] >= best[0]
     written = json.loads(out.read_text())
-    assert written["least_squares_coefficients_unit_box"] == doc["coefficients_unit_box"]
+    found = written["curve_search"]
+    assert found["mean_fitness"] >= found["least_squares_mean_fitness"] - 1e-6
+    assert found["mean_fitness"] == pytest.approx(best[-1], abs=1e-3)
+    assert found["mean_fitness"] == pytest.approx(np.mean(found["fitness_per_speed"]), abs=1e-3)
+    assert found["speeds_cm_s"] == written["fit_speeds_cm_s"] == [1.0, 3.0, 5.0, 7.0, 9.0]
+    lsq = speedfit.fit_document([folder])["coefficients_unit_box"]
+    assert written["least_squares_coefficients_unit_box"] == lsq
     coef = np.asarray([written["coefficients_unit_box"][g] for g in GENES])
     np.testing.assert_allclose(tables.load_table(str(out)).entry(4.2).genes,
                                speedfit.evaluate_unit(coef, 4.2), rtol=1e-6)

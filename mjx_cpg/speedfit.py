@@ -25,6 +25,7 @@ it; shipped as data/fitted.json it is the built-in table `fitted`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import functools
 import json
@@ -159,6 +160,13 @@ def curve_walks(coefs, speeds):
     return controller.Individual.build(genes, kf_xi[:, 1], kf_xi[:, 0]), v.astype(np.float32)
 
 
+def _device(impl: str) -> str:
+    """What walked: C MuJoCo runs on the CPU whatever jax's default device is."""
+    from mjx_cpg import population
+
+    return "cpu" if impl == "mujoco" else population.device_name()
+
+
 def search_curve(doc: dict, speeds, genes, generations: int, population: int, impl=None,
                  seed: int = 0, report=None) -> dict:
     """The polynomial curve searched for walking, not only for closeness to the points: the
@@ -184,11 +192,8 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
     n = u_lsq.size
     cfg = ga.GAConfig(population=population, generations=generations, low=(0.0,) * n,
                       high=(1.0,) * n, patience=generations)  # every generation: no early stop
-    first = jnp.asarray(np.stack(seeds).reshape(population, n), jnp.float32)
-    state = ga.GAState(population=first, fitness=jnp.full(population, -jnp.inf),
-                       best_genes=first[0], best_fitness=jnp.asarray(-jnp.inf),
-                       generation=jnp.asarray(0, jnp.int32),
-                       history=jnp.full(generations, jnp.nan))
+    state = dataclasses.replace(ga.init(jax.random.key(seed), cfg), population=jnp.asarray(
+        np.stack(seeds).reshape(population, n), jnp.float32))  # the seeds as generation 0
     ev = pop_mod.PopulationEvaluator(rollout.Scenario(duration=WALK_S), impl=impl)
     compaction = pop_mod.Compaction() if pop_mod.compacts_by_default(ev.impl) else None
     key = jax.random.key(seed)
@@ -214,7 +219,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
     rms, rms_unit = residuals(best, speeds, genes)
     return {"coefficients_unit_box": best, "knots_cm_s": ks.tolist(),
             "generations": int(state.generation), "population": population,
-            "backend": ev.impl, "device": pop_mod.device_name() if ev.impl != "mujoco" else "cpu",
+            "backend": ev.impl, "device": _device(ev.impl),
             "speeds_cm_s": fit_v.tolist(),
             "fitness_per_speed": np.round(per_speed.astype(float), 3).tolist(),
             "mean_fitness": round(float(state.best_fitness), 4),
@@ -266,7 +271,7 @@ def validate(table: FittedTable, speeds, impls, duration: float = WALK_S) -> lis
             measured = float(q["velocity_cm_s"][i])
             error = (measured - v) / v
             rows.append({"speed_cm_s": v, "backend": impl,
-                         "device": population.device_name() if impl != "mujoco" else "cpu",
+                         "device": _device(impl),
                          "measured_cm_s": round(measured, 3), "error": round(error, 4),
                          "fell": bool(q["fell"][i]), "fitness": round(float(r.fitness[i]), 3),
                          "reason": fitness.REASONS[int(r.reason[i])],

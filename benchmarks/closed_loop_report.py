@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import controller, feedback, metrics, population, rollout, tables
+from mjx_cpg import controller, feedback, markdown, metrics, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 TURN = "turn,stepping,posture"
@@ -68,14 +68,15 @@ def main() -> int:
     rec = records.record(population.device_name(), speed_cm_s=args.speed,
                          duration_s=args.duration, rows=rows)
     records.write(args.out, records.stem("closed-loop", rec), rec)
-    print("| table | engine | feedback | xi | k5 | fell | v (cm/s) | heading (deg) | radius (m) | "
-          "sustained lean (deg) | drift (m) |\n|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        radius = "" if r["path_radius_m"] is None else f"{r['path_radius_m']:.3f}"
-        print(f"| {r['table']} | {r['engine']} | {r['feedback']} | {r['xi']:.3f} | {r['k5']:g} | "
-              f"{'yes' if r['fell'] else 'no'} | {r['velocity_cm_s']:.2f} | "
-              f"{r['heading_change_deg']:.1f} | {radius} | {r['max_sustained_lean_deg']:.1f} | "
-              f"{r['lateral_deviation_m']:.3f} |")
+    print(markdown.table(
+        ["table", "engine", "feedback", "xi", "k5", "fell", "v (cm/s)", "heading (deg)",
+         "radius (m)", "sustained lean (deg)", "drift (m)"],
+        [[r["table"], r["engine"], r["feedback"], f"{r['xi']:.3f}", f"{r['k5']:g}",
+          "yes" if r["fell"] else "no", f"{r['velocity_cm_s']:.2f}",
+          f"{r['heading_change_deg']:.1f}",
+          "" if r["path_radius_m"] is None else f"{r['path_radius_m']:.3f}",
+          f"{r['max_sustained_lean_deg']:.1f}", f"{r['lateral_deviation_m']:.3f}"]
+         for r in rows]))
     return 0
 
 

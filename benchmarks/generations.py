@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import fitness, population, rollout, tables
+from mjx_cpg import fitness, markdown, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 SPEED = 7.0
@@ -125,14 +125,15 @@ def main() -> int:
                 rec["rows"].append(walk_row(ev, genes, comp, label, runs))
                 print(rec["rows"][-1], file=sys.stderr, flush=True)
                 records.write(args.out, name, rec)
-    lines = ["| workload | runs | robots | compaction | walk s | s per run | simulated | "
-             "robot-s / s | compile s |", "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['workload']} | {r['runs']} | {r['robots']:,} | "
-              f"{'off' if r['compaction_segment_s'] is None else str(r['compaction_segment_s']) + ' s'} | "
-              f"{r['walk_s']:.2f} | {r['walk_s_per_run']:.2f} | {r['simulated_fraction']:.3f} | "
-              f"{r['robot_seconds_per_second']:,.0f} | {r['compile_s']:.1f} |" for r in rec["rows"]]
-    print("\n".join(lines))
-    (args.out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    text = markdown.table(
+        ["workload", "runs", "robots", "compaction", "walk s", "s per run", "simulated",
+         "robot-s / s", "compile s"],
+        [[r["workload"], r["runs"], f"{r['robots']:,}",
+          "off" if r["compaction_segment_s"] is None else f"{r['compaction_segment_s']} s",
+          f"{r['walk_s']:.2f}", f"{r['walk_s_per_run']:.2f}", f"{r['simulated_fraction']:.3f}",
+          f"{r['robot_seconds_per_second']:,.0f}", f"{r['compile_s']:.1f}"] for r in rec["rows"]])
+    print(text)
+    (args.out / f"{name}.md").write_text(text + "\n")
     return 0
 
 

@@ -25,7 +25,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from mjx_cpg import feedback, population, rollout
+from mjx_cpg import feedback, markdown, population, rollout
 import records  # benchmarks/ is the script's folder
 from throughput import workload
 
@@ -109,12 +109,11 @@ def main() -> int:
                          "steps_per_second": args.population * n_steps / sec,
                          "robot_seconds_per_second": args.population * args.duration / sec})
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    lines = ["| impl | variant | population | sim s | seconds | robot-s / s | steps / s |",
-             "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['impl']} | {r['variant']} | {r['population']} | {r['duration_s']:g} | "
-              f"{r['seconds']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
-              f"{r['steps_per_second']:,.0f} |" for r in rows]
-    print("\n".join(lines))
+    print(markdown.table(
+        ["impl", "variant", "population", "sim s", "seconds", "robot-s / s", "steps / s"],
+        [[r["impl"], r["variant"], r["population"], f"{r['duration_s']:g}", f"{r['seconds']:.2f}",
+          f"{r['robot_seconds_per_second']:,.0f}", f"{r['steps_per_second']:,.0f}"]
+         for r in rows]))
     if args.out:
         record = records.record(population.device_name(), rows=rows)
         records.write(args.out, records.stem("profile", record), record)

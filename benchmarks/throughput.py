@@ -37,6 +37,7 @@ import numpy as np
 
 import records  # benchmarks/ is the script's folder
 from mjx_cpg import feedback, fitness, plots, population, rollout, tables
+from mjx_cpg import markdown as md  # this module has its own markdown()
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
@@ -180,21 +181,16 @@ def markdown(rows: list[dict]) -> str:
     """The rows as a markdown table. `chunk`: robots per vmapped walk (MJX; mujoco-physics:
     robots per rollout call); an MJX chunk below the population means the device ran out of
     memory and the population was walked in parts."""
-    head = ("| backend | feedback | devices | population | duration (s) | s / generation | "
-            "robot-s / s | steps / s | peak memory (GB) | compile (s) | threads | chunk | "
-            "paper gait (cm/s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    lines = [head]
-    for r in rows:
-        mem = "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}"
-        lines.append(
-            f"| {r['backend']} | {r.get('feedback', 'none')} | {r.get('devices') or ''} | "
-            f"{r['population']} | "
-            f"{r['duration_s']:g} | "
-            f"{r['seconds_per_generation']:.2f} | {r['robot_seconds_per_second']:,.0f} | "
-            f"{r['steps_per_second']:,.0f} | {mem} | {r['compile_s']:.1f} | "
-            f"{r['threads'] or ''} | {r.get('chunk') or ''} | "
-            f"{r['paper_gait_velocity_cm_s']:.3f} |")
-    return "\n".join(lines)
+    header = ["backend", "feedback", "devices", "population", "duration (s)", "s / generation",
+              "robot-s / s", "steps / s", "peak memory (GB)", "compile (s)", "threads", "chunk",
+              "paper gait (cm/s)"]
+    return md.table(header, [[
+        r["backend"], r.get("feedback", "none"), r.get("devices") or "", r["population"],
+        f"{r['duration_s']:g}", f"{r['seconds_per_generation']:.2f}",
+        f"{r['robot_seconds_per_second']:,.0f}", f"{r['steps_per_second']:,.0f}",
+        "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}",
+        f"{r['compile_s']:.1f}", r["threads"] or "", r.get("chunk") or "",
+        f"{r['paper_gait_velocity_cm_s']:.3f}"] for r in rows])
 
 
 def write_results(out: pathlib.Path, stem: str, record: dict) -> None:

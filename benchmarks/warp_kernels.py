@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_cpg import controller, population, robot, rollout, tables
+from mjx_cpg import controller, markdown, population, robot, rollout, tables
 import records  # benchmarks/ is the script's folder
 from throughput import workload
 
@@ -334,10 +334,9 @@ def main() -> int:
           f"{record['launches_per_tick']:.0f} launches, kernels {total / args.ticks * 1e6:,.0f} us, "
           f"eager {eager_s * 1e6:,.0f} us{graph} per tick; {fell:.0%} fallen"
           + (f"; BUFFER OVERFLOW bits {overflow:#x}" if overflow else ""))
-    print("| kernel | launches / tick | us / tick | share |\n|---|---|---|---|")
-    for r in rows[:args.top]:
-        print(f"| {r['kernel']} | {r['launches_per_tick']:g} | {r['us_per_tick']:,.1f} | "
-              f"{r['share']:.1%} |")
+    print(markdown.table(["kernel", "launches / tick", "us / tick", "share"],
+                         [[r["kernel"], f"{r['launches_per_tick']:g}", f"{r['us_per_tick']:,.1f}",
+                           f"{r['share']:.1%}"] for r in rows[:args.top]]))
     if args.out:
         records.write(args.out, records.stem("warp-kernels", record), record)
     return 0

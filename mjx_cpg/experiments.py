@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from mjx_cpg import cli, tables
+from mjx_cpg import cli, markdown, tables
 
 EXPERIMENTS: dict = {}
 
@@ -489,9 +489,8 @@ def table_vii(ctx: Context) -> dict:
     (ctx.out / "table-vii.csv").write_text("\n".join(
         [",".join(cols)] + [",".join(str(row[c]) for c in cols) for row in rows]) + "\n")
     fmt = lambda x: f"{x:.4f}" if isinstance(x, float) else str(x)  # noqa: E731
-    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    md += ["| " + " | ".join(fmt(row[c]) for c in cols) + " |" for row in rows]
-    (ctx.out / "table-vii.md").write_text("\n".join(md) + "\n")
+    (ctx.out / "table-vii.md").write_text(
+        markdown.table(cols, [[fmt(row[c]) for c in cols] for row in rows]) + "\n")
     plt = _plt()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
     for k, marker in (("table", "o"), ("paper", "s")):

@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 from mjx_cpg import cli, feedback, tables, world
+from mjx_cpg import markdown as md  # this module has its own markdown()
 
 AZIMUTHS = {"front": 0, "left": 90, "back": 180, "right": 270}
 PUSH_S = 0.1
@@ -140,10 +141,8 @@ def markdown(report: dict) -> str:
     lines = [f"# Robustness: {report['table']} at {report['speed_cm_s']:g} cm/s",
              "", f"{report['device']}, {report['date']}, backend {report['backend']}; "
              f"walks of {report['duration_s']:g} s, the workspace "
-             f"{report['workspace_duration_s']:g} s.", "",
-             "| controller | slopes walked for the whole walk (contiguous from 0) | largest "
-             "survived push impulse at the event, front / left / back / right (N s) | "
-             "workspace |", "|---|---|---|---|"]
+             f"{report['workspace_duration_s']:g} s.", ""]
+    rows = []
     for name, r in report["controllers"].items():
         s = r["summary"]
         imp = " / ".join("-" if p["largest_survived_impulse_Ns"] is None
@@ -153,9 +152,12 @@ def markdown(report: dict) -> str:
         ws = "crossed" if w["crossed"] else (f"fell at {w['fall_time_s']:.1f} s, x "
                                              f"{w['farthest_x_m']:.2f} m" if w["fell"]
                                              else f"reached x {w['farthest_x_m']:.2f} m")
-        lines.append(f"| {name} | {s['steepest_descent_deg']:+d} .. {s['steepest_ascent_deg']:+d}"
-                     f" deg | {imp} | {ws} |")
-    return "\n".join(lines) + "\n"
+        rows.append([name, f"{s['steepest_descent_deg']:+d} .. {s['steepest_ascent_deg']:+d} deg",
+                     imp, ws])
+    header = ["controller", "slopes walked for the whole walk (contiguous from 0)",
+              "largest survived push impulse at the event, front / left / back / right (N s)",
+              "workspace"]
+    return "\n".join([*lines, md.table(header, rows)]) + "\n"
 
 
 def plot(report: dict, slopes, forces, path) -> None:

@@ -114,6 +114,11 @@ def device_name() -> str:
     return getattr(d, "device_kind", d.platform)
 
 
+def walk_device(impl: str) -> str:
+    """The device an `impl` walk runs on: C MuJoCo on the CPU whatever jax's default device."""
+    return "cpu" if impl == "mujoco" else device_name()
+
+
 def max_constraint_rows(m: mujoco.MjModel) -> int:
     """Upper bound on constraint rows per world: contacts, equalities, joint limits, friction."""
     rows = 0

@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     slopes, forces, items = sweep_items(args.quick, args.max_force)
     report = {"schema": "mjx_cpg.robustness/1", "table": args.table, "speed_cm_s": args.speed,
               "K_f": entry.K_f, "xi": entry.xi, "backend": impl,
-              "device": population.device_name() if impl != "mujoco" else "cpu",
+              "device": population.walk_device(impl),
               "date": datetime.date.today().isoformat(), "duration_s": args.duration,
               "workspace_duration_s": args.workspace_duration,
               "slopes_deg": slopes, "push_forces_n": forces, "push_duration_s": PUSH_S,

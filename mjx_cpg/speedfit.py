@@ -160,13 +160,6 @@ def curve_walks(coefs, speeds):
     return controller.Individual.build(genes, kf_xi[:, 1], kf_xi[:, 0]), v.astype(np.float32)
 
 
-def _device(impl: str) -> str:
-    """What walked: C MuJoCo runs on the CPU whatever jax's default device is."""
-    from mjx_cpg import population
-
-    return "cpu" if impl == "mujoco" else population.device_name()
-
-
 def search_curve(doc: dict, speeds, genes, generations: int, population: int, impl=None,
                  seed: int = 0, report=None) -> dict:
     """The polynomial curve searched for walking, not only for closeness to the points: the
@@ -219,7 +212,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
     rms, rms_unit = residuals(best, speeds, genes)
     return {"coefficients_unit_box": best, "knots_cm_s": ks.tolist(),
             "generations": int(state.generation), "population": population,
-            "backend": ev.impl, "device": _device(ev.impl),
+            "backend": ev.impl, "device": pop_mod.walk_device(ev.impl),
             "speeds_cm_s": fit_v.tolist(),
             "fitness_per_speed": np.round(per_speed.astype(float), 3).tolist(),
             "mean_fitness": round(float(state.best_fitness), 4),
@@ -271,7 +264,7 @@ def validate(table: FittedTable, speeds, impls, duration: float = WALK_S) -> lis
             measured = float(q["velocity_cm_s"][i])
             error = (measured - v) / v
             rows.append({"speed_cm_s": v, "backend": impl,
-                         "device": _device(impl),
+                         "device": population.walk_device(impl),
                          "measured_cm_s": round(measured, 3), "error": round(error, 4),
                          "fell": bool(q["fell"][i]), "fitness": round(float(r.fitness[i]), 3),
                          "reason": fitness.REASONS[int(r.reason[i])],

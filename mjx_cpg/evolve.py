@@ -372,8 +372,8 @@ def main(argv: list[str] | None = None) -> int:
             folder = RunFolder.create(args.out, settings)
             config = {"schema": SCHEMA, "settings": settings, "backend": backend,
                       "ga": dataclasses.asdict(ga_config(settings, objective_of(settings))),
-                      "device": population.device_name(),
-                      "devices": args.devices or jax.device_count(),
+                      "device": population.walk_device(backend),
+                      "devices": 1 if backend == "mujoco" else args.devices or jax.device_count(),
                       "processes": jax.process_count(),
                       "command": " ".join(["python -m mjx_cpg.evolve",
                                            *(sys.argv[1:] if argv is None else argv)]),

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from mjx_cpg import campaign, cli, evolve, gait, objectives, tables
+from mjx_cpg import campaign, cli, evolve, gait, objectives, population, tables
 
 # Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second:
 # four GA runs (two speeds, two repeats) walked together in each generation.
@@ -218,3 +218,20 @@ def test_mjx_warp_walks_whole_unless_segment_is_given(given, expected, tmp_path,
     assert stop.value.args[0] == expected
     assert json.loads((tmp_path / "run" / "config.json").read_text())["settings"]["segment"] \
         == expected
+
+
+@pytest.mark.parametrize("backend, device", [("mujoco", "cpu"), ("warp", "NVIDIA H100")])
+def test_config_names_the_device_the_walks_run_on(backend, device, tmp_path, monkeypatch):
+    """C MuJoCo walks on the CPU even where jax's default device is a GPU."""
+    class Stop(Exception):
+        pass
+
+    def campaign(folder, config, **_):
+        raise Stop(config["device"])
+
+    monkeypatch.setattr(population, "device_name", lambda: "NVIDIA H100")
+    monkeypatch.setattr(evolve, "resolve_backend", lambda name: backend)
+    monkeypatch.setattr(evolve, "Campaign", campaign)
+    with pytest.raises(Stop) as stop:
+        evolve.main(["--speed", "5", "--out", str(tmp_path / "run"), "--quiet"])
+    assert stop.value.args[0] == device

@@ -22,6 +22,7 @@ for a CPU:
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime
 import json
 import pathlib
@@ -399,12 +400,12 @@ def push(ctx: Context) -> dict:
     lo, hi = onset - 1.0, min(duration, onset + 3.0)
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    summary, csv = {}, {}
+    summary, around = {}, {}
     for label, (acc, rec, i) in walks.items():
         a = np.asarray(rec.substep_accel)[i].reshape(-1, 3)
         t = np.arange(len(a)) * PUSH_TIMESTEP_S
         w = (t >= lo) & (t <= hi)
-        csv[label] = (t[w], a[w])
+        around[label] = (t[w], a[w])
         for k, ax in enumerate(axes):
             ax.plot(t[w], a[w, k], lw=0.7, label=label)
         q = metrics.summary(jax.tree.map(lambda x: np.asarray(x)[i], acc), duration)
@@ -430,10 +431,10 @@ def push(ctx: Context) -> dict:
     fig.tight_layout()
     fig.savefig(ctx.out / "push-accelerometer.png", dpi=100)
     plt.close(fig)
-    t0, a0 = csv["no push"]
+    t0, a0 = around["no push"]
     ctx.write_csv("push-accelerometer.csv", "t,ax_none,ay_none,az_none,ax_open,ay_open,az_open,"
-                  "ax_reset,ay_reset,az_reset", [t0, a0, csv["push, open loop"][1],
-                                                 csv["push, phase resetting"][1]])
+                  "ax_reset,ay_reset,az_reset", [t0, a0, around["push, open loop"][1],
+                                                 around["push, phase resetting"][1]])
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     for ax, (label, (acc, rec, i)) in zip(axes, list(walks.items())[1:]):
         y = np.asarray(rec.trace.y)[i]
@@ -486,8 +487,10 @@ def table_vii(ctx: Context) -> dict:
              "reason": fitness.REASONS[int(r.reason[i])]} for i, (k, e) in enumerate(entries)]
     cols = ["from", "speed_cm_s", "K_f", "xi", *gait.GENES, "measured_cm_s", "fell", "fitness",
             "reason"]
-    (ctx.out / "table-vii.csv").write_text("\n".join(
-        [",".join(cols)] + [",".join(str(row[c]) for c in cols) for row in rows]) + "\n")
+    with open(ctx.out / "table-vii.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows(rows)
     fmt = lambda x: f"{x:.4f}" if isinstance(x, float) else str(x)  # noqa: E731
     (ctx.out / "table-vii.md").write_text(
         markdown.table(cols, [[fmt(row[c]) for c in cols] for row in rows]) + "\n")

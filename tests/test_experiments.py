@@ -1,5 +1,6 @@
 """Every experiment at its --quick size writes its files, and shows what the paper shows."""
 
+import csv
 import json
 
 import numpy as np
@@ -81,6 +82,10 @@ def test_table_vii_walks_a_table_beside_the_papers(tmp_path):
     assert v == sorted(v) and v[-1] > 3 * v[0]
     assert (out / "table-vii.png").stat().st_size > 10_000
     assert (out / "table-vii.md").read_text().count("\n") == 2 + len(rows)
+    with open(out / "table-vii.csv", newline="") as f:
+        back = list(csv.DictReader(f))
+    assert [float(r["measured_cm_s"]) for r in back] == [r["measured_cm_s"] for r in rows]
+    assert [r["reason"] for r in back] == [r["reason"] for r in rows]
 
 
 def test_workspace_draws_path_pitch_and_snapshots(tmp_path):

@@ -267,7 +267,8 @@ class PopulationEvaluator:
         rows = np.arange(pop)  # population index of each row of the walking batch
         alive = rows  # rows (of the walking batch) that walk on
         self.chunk_used = None
-        inds = self._on_mesh(inds)
+        # padded to whole shares: each device starts its own share (padding is never selected)
+        inds = self._on_mesh(_pad(inds, -(-pop // self.n_devices) * self.n_devices))
         start = self._compiled(("start",), self._start, (inds,), 1)
         carry, k0 = start(inds), 0
         while k0 < n_ticks and len(alive):
@@ -300,9 +301,17 @@ class PopulationEvaluator:
         return out_m, out_ovf
 
     def _start(self, inds, d0):
-        """Jittable: every robot's Carry at t = 0 (without its world's shared fields)."""
-        return jax.vmap(lambda i: _strip(rollout.mjx_start(d0, self.idx, i, self.scenario),
-                                         self.impl))(inds)
+        """Jittable: every robot's Carry at t = 0 (without its world's shared fields), each
+        device starting its own share."""
+        def local(inds, d0):
+            return jax.vmap(lambda i: _strip(rollout.mjx_start(d0, self.idx, i, self.scenario),
+                                             self.impl))(inds)
+
+        if self.mesh is not None:
+            local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
+                                  in_specs=(PartitionSpec("pop"), PartitionSpec()),
+                                  out_specs=PartitionSpec("pop"))
+        return local(inds, d0)
 
     def _segment(self, inds, carry, sel, k0, last, d0, *, chunk, n, decided):
         """Jittable: gather rows `sel` of (inds, carry), walk them n ticks from tick k0.

@@ -22,7 +22,7 @@ GENERATION = textwrap.dedent("""
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
     # the fitness (and so selection) is not all floor. One device walks the generation with
     # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
-    # robots), four devices walk it whole: the same generation (compiles kept to four).
+    # robots), four devices walk it whole and compacted: the same generation.
     settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -31,13 +31,14 @@ GENERATION = textwrap.dedent("""
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
     out = {}
-    for n, compaction in ((1, obj.compaction(1.0)), (4, None)):
+    for key, n, compaction in (("1", 1, obj.compaction(1.0)), ("4", 4, None),
+                               ("4 compacted", 4, obj.compaction(1.0))):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
         genes, inds = ask(jax.random.key(10), state, ev.individuals(state.population, 3.0))
         m, overflow = ev.walk(inds, compaction)
         s, r = tell(state, genes, m, overflow, jax.numpy.float32(3.0))
-        out[n] = {"fitness": np.asarray(r.fitness).tolist(),
+        out[key] = {"fitness": np.asarray(r.fitness).tolist(),
                   "reason": np.asarray(r.reason).tolist(),
                   "fall_time": np.asarray(m.fall_time).tolist(),
                   "population": np.asarray(s.population).tolist(),
@@ -52,18 +53,20 @@ def cpu_env(devices: int) -> dict:
             "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
 
 
-def test_one_device_compacted_and_four_devices_whole_give_the_same_generation():
+def test_one_device_and_four_devices_whole_or_compacted_give_the_same_generation():
     """Sharding changes no result, nor does survivor compaction on MJX-JAX beyond the rounding
     of another batch composition (float32 sums vectorised over 6 and 3 robots)."""
     done = subprocess.run([sys.executable, "-c", GENERATION], env=cpu_env(4), capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     out = json.loads(done.stdout)
-    one, four = out["1"], out["4"]
-    assert (one["mesh"], four["mesh"]) == (1, 4)
-    assert four["chunk"] == 2  # each device walked its own share
+    one, four, four_c = out["1"], out["4"], out["4 compacted"]
+    assert (one["mesh"], four["mesh"], four_c["mesh"]) == (1, 4, 4)
+    assert four["chunk"] == four_c["chunk"] == 2  # each device walked its own share
     assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
-    assert one["reason"] == four["reason"]
+    assert one["reason"] == four["reason"] == four_c["reason"]
+    np.testing.assert_allclose(four_c["fitness"], four["fitness"], atol=1e-4)
+    np.testing.assert_allclose(four_c["population"], four["population"], atol=1e-6)
     assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
     np.testing.assert_allclose(one["fitness"], four["fitness"], atol=1e-4)
     np.testing.assert_allclose(one["population"], four["population"], atol=1e-6)

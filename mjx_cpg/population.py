@@ -67,8 +67,8 @@ IMPLS = ("warp", "jax", "mujoco")
 
 def compacts_by_default(impl: str) -> bool:
     """Whether walks compact survivors unless told otherwise: not on MJX-Warp, whose compacted
-    walk (the carry without Warp's shared contact buffers) has not yet been checked against the
-    whole walk on a GPU (benchmarks/generations.py --check); C MuJoCo and MJX-JAX are (tests/)."""
+    walk (the carry without Warp's shared contact buffers) is checked against the whole walk on
+    Warp's CPU device (tests/) but not yet on a GPU (benchmarks/generations.py --check)."""
     return impl != "warp"
 
 

@@ -1,7 +1,8 @@
 """Survivor compaction: robots whose score is decided stop being walked, and every score is the
 one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX (within batch composition's
-rounding): test_sharding.py, against the whole walk on four devices. The MJX-Warp path (shared contact buffers
-taken from each bucket's initial data) is checked on the GPU: benchmarks/generations.py --check."""
+rounding): test_sharding.py, against the whole walk on four devices. MJX-Warp (shared contact
+buffers taken from each bucket's initial data): bit for bit on Warp's CPU device here, and on a
+GPU with benchmarks/generations.py --check."""
 
 import jax
 import numpy as np
@@ -33,12 +34,8 @@ def scores(r):
     return np.asarray(r.fitness), np.asarray(r.reason)
 
 
-def test_c_mujoco_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
-    g = genes(14)
-    ev = population.PopulationEvaluator(rollout.Scenario(duration=4.0), impl="mujoco", threads=2)
-    plain = ev.evaluate(g, SPEED)
-    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=0.5))
-    assert ev.simulated_fraction < 0.6  # most of them fell early and were dropped
+def assert_same_scores(plain, comp):
+    """The compacted walk scores every robot as the whole walk does, bit for bit."""
     (fa, ra), (fb, rb) = scores(plain), scores(comp)
     np.testing.assert_array_equal(fa, fb)
     walked = ra == 0
@@ -47,8 +44,30 @@ def test_c_mujoco_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
         np.testing.assert_array_equal(np.asarray(leaf_a)[walked], np.asarray(leaf_b)[walked])
     # a robot dropped for its fall fell at the same instant in both walks
     fell = np.isfinite(np.asarray(comp.metrics.fall_time))
+    assert fell.any()
     np.testing.assert_array_equal(np.asarray(plain.metrics.fall_time)[fell],
                                   np.asarray(comp.metrics.fall_time)[fell])
     # one dropped for its lean: in the whole walk it went on to fall (a later reason)
     lean = rb == fitness.REASONS.index("torso_inclination")
     assert (ra[lean] != 0).all() and (fa[lean] == fitness.FLOOR).all()
+
+
+def test_c_mujoco_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
+    g = genes(14)
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=4.0), impl="mujoco", threads=2)
+    plain = ev.evaluate(g, SPEED)
+    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=0.5))
+    assert ev.simulated_fraction < 0.6  # most of them fell early and were dropped
+    assert_same_scores(plain, comp)
+
+
+def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
+    """MJX-Warp on Warp's CPU device: between segments a robot's state travels without the
+    contact buffers its world shares with the others, and each bucket supplies its own."""
+    pytest.importorskip("warp")
+    g = genes(6)
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=3.0), impl="warp")
+    plain = ev.evaluate(g, SPEED)
+    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))
+    assert ev.simulated_fraction < 0.8  # the fallen were dropped
+    assert_same_scores(plain, comp)

@@ -307,11 +307,7 @@ class PopulationEvaluator:
             return jax.vmap(lambda i: _strip(rollout.mjx_start(d0, self.idx, i, self.scenario),
                                              self.impl))(inds)
 
-        if self.mesh is not None:
-            local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
-                                  in_specs=(PartitionSpec("pop"), PartitionSpec()),
-                                  out_specs=PartitionSpec("pop"))
-        return local(inds, d0)
+        return self._each_device(local, split=1, whole=1)(inds, d0)
 
     def _segment(self, inds, carry, sel, k0, last, d0, *, chunk, n, decided):
         """Jittable: gather rows `sel` of (inds, carry), walk them n ticks from tick k0.
@@ -339,12 +335,18 @@ class PopulationEvaluator:
 
             return in_chunks(jax.vmap(one), _population(inds) // chunk, chunk)(inds, carry)
 
-        if self.mesh is not None:
-            pop = PartitionSpec("pop")
-            local = jax.shard_map(local, mesh=self.mesh, check_vma=False,
-                                  in_specs=(pop, pop, PartitionSpec(), PartitionSpec()),
-                                  out_specs=pop)
-        return local(inds, carry, d0, jnp.asarray(k0, jnp.int32))
+        return self._each_device(local, split=2, whole=2)(inds, carry, d0,
+                                                          jnp.asarray(k0, jnp.int32))
+
+    def _each_device(self, local, split: int, whole: int):
+        """`local` run by each device on its share of the first `split` arguments (and on the
+        next `whole` as they are), its outputs split the same way; `local` itself without a
+        mesh."""
+        if self.mesh is None:
+            return local
+        pop = PartitionSpec("pop")
+        return jax.shard_map(local, mesh=self.mesh, check_vma=False,
+                             in_specs=(pop,) * split + (PartitionSpec(),) * whole, out_specs=pop)
 
     def _on_mesh(self, tree):
         """With several devices: every leaf not yet spread over them, replicated (the mesh's

@@ -201,21 +201,28 @@ def test_table_entry_is_the_median_of_passing_runs():
     assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
 
 
-@pytest.mark.parametrize("given, expected", [([], 0.0), (["--segment", "1"], 1.0)])
-def test_mjx_warp_walks_whole_unless_segment_is_given(given, expected, tmp_path, monkeypatch):
-    """Survivor compaction is off on MJX-Warp by default (not yet checked on a GPU), and on when
-    asked for; the run folder records what was walked with."""
+def config_handed_to_campaign(monkeypatch, backend: str, argv: list[str]) -> dict:
+    """The config evolve.main gives its Campaign on `backend`, the campaign itself not run."""
     class Stop(Exception):
         pass
 
     def campaign(folder, config, **_):
-        raise Stop(config["settings"]["segment"])
+        raise Stop(config)
 
-    monkeypatch.setattr(evolve, "resolve_backend", lambda name: "warp")
+    monkeypatch.setattr(evolve, "resolve_backend", lambda name: backend)
     monkeypatch.setattr(evolve, "Campaign", campaign)
     with pytest.raises(Stop) as stop:
-        evolve.main(["--speed", "5", "--out", str(tmp_path / "run"), *given])
-    assert stop.value.args[0] == expected
+        evolve.main(argv)
+    return stop.value.args[0]
+
+
+@pytest.mark.parametrize("given, expected", [([], 0.0), (["--segment", "1"], 1.0)])
+def test_mjx_warp_walks_whole_unless_segment_is_given(given, expected, tmp_path, monkeypatch):
+    """Survivor compaction is off on MJX-Warp by default (not yet checked on a GPU), and on when
+    asked for; the run folder records what was walked with."""
+    config = config_handed_to_campaign(monkeypatch, "warp",
+                                       ["--speed", "5", "--out", str(tmp_path / "run"), *given])
+    assert config["settings"]["segment"] == expected
     assert json.loads((tmp_path / "run" / "config.json").read_text())["settings"]["segment"] \
         == expected
 
@@ -223,15 +230,7 @@ def test_mjx_warp_walks_whole_unless_segment_is_given(given, expected, tmp_path,
 @pytest.mark.parametrize("backend, device", [("mujoco", "cpu"), ("warp", "NVIDIA H100")])
 def test_config_names_the_device_the_walks_run_on(backend, device, tmp_path, monkeypatch):
     """C MuJoCo walks on the CPU even where jax's default device is a GPU."""
-    class Stop(Exception):
-        pass
-
-    def campaign(folder, config, **_):
-        raise Stop(config["device"])
-
     monkeypatch.setattr(population, "device_name", lambda: "NVIDIA H100")
-    monkeypatch.setattr(evolve, "resolve_backend", lambda name: backend)
-    monkeypatch.setattr(evolve, "Campaign", campaign)
-    with pytest.raises(Stop) as stop:
-        evolve.main(["--speed", "5", "--out", str(tmp_path / "run"), "--quiet"])
-    assert stop.value.args[0] == device
+    config = config_handed_to_campaign(monkeypatch, backend,
+                                       ["--speed", "5", "--out", str(tmp_path / "run"), "--quiet"])
+    assert config["device"] == device

@@ -322,11 +322,11 @@ class PopulationEvaluator:
         """Robots walked n ticks from k0, each device walking its share in chunks of `chunk`
         (`lax.map`). From the start (carry None): (finished Metrics, overflow); from a carry:
         (finished Metrics, running Metrics, overflow, carry)."""
-        def local(inds, carry, d0, k0):
+        def local(inds, carry, d0, k0, mx):  # the model an argument: see _each_device
             def one(ind, c):
                 c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if carry is None
                      else _restore(c, d0, self.impl))
-                c, _ = rollout.mjx_advance(self._mx, self.idx, ind, c, k0, n, self.scenario,
+                c, _ = rollout.mjx_advance(mx, self.idx, ind, c, k0, n, self.scenario,
                                            self.n_substeps)
                 fin = rollout.mjx_finish(self.idx, ind, c, self.scenario)
                 if carry is None:
@@ -335,8 +335,8 @@ class PopulationEvaluator:
 
             return in_chunks(jax.vmap(one), _population(inds) // chunk, chunk)(inds, carry)
 
-        return self._each_device(local, split=2, whole=2)(inds, carry, d0,
-                                                          jnp.asarray(k0, jnp.int32))
+        return self._each_device(local, split=2, whole=3)(inds, carry, d0,
+                                                          jnp.asarray(k0, jnp.int32), self._mx)
 
     def _each_device(self, local, split: int, whole: int):
         """`local` run by each device on its share of the first `split` arguments (and on the
@@ -344,9 +344,32 @@ class PopulationEvaluator:
         mesh."""
         if self.mesh is None:
             return local
-        pop = PartitionSpec("pop")
-        return jax.shard_map(local, mesh=self.mesh, check_vma=False,
-                             in_specs=(pop,) * split + (PartitionSpec(),) * whole, out_specs=pop)
+        pop, n = PartitionSpec("pop"), self.n_devices
+
+        def run(*args):
+            # Zero-sized leaves (the MJX model has some) are made inside instead of passed in:
+            # jaxlib 0.11.2's Shardy crashes compiling a shard_map that reads a zero-sized
+            # input or closes over a zero-sized array, so `local` closes over none.
+            split_leaves, split_tree = jax.tree.flatten(args[:split])
+            whole_leaves, whole_tree = jax.tree.flatten(args[split:])
+            leaves = split_leaves + whole_leaves
+            sharded = [True] * len(split_leaves) + [False] * len(whole_leaves)
+            kept = [i for i, a in enumerate(leaves) if jnp.size(a) > 0]
+            empty = {i: ((jnp.shape(a)[0] // n,) + jnp.shape(a)[1:] if sharded[i] else
+                         jnp.shape(a), jnp.result_type(a))
+                     for i, a in enumerate(leaves) if jnp.size(a) == 0}
+
+            def each(*kept_leaves):
+                full = dict(zip(kept, kept_leaves))
+                full.update({i: jnp.zeros(*e) for i, e in empty.items()})
+                full = [full[i] for i in range(len(leaves))]
+                return local(*jax.tree.unflatten(split_tree, full[:len(split_leaves)]),
+                             *jax.tree.unflatten(whole_tree, full[len(split_leaves):]))
+
+            in_specs = tuple(pop if sharded[i] else PartitionSpec() for i in kept)
+            return jax.shard_map(each, mesh=self.mesh, check_vma=False, in_specs=in_specs,
+                                 out_specs=pop)(*(leaves[i] for i in kept))
+        return run
 
     def _on_mesh(self, tree):
         """With several devices: every leaf not yet spread over them, replicated (the mesh's

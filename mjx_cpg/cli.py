@@ -41,16 +41,42 @@ def add_backend(p, default: str = "auto", what: str = "physics") -> None:
                         f"core; 'warp', 'jax' (MJX) or 'mujoco' (C) (default {default})")
 
 
-def writable_file(path) -> None:
-    """Refuse early (before a long run) an output path whose folder is missing or unwritable."""
-    import os
+MAX_SECONDS = 3600.0  # the longest walk or trajectory a command takes: an hour
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")  # what the plots' matplotlib savefig writes
+
+
+def writable_file(path, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse early (before a long run) an output path that cannot be written: a suffix other
+    than `suffixes` (when given), a missing folder, or one where no file can be created (tried:
+    a file that was not there is removed again)."""
     import pathlib
 
-    parent = pathlib.Path(path).resolve().parent
+    p = pathlib.Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise UserError(f"cannot write {path}: give a name ending in {' or '.join(suffixes)}")
+    parent = p.resolve().parent
     if not parent.is_dir():
         raise UserError(f"cannot write {path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"cannot write {path}: folder {parent} is not writable")
+    if p.is_dir():
+        raise UserError(f"cannot write {path}: it is a folder")
+    existed = p.exists()
+    try:
+        with open(p, "a"):
+            pass
+    except OSError as e:
+        raise UserError(f"cannot write {path}: {e.strerror}") from None
+    if not existed:
+        p.unlink()
+
+
+def seconds(name: str, value: float, low: float = 0.0) -> float:
+    """A duration option checked: finite, above `low` (or at least it, when low > 0) and at most
+    MAX_SECONDS."""
+    ok = value >= low if low > 0 else value > 0
+    if not (ok and value <= MAX_SECONDS):
+        bound = f"at least {low:g}" if low > 0 else "positive"
+        raise UserError(f"{name} must be {bound} and at most {MAX_SECONDS:g} s, got {value:g}")
+    return value
 
 
 def write_atomic(path, text: str) -> None:

@@ -38,6 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_cpg import cli
+
 # The paper's constants (Tables II, III) and the limit cycle's start, in numpy: one copy for this
 # module and the numpy controller (standalone.py).
 from mjx_cpg.standalone import (BETA, CYCLE_SAMPLES, LIMIT_CYCLE_START, PERIOD_KF1,  # noqa: F401
@@ -115,42 +117,42 @@ def _parser() -> argparse.ArgumentParser:
         description="Integrate the open-loop 4-neuron Matsuoka CPG and write its outputs.")
     p.add_argument("--kf", type=float, default=1.0,
                    help="frequency gain K_f (tau = tau_o K_f; period = 1.6066 K_f s). Default 1.0")
-    p.add_argument("--seconds", type=float, default=10.0, help="simulated time in s (default 10)")
+    p.add_argument("--seconds", type=float, default=10.0,
+                   help="simulated time in s (default 10; at most 3600)")
     p.add_argument("--dt", type=float, default=0.005,
                    help="RK4 step and CSV sample interval in s (default 0.005: 200 rows per s)")
     p.add_argument("--csv", type=pathlib.Path, help="write t,y1,y2,y3,y4 to this CSV file")
-    p.add_argument("--plot", type=pathlib.Path, help="write a plot like the paper's Fig. 2 (PNG)")
+    p.add_argument("--plot", type=pathlib.Path,
+                   help="write a plot like the paper's Fig. 2 (.png, .pdf or .svg)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = _parser()
-    args = p.parse_args(argv)
+    args = _parser().parse_args(argv)
     if not (args.kf > 0):
-        p.error("--kf must be positive")
-    if not (args.seconds > 0):
-        p.error("--seconds must be positive")
+        raise cli.UserError("--kf must be positive")
+    cli.seconds("--seconds", args.seconds)
     if not (0 < args.dt <= 0.01):
-        p.error("--dt must be in (0, 0.01] s (at least 100 rows per second)")
+        raise cli.UserError("--dt must be in (0, 0.01] s (at least 100 rows per second)")
+    if args.csv:
+        cli.writable_file(args.csv)
+    if args.plot:
+        cli.writable_file(args.plot, cli.PLOT_SUFFIXES)
     ys = np.asarray(simulate(args.kf, args.seconds, args.dt))
     t = np.arange(len(ys)) * args.dt
     print(f"K_f = {args.kf}: period {PERIOD_KF1 * args.kf:.4f} s, peak output {ys.max():.4f}, "
           f"{len(ys)} samples")
-    try:
-        if args.csv:
-            np.savetxt(args.csv, np.column_stack([t, ys]), delimiter=",", header="t,y1,y2,y3,y4",
-                       comments="", fmt="%.6f")
-            print(f"wrote {args.csv}")
-        if args.plot:
-            from mjx_cpg.plots import plot_cpg
+    if args.csv:
+        np.savetxt(args.csv, np.column_stack([t, ys]), delimiter=",", header="t,y1,y2,y3,y4",
+                   comments="", fmt="%.6f")
+        print(f"wrote {args.csv}")
+    if args.plot:
+        from mjx_cpg.plots import plot_cpg
 
-            plot_cpg(t, ys, args.kf, args.plot)
-            print(f"wrote {args.plot}")
-    except OSError as e:
-        print(f"error: cannot write output: {e}", file=sys.stderr)
-        return 1
+        plot_cpg(t, ys, args.kf, args.plot)
+        print(f"wrote {args.plot}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main))

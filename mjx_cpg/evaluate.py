@@ -33,9 +33,11 @@ def parser() -> argparse.ArgumentParser:
                    help="parameter table: a .json or .csv file (see README), or 'paper' for the "
                         "paper's Tables IV and VII")
     p.add_argument("--speed", type=float, required=True,
-                   help="walking speed in cm/s; the table must have an entry for it")
+                   help="walking speed in cm/s; the table must have an entry for it (a "
+                        "speed fit, such as 'fitted', takes any speed in its range)")
     p.add_argument("--duration", type=float, default=30.0,
-                   help="simulated seconds (default 30, the paper's evaluation period)")
+                   help="simulated seconds (default 30, the paper's evaluation period; at "
+                        "most 3600)")
     p.add_argument("--backend", choices=BACKENDS, default="mujoco",
                    help="physics: 'mujoco' (C MuJoCo on the CPU, default) or 'mjx' (MuJoCo-MJX, "
                         "JAX implementation, on jax's default device)")
@@ -74,11 +76,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", metavar="FILE.csv",
                    help="write per tick: t, y1..y4, theta_hat, F_L, F_R, mu_X, accelerometer x/y/z, "
                         "the modulated xi and bias1, push signal, push detected, reset")
-    p.add_argument("--video", metavar="PATH", help="render the walk offscreen into this .mp4")
-    p.add_argument("--strip", metavar="PATH",
+    p.add_argument("--video", metavar="PATH.mp4", help="render the walk offscreen into this .mp4")
+    p.add_argument("--strip", metavar="PATH.png",
                    help="six snapshots of the walk, evenly spaced from start to end, as one PNG")
     p.add_argument("--plot", metavar="PATH",
-                   help="plot the torso path and distance, and the controller's signals (PNG)")
+                   help="plot the torso path and distance, and the controller's signals (.png, "
+                        ".pdf or .svg)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     return p
 
@@ -119,8 +122,7 @@ def resolve(args) -> Request:
     """Check the command line before any simulation; every refusal is a one-line UserError."""
     from mjx_cpg import controller, robot
 
-    if not (args.duration > 0):
-        raise cli.UserError(f"--duration must be positive, got {args.duration:g}")
+    cli.seconds("--duration", args.duration)
     if not np.isfinite(args.speed):
         raise cli.UserError("--speed must be a number")
     load_table(args.table).entry(args.speed)  # fail on a bad table before any simulation
@@ -157,9 +159,10 @@ def resolve(args) -> Request:
             world.parse_push(text)
     except ValueError as e:
         raise cli.UserError(str(e)) from None
-    for path in (args.video, args.plot, args.trace, args.strip):
+    for path, suffixes in ((args.video, (".mp4",)), (args.plot, cli.PLOT_SUFFIXES),
+                           (args.trace, ()), (args.strip, (".png",))):
         if path:
-            cli.writable_file(path)
+            cli.writable_file(path, suffixes)
     if args.radius is not None:  # last: it may walk the curve first
         from mjx_cpg import turning
 

@@ -236,7 +236,7 @@ def check_settings(s: dict) -> None:
 
 
 def check_feedback_settings(s: dict) -> None:
-    from mjx_cpg import feedback, robot, scenarios
+    from mjx_cpg import feedback, robot, scenarios, world
 
     table = tables.load_table(s["table"])  # TableError: one line
     for v in s["speed"]:
@@ -252,9 +252,16 @@ def check_feedback_settings(s: dict) -> None:
         raise cli.UserError("--feedback: no controller with gains to search (give posture, "
                             "stepping, stride or reset)")
     try:
-        scenarios.parse(s["worlds"], robot.load_model().nbody)
+        cases = scenarios.parse(s["worlds"], robot.load_model().nbody).cases
     except ValueError as e:
         raise cli.UserError(f"--worlds: {e}") from None
+    for v in s["speed"]:
+        for case in cases:
+            end = world.push_end_s(case.push, table.entry(v).K_f)
+            if end >= s["duration"]:
+                raise cli.UserError(f"--duration {s['duration']:g} s ends before the push of "
+                                    f"world '{case.name}' can be over ({end:.2f} s for the "
+                                    f"{v:g} cm/s gait)")
     if s["world"] != "flat":
         raise cli.UserError("--evolve feedback walks the --worlds set; drop --world")
 

@@ -16,8 +16,8 @@ target phase, one line per azimuth) into `--out`.
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
-import pathlib
 import sys
 
 import jax
@@ -134,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="the push comes at the first paper event after this time, s (10)")
     p.add_argument("--survive", type=float, default=5.0,
                    help="seconds after the push a walk must stay up (5)")
-    p.add_argument("--out", default="runs/phase-sweep", help="output folder")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default runs/phase-sweep-<date>; refused if it exists "
+                        "and is not empty)")
     args = p.parse_args(argv)
     for name in ("force", "push_duration", "step", "after", "survive"):
         v = getattr(args, name)
@@ -142,9 +144,8 @@ def main(argv: list[str] | None = None) -> int:
             raise cli.UserError(f"--{name.replace('_', '-')} must be positive, got {v:g}")
     if args.step > 90:
         raise cli.UserError("--step must be at most 90 degrees")
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cli.writable_file(out / "sweep.json")
+    load_table(args.table).entry(args.speed)  # a bad table or speed: before any output
+    out = cli.new_folder(args.out or f"runs/phase-sweep-{datetime.datetime.now():%Y%m%d-%H%M%S}")
     print(f"sweeping {int(np.ceil(360 / args.step))} target phases x 4 azimuths in one batch ...",
           file=sys.stderr)
     result = sweep(args.table, args.speed, args.force, args.push_duration, args.step, args.after,

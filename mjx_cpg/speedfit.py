@@ -339,7 +339,9 @@ def main(argv=None) -> int:
                         "physics backends (mujoco, jax, warp; none named: mujoco and jax) and "
                         "record the measured speeds in the file")
     p.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
-    p.add_argument("--out", default="fitted.json", help="file to write (and a .png beside)")
+    p.add_argument("--out", default="fitted.json", metavar="FILE.json",
+                   help="the fit to write (default fitted.json in the working directory), its "
+                        "plot beside it (the same name, .png)")
     args = p.parse_args(argv)
     if not 0 <= args.degree <= 5:
         raise cli.UserError("--degree must be within 0..5")
@@ -347,13 +349,14 @@ def main(argv=None) -> int:
         raise cli.UserError("--validate walks the --hold-out speeds: name some")
     if args.search < 0 or args.search_population < 4:
         raise cli.UserError("--search must be >= 0 and --search-population >= 4")
+    out = pathlib.Path(args.out)
+    cli.writable_file(out, (".json",))
     doc = fit_document(args.folders, args.hold_out, args.degree)
     lo, hi = doc["speed_range_cm_s"]
     outside = [v for v in args.hold_out if not lo <= v <= hi]
     if args.validate is not None and outside:
         raise cli.UserError(f"--hold-out {outside[0]:g} is outside the fitted range "
                             f"{lo:g}..{hi:g} cm/s: nothing to validate there")
-    out = pathlib.Path(args.out)
     write = lambda: cli.write_atomic(out, json.dumps(doc, indent=2) + "\n")  # noqa: E731
     write()  # the least-squares fit is kept if the search is stopped
     e = doc["errors"]

@@ -287,6 +287,14 @@ def support_wait_s(k_f) -> float:
     return 1.3 * PERIOD_KF1 * float(k_f)
 
 
+def push_end_s(p: Push, k_f) -> float:
+    """The latest time a robot's pushes can be over (0 without a push): the onset, or the
+    support event's latest (support_wait_s after its start time), plus the push's length."""
+    start = np.asarray(p.start_s) + np.asarray(p.at_support) * support_wait_s(k_f)
+    end = np.where(np.asarray(p.force_n) > 0, start + np.asarray(p.duration_s), 0.0)
+    return float(end.max(initial=0.0))
+
+
 def support_event(st: PushState, truth: Truth, fsr: jax.Array) -> jax.Array:
     """The paper's push instant: left single support, the right sole at a local maximum of its
     height (it rose into the last tick and does not rise now)."""

@@ -116,9 +116,21 @@ def test_cli_writes_csv_and_plot(tmp_path):
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.parametrize("args", [["--kf", "0"], ["--seconds", "-1"], ["--dt", "0.1"],
-                                  ["--kf", "abc"]])
-def test_cli_rejects_bad_input(args):
-    r = subprocess.run([sys.executable, "-m", "mjx_cpg.cpg", *args], capture_output=True, text=True)
-    assert r.returncode == 2
-    assert "Traceback" not in r.stderr and "error:" in r.stderr
+@pytest.mark.parametrize("args", [["--kf", "0"], ["--seconds", "-1"], ["--seconds", "1e9"],
+                                  ["--dt", "0.1"], ["--plot", "PLOT.txt"],
+                                  ["--csv", "/proc/cpg.csv"]])
+def test_cli_rejects_bad_input_in_one_line_before_integrating(args, tmp_path, capsys):
+    """In-process through cli.run, as `python -m mjx_cpg.cpg` runs it; nothing is written."""
+    from mjx_cpg import cli, cpg
+
+    args = [a.replace("PLOT", str(tmp_path / "cpg")) for a in args]
+    assert cli.run(cpg.main, args) == 2
+    out = capsys.readouterr()
+    assert out.err.startswith("error: ") and len(out.err.strip().splitlines()) == 1
+    assert out.out == "" and not list(tmp_path.iterdir())
+
+
+def test_cli_argparse_errors_exit_2():
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.cpg", "--kf", "abc"], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "error:" in r.stderr

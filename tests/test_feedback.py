@@ -273,6 +273,13 @@ def test_phase_sweep_command_writes_its_sweep(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "mjx_cpg.phase_sweep", "--force", "-3"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--force must be positive" in bad.stderr
+    from mjx_cpg import cli, phase_sweep
+
+    before = (tmp_path / "sweep.json").read_bytes()
+    assert cli.run(phase_sweep.main, ["--out", str(tmp_path)]) == 2  # nothing overwritten
+    assert (tmp_path / "sweep.json").read_bytes() == before
+    assert cli.run(phase_sweep.main, ["--speed", "-3", "--out", str(tmp_path / "new")]) == 2
+    assert not (tmp_path / "new").exists()  # refused before any output
 
 
 def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):

@@ -149,6 +149,7 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
     (["--worlds"], "the scenario set is empty"),
     (["--worlds", "body:0"], "body:N needs a whole number"),
     (["--worlds", "push:5,0,0,1"], "duration > 0"),
+    (["--worlds", "quick", "--duration", "10"], "ends before the push of world 'push paper'"),
     (["--world", "slope:5"], "drop --world"),
     (["--table", "nonexistent.json"], "nonexistent.json"),
     (["--feedback", "turn"], "no controller with gains to search"),

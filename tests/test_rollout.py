@@ -170,6 +170,9 @@ def test_evaluate_json_output(capsys, tmp_path):
     (["missing.json", "--speed", "5"], "no such table file"),
     (["paper", "--speed", "5", "--duration", "0"], "--duration must be positive"),
     (["paper", "--speed", "5", "--video", "/nonexistent/dir/w.mp4"], "does not exist"),
+    (["paper", "--speed", "5", "--strip", "/proc/walk.png"], "cannot write /proc/walk.png"),
+    (["paper", "--speed", "5", "--plot", "walk.txt"], "ending in .png or .pdf or .svg"),
+    (["paper", "--speed", "5", "--duration", "1e9"], "at most 3600 s"),
     (["paper", "--speed", "5", "--backend", "gpu"], "invalid choice"),
 ])
 def test_evaluate_bad_input_is_one_line_and_exit_2(args, message):

@@ -103,16 +103,17 @@ def test_validation_walks_the_fitted_gait_and_judges_it_by_its_measured_speed(tm
         assert r["ok"] == (abs(r["error"]) <= 0.10 and not r["fell"])
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--validate"], "name some"),
-    (["--hold-out", "9.5", "--validate", "mujoco"], "outside the fitted range"),
+@pytest.mark.parametrize("extra, out, message", [
+    (["--validate"], "f.json", "name some"),
+    (["--hold-out", "9.5", "--validate", "mujoco"], "f.json", "outside the fitted range"),
+    ([], "f.png", "ending in .json"),  # the plot would have overwritten the fit
 ])
-def test_validation_needs_held_out_speeds_in_range(tmp_path, capsys, extra, message):
+def test_bad_requests_are_refused_before_writing(tmp_path, capsys, extra, out, message):
     folder = run_folder(tmp_path / "a", SPEEDS, 0.0)
-    assert cli.run(speedfit.main, [str(folder), *extra, "--out", str(tmp_path / "f.json")]) == 2
+    assert cli.run(speedfit.main, [str(folder), *extra, "--out", str(tmp_path / out)]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
-    assert not (tmp_path / "f.json").exists()
+    assert not (tmp_path / out).exists()
 
 
 def test_the_shipped_fitted_table_walks_a_held_out_speed(capsys):

@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import controller, feedback, markdown, metrics, population, rollout, tables
+from mjx_cpg import cli, controller, feedback, markdown, metrics, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 TURN = "turn,stepping,posture"
@@ -50,15 +50,21 @@ def walks(entry, k5s, duration: float, impl: str) -> list[dict]:
     return rows
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tables", nargs="+", default=["paper"], help="parameter tables")
-    p.add_argument("--speed", type=float, default=5.0)
-    p.add_argument("--k5", nargs="+", type=float, default=[0.5, -0.5, 1.0, -1.0])
-    p.add_argument("--duration", type=float, default=30.0)
-    p.add_argument("--impls", nargs="+", default=[population.default_impl(), "mujoco"])
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS)
-    args = p.parse_args()
+    p.add_argument("--speed", type=float, default=5.0, help="the table entry, cm/s (default 5)")
+    p.add_argument("--k5", nargs="+", type=float, default=[0.5, -0.5, 1.0, -1.0],
+                   help="turning gains of the turns in place (default 0.5 -0.5 1 -1)")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
+    p.add_argument("--impls", nargs="+", choices=population.IMPLS,
+                   default=[population.default_impl(), "mujoco"],
+                   help="engines, each walking every case in one batch (default: the best here and "
+                        "C MuJoCo)")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
+    args = p.parse_args(argv)
+    records.positive(p, duration=args.duration)
+    records.out_folder(args.out)
     rows = []
     for name in args.tables:
         entry = tables.load_table(name).entry(args.speed)
@@ -81,4 +87,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main))

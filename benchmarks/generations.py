@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import fitness, markdown, population, rollout, tables
+from mjx_cpg import cli, fitness, markdown, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 SPEED = 7.0
@@ -89,23 +89,29 @@ def check(ev, n: int, compaction) -> dict:
             "simulated_fraction": ev.simulated_fraction}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--population", type=int, default=12000, help="robots per GA run")
-    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds")
+    p.add_argument("--population", type=int, default=12000,
+                   help="robots per GA run (default 12000)")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
     p.add_argument("--runs", type=int, nargs="+", default=[1, 4, 16, 50],
                    help="GA runs walked together, one row each")
     p.add_argument("--uncompacted-runs", type=int, nargs="*", default=[1, 4],
                    help="of those, the rows also walked without compaction")
-    p.add_argument("--segment", type=float, default=1.0, help="compaction segment, s")
+    p.add_argument("--segment", type=float, default=1.0, help="compaction segment, s (default 1)")
     p.add_argument("--late", type=pathlib.Path, help="evolve run folder: also its late "
                                                      "generation")
     p.add_argument("--check", type=int, default=0, metavar="N",
                    help="first compare scores of N robots with and without compaction")
     p.add_argument("--impl", default=None, help="warp (default on a GPU), jax or mujoco")
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS)
-    args = p.parse_args()
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS,
+                   help="folder for the JSON record and its .md table (default benchmarks/results/)")
+    args = p.parse_args(argv)
+    records.positive(p, duration=args.duration, segment=args.segment)
+    if args.population < 4 or min(args.runs) < 1 or args.check < 0:
+        p.error("--population must be at least 4, --runs at least 1, --check 0 or more")
+    records.out_folder(args.out)
     ev = population.PopulationEvaluator(rollout.Scenario(duration=args.duration), impl=args.impl)
     compaction = population.Compaction(segment_s=args.segment)
     rec = records.record(population.device_name(), impl=ev.impl, population=args.population,
@@ -138,4 +144,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main))

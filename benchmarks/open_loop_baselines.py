@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import controller, metrics, population, rollout, tables, world
+from mjx_cpg import cli, controller, metrics, population, rollout, tables, world
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
@@ -88,15 +88,24 @@ def jax_first(tree):
     return jax.tree.map(lambda a: a[0], tree)
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--tables", nargs="+", default=["paper"])
-    p.add_argument("--speed", type=float, default=5.0)
-    p.add_argument("--impl", default="mujoco", choices=population.IMPLS)
-    p.add_argument("--slope-duration", type=float, default=30.0)
-    p.add_argument("--workspace-duration", type=float, default=60.0)
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS)
-    args = p.parse_args()
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--tables", nargs="+", default=["paper"],
+                   help="parameter tables (.json/.csv files, run folders' table.json, 'paper')")
+    p.add_argument("--speed", type=float, default=5.0, help="the table entry, cm/s (default 5)")
+    p.add_argument("--impl", default="mujoco", choices=population.IMPLS,
+                   help="engine (default mujoco: C MuJoCo)")
+    p.add_argument("--slope-duration", type=float, default=30.0,
+                   help="seconds a slope walk must stay up (default 30)")
+    p.add_argument("--workspace-duration", type=float, default=60.0,
+                   help="seconds of the workspace walk (default 60)")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
+    args = p.parse_args(argv)
+    records.positive(p, slope_duration=args.slope_duration,
+                     workspace_duration=args.workspace_duration)
+    for name in args.tables:
+        tables.load_table(name).entry(args.speed)  # a bad table: before any walk
+    records.out_folder(args.out)
     rows = []
     for name in args.tables:
         entry = tables.load_table(name).entry(args.speed)
@@ -123,4 +132,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main))

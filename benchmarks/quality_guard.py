@@ -16,22 +16,29 @@ import sys
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import gait, population, quality
+from mjx_cpg import cli, gait, population, quality
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run", type=pathlib.Path, help="evolve run folder (config.json, log.jsonl)")
     p.add_argument("--factor", type=int, default=2, help="physics step divided by this (default 2)")
-    p.add_argument("--tolerance", type=float, default=0.02, help="relative fitness change allowed")
+    p.add_argument("--tolerance", type=float, default=0.02,
+                   help="relative fitness change allowed (default 0.02)")
     p.add_argument("--backend", choices=population.IMPLS, default="mujoco",
                    help="engine for both walks (default C MuJoCo)")
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS)
-    args = p.parse_args()
-    config = json.loads((args.run / "config.json").read_text())["settings"]
-    log = [json.loads(x) for x in (args.run / "log.jsonl").read_text().splitlines()]
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
+    args = p.parse_args(argv)
+    if args.factor < 2:
+        p.error("--factor must be at least 2")
+    try:
+        config = json.loads((args.run / "config.json").read_text())["settings"]
+        log = [json.loads(x) for x in (args.run / "log.jsonl").read_text().splitlines()]
+    except (OSError, ValueError, KeyError) as e:
+        raise cli.UserError(f"{args.run} is not a readable evolve run folder ({e})") from None
+    records.out_folder(args.out)
     rows = []
     for speed in config["speed"]:
         genes = np.unique([[r["genes_of_best"][g] for g in gait.GENES]
@@ -39,8 +46,10 @@ def main() -> int:
         r = quality.finer_step_check(genes, speed, config["duration"], impl=args.backend,
                                      factor=args.factor, top=len(genes), tolerance=args.tolerance)
         rows.append(r)
+        none = "" if r["individuals"] else " (none accepted: nothing to compare)"
         print(f"| {speed:g} cm/s | step {r['timestep_s'] * 1e3:g} -> {r['fine_timestep_s'] * 1e3:g} ms "
-              f"| within {args.tolerance:.0%}: {r['within_tolerance']}/{len(genes)} | swaps: "
+              f"| within {args.tolerance:.0%}: {r['within_tolerance']}/{len(r['individuals'])} "
+              f"accepted of {len(genes)} bests{none} | swaps: "
               f"{len(r['ranking_swaps'])} |")
         for f0, f1, c, why in zip(r["fitness"], r["fitness_fine"], r["relative_change"],
                                   r["reason_fine"]):
@@ -51,4 +60,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main))

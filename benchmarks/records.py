@@ -28,6 +28,27 @@ def stem(prefix: str, rec: dict) -> str:
     return f"{prefix}-{rec['device'].replace(' ', '_')}-{rec['date'][:19].replace(':', '')}"
 
 
+def out_folder(path) -> pathlib.Path:
+    """--out checked before a long run: a folder that exists or can be made and is writable (a
+    one-line error otherwise, through cli.run)."""
+    from mjx_cpg import cli
+
+    path = pathlib.Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise cli.UserError(f"--out {path}: {e.strerror}") from None
+    cli.writable_file(path / ".write-check")
+    return path
+
+
+def positive(p, **values) -> None:
+    """p.error (usage, one error line, exit 2) unless every named value is a positive number."""
+    for name, v in values.items():
+        if not (v is not None and v > 0 and v == v and v != float("inf")):
+            p.error(f"--{name.replace('_', '-')} must be positive, got {v}")
+
+
 def write(out: pathlib.Path, name: str, rec: dict) -> pathlib.Path:
     """Write `rec` as out/<name>.json."""
     out.mkdir(parents=True, exist_ok=True)

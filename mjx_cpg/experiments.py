@@ -386,7 +386,7 @@ def push(ctx: Context) -> dict:
 
     from mjx_cpg import feedback, metrics, video, world
 
-    duration = 12.0 if ctx.quick else 20.0
+    duration = 14.0 if ctx.quick else 20.0  # the snapshots reach 2.5 s past the push (~10.6 s)
     force = 25.0
     ctx.say(f"open loop, without and with the push: {duration:g} s, 2 ms steps (C MuJoCo)")
     acc_o, rec_o, m = _push_walks(ctx, duration, feedback.Switches(), None, (0.0, force))
@@ -550,7 +550,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.list or not args.name:
         for k, (_, what) in EXPERIMENTS.items():
             print(f"{k:10s} {what}")
-        return 0 if args.list else 2
+        if args.list:
+            return 0
+        raise cli.UserError("name an experiment (the list above)")
     if args.name not in EXPERIMENTS:
         raise cli.UserError(f"unknown experiment {args.name!r} (one of: "
                             f"{', '.join(EXPERIMENTS)})")

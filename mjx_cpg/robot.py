@@ -65,14 +65,13 @@ def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False,
     path = models_dir() / scene
     if not path.is_file():
         raise FileNotFoundError(f"no scene {scene} in {models_dir()}")
-    if not lean and terrain == "flat":
-        return mujoco.MjModel.from_xml_path(str(path))
     spec = mujoco.MjSpec.from_file(str(path))
     if terrain == "workspace":
         add_workspace(spec)
     elif terrain != "flat":
         raise ValueError(f"unknown terrain {terrain!r}")
     if not lean:
+        add_body_contacts(spec)
         return spec.compile()
     dropped = TRUTH_SENSORS + (() if imu else IMU_SENSORS)
     for element in ([s for s in spec.sensors if s.name in dropped]
@@ -82,6 +81,30 @@ def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False,
     if not (m.dof_frictionloss.any() or m.tendon_frictionloss.any()):
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
     return m
+
+
+FOOT_BODIES = ("LFoot", "RFoot")  # they touch the ground through their sole spheres alone
+
+
+def add_body_contacts(spec: mujoco.MjSpec) -> None:
+    """Every robot geom outside the feet paired with each ground geom (the floor, the
+    workspace's boxes), so that a fallen robot lies on the ground instead of sinking through it
+    (only the sole spheres are paired in the scene). Until a fall only the soles reach the
+    ground, so a walk is the same with or without these pairs: the batched walks (lean) leave
+    them out, the walks that are recorded and rendered have them."""
+    sole_pairs = list(spec.pairs)
+    grounds = list(dict.fromkeys(p.geomname1 for p in sole_pairs))
+    friction, condim = sole_pairs[0].friction, sole_pairs[0].condim
+    for body in spec.bodies:
+        if body.name in FOOT_BODIES or body.name == "world":
+            continue
+        for k, g in enumerate(body.geoms):
+            if g.contype or g.conaffinity:  # in contact already
+                continue
+            g.name = g.name or f"{body.name}_geom{k}"
+            for ground in grounds:
+                spec.add_pair(geomname1=ground, geomname2=g.name, condim=condim,
+                              friction=friction)
 
 
 def add_workspace(spec: mujoco.MjSpec) -> None:

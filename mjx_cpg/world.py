@@ -177,12 +177,13 @@ def tilted_scene(slope_deg: float):
     checked, and what a video of a slope walk shows."""
     import mujoco
 
-    from mjx_cpg.robot import models_dir
+    from mjx_cpg.robot import add_body_contacts, models_dir
 
     spec = mujoco.MjSpec.from_file(str(models_dir() / "scene.xml"))
     floor = next(gm for gm in spec.worldbody.geoms if gm.name == "floor")
     a = math.radians(slope_deg)
     floor.quat = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
+    add_body_contacts(spec)  # as the recorded walks' model (robot.load_model) has them
     return spec.compile()
 
 

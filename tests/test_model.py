@@ -71,13 +71,39 @@ def test_fsr_sites_at_published_positions(model):
                                        [x, y, -0.04519], atol=1e-9)
 
 
-def test_only_soles_touch_the_floor(model):
-    assert model.npair == 8
-    assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
-    floor = model.geom("floor").id
-    for k in range(model.npair):
-        other = model.pair_geom2[k] if model.pair_geom1[k] == floor else model.pair_geom1[k]
-        assert "Foot" in model.geom(other).name
+def test_batched_walks_touch_the_floor_with_the_soles_alone(model):
+    lean = robot.load_model(lean=True)
+    assert lean.npair == 8
+    assert np.all(lean.geom_contype == 0) and np.all(lean.geom_conaffinity == 0)
+    floor = lean.geom("floor").id
+    assert set(lean.pair_geom1) == {floor}
+    assert all("Foot" in lean.geom(g).name for g in lean.pair_geom2)
+    # the recorded walks' model adds every geom outside the feet (12), none of the feet's
+    assert model.npair == 8 + 12 and set(model.pair_geom1) == {floor}
+    spheres = {lean.geom(g).name for g in lean.pair_geom2}
+    others = [g for g in model.pair_geom2 if model.geom(g).name not in spheres]
+    bodies = {model.body(model.geom_bodyid[g]).name for g in others}
+    assert len(bodies) == 12 and not bodies & set(robot.FOOT_BODIES)
+
+
+def test_a_fallen_robot_lies_on_the_floor_and_the_walk_before_is_unchanged(model):
+    """A gait that falls (the paper's 5 cm/s one at K_f 0.5), 4 s in C MuJoCo: the soles-only
+    model lets the torso sink through the floor after the fall, the recorded walks' model holds
+    it on the floor; up to the fall both walk the same."""
+    from mjx_cpg import controller, rollout, tables
+
+    e = tables.paper_table().entry(5.0)
+    ind = controller.Individual.build(e.genes, e.xi, 0.5)
+    sc = rollout.Scenario(duration=4.0)
+    walks = [rollout.rollout_mujoco(m, robot.RobotIndex.resolve(m), ind, sc, record=True)
+             for m in (model, robot.load_model(lean=True))]
+    (acc, rec), (acc_lean, rec_lean) = walks
+    fall = float(acc.fall_time)
+    assert 1.0 < fall < 3.0 and float(acc_lean.fall_time) == fall
+    k = int(round(fall / sc.control_dt)) - 1  # the record's row of the fall tick
+    np.testing.assert_array_equal(np.asarray(rec.qpos)[:k], np.asarray(rec_lean.qpos)[:k])
+    torso_z, lean_z = np.asarray(rec.qpos)[:, 2], np.asarray(rec_lean.qpos)[:, 2]
+    assert torso_z.min() > 0.03 and lean_z.min() < 0.0
 
 
 def test_actuator_order_mapping(model):

@@ -90,7 +90,7 @@ def test_validation_walks_the_fitted_gait_and_judges_it_by_its_measured_speed(tm
     table = speedfit.FittedTable(speedfit.fit_document([folder]), "")
     rows = speedfit.validate(table, [2.5, 6.5], ["mujoco"], duration=2.0)
     assert [(r["speed_cm_s"], r["backend"]) for r in rows] == [(2.5, "mujoco"), (6.5, "mujoco")]
-    m = robot.load_model()
+    m = robot.load_model(lean=True)  # the batched walks' model (no body-ground contacts)
     for r in rows:
         e = table.entry(r["speed_cm_s"])
         ind = controller.Individual.build(e.genes, e.xi, e.K_f)

@@ -420,12 +420,18 @@ def push(ctx: Context) -> dict:
                     ax.axvline(x, color="C2", ls="--", lw=0.8)
                 for x in rst:
                     ax.axvline(x, color="C3", ls="-.", lw=0.8)
+    upright = np.concatenate([a[t < summary[label]["fall_time_s"]] if summary[label]["fell"]
+                              else a for label, (t, a) in around.items()])
     for k, ax in enumerate(axes):
         ax.axvspan(onset, onset + world.PAPER_PUSH["duration_s"], color="0.85")
         ax.set_ylabel(f"accel {'xyz'[k]} (m/s^2)")
+        lo_k, hi_k = upright[:, k].min(), upright[:, k].max()
+        pad = 0.15 * (hi_k - lo_k)
+        ax.set_ylim(lo_k - pad, hi_k + pad)  # the scale of the upright walks
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, loc="upper right")
-    axes[-1].set_xlabel("time (s); grey: the push, dashed: detection, dash-dot: reset")
+    axes[-1].set_xlabel("time (s); grey: the push, dashed: detection, dash-dot: reset; the "
+                        "fallen robot's impacts run off the scale")
     axes[0].set_title(f"{ctx.table} {ctx.speed:g} cm/s gait, {force:g} N head push from the "
                       "left, accelerometer at 500 Hz (C MuJoCo)")
     fig.tight_layout()

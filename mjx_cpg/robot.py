@@ -60,7 +60,8 @@ def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False,
     accelerometer alone makes every step run an extra pass over the tree, mj_rnePostConstraint;
     the posture and phase-resetting controllers need it), the cameras and lights (placed every
     step) and, where no joint has friction loss, the friction-loss constraint pass. None of these
-    feeds back into the dynamics.
+    feeds back into the dynamics. The full model (lean=False) also pairs the body with the ground
+    (`add_body_contacts`), which only a fallen robot touches.
     """
     path = models_dir() / scene
     if not path.is_file():

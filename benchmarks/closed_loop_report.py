@@ -64,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
     args = p.parse_args(argv)
     records.positive(p, duration=args.duration)
+    for name in args.tables:
+        tables.load_table(name).entry(args.speed)  # a bad table: before any walk
     records.out_folder(args.out)
     rows = []
     for name in args.tables:

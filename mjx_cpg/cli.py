@@ -47,8 +47,9 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")  # what the plots' matplotlib savefig w
 
 def writable_file(path, suffixes: tuple[str, ...] = ()) -> None:
     """Refuse early (before a long run) an output path that cannot be written: a suffix other
-    than `suffixes` (when given), a missing folder, or one where no file can be created (tried:
-    a file that was not there is removed again)."""
+    than `suffixes` (when given), a missing or read-only folder, a read-only file, or a name no
+    file can be made under (tried: a file made for the test is removed again)."""
+    import os
     import pathlib
 
     p = pathlib.Path(path)
@@ -59,14 +60,17 @@ def writable_file(path, suffixes: tuple[str, ...] = ()) -> None:
         raise UserError(f"cannot write {path}: folder {parent} does not exist")
     if p.is_dir():
         raise UserError(f"cannot write {path}: it is a folder")
-    existed = p.exists()
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"cannot write {path}: folder {parent} is not writable")
+    if p.exists() or p.is_symlink():
+        if p.exists() and not os.access(p, os.W_OK):
+            raise UserError(f"cannot write {path}: the file is not writable")
+        return
     try:
-        with open(p, "a"):
-            pass
+        os.close(os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL))
     except OSError as e:
         raise UserError(f"cannot write {path}: {e.strerror}") from None
-    if not existed:
-        p.unlink()
+    os.unlink(p)
 
 
 def seconds(name: str, value: float, low: float = 0.0) -> float:

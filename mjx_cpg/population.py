@@ -119,12 +119,30 @@ def walk_device(impl: str) -> str:
     return "cpu" if impl == "mujoco" else device_name()
 
 
+def pair_contacts(m: mujoco.MjModel, k: int) -> int:
+    """The most contacts pair k can make at once: a sphere one; against a plane a capsule two
+    and a box four; otherwise (box on box, the body on the workspace) eight."""
+    g = mujoco.mjtGeom
+    types = {int(m.geom_type[m.pair_geom1[k]]), int(m.geom_type[m.pair_geom2[k]])}
+    if g.mjGEOM_SPHERE in types:
+        return 1
+    if g.mjGEOM_PLANE in types:
+        return {g.mjGEOM_CAPSULE: 2, g.mjGEOM_BOX: 4}.get(max(types), 8)
+    return 8
+
+
+def max_contacts(m: mujoco.MjModel) -> int:
+    """Upper bound on contacts per world (the pairs are the model's only contacts)."""
+    return sum(pair_contacts(m, k) for k in range(m.npair))
+
+
 def max_constraint_rows(m: mujoco.MjModel) -> int:
     """Upper bound on constraint rows per world: contacts, equalities, joint limits, friction."""
     rows = 0
     for k in range(m.npair):
         condim = int(m.pair_dim[k])
-        rows += condim if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(1, 2 * (condim - 1))
+        per = condim if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(1, 2 * (condim - 1))
+        rows += per * pair_contacts(m, k)
     eq_rows = {mujoco.mjtEq.mjEQ_JOINT: 1, mujoco.mjtEq.mjEQ_CONNECT: 3, mujoco.mjtEq.mjEQ_WELD: 6}
     rows += sum(eq_rows[mujoco.mjtEq(t)] for t in m.eq_type)
     rows += int(m.jnt_limited.sum())
@@ -191,7 +209,7 @@ class PopulationEvaluator:
         d = robot.stand_data(self.model, self.idx)
         if self.impl == "warp":
             return self._mjx.put_data(self.model, d, impl="warp", device=self._local,
-                                      naconmax=max(1, self.model.npair) * chunk, njmax=self.njmax)
+                                      naconmax=max(1, max_contacts(self.model)) * chunk, njmax=self.njmax)
         return self._mjx.put_data(self.model, d, impl="jax", device=self._local)
 
     # -- walks ------------------------------------------------------------------------------

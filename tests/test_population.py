@@ -90,14 +90,21 @@ def test_lean_model_gives_exactly_the_walks_of_the_full_model_in_c_mujoco(genes)
         np.testing.assert_array_equal(np.asarray(lean.terms[name]), np.asarray(full.terms[name]))
 
 
-def test_constraint_bound_covers_a_standing_robot():
-    m = robot.load_model()
-    bound = population.max_constraint_rows(m)
+def test_contact_and_constraint_bounds_cover_the_robot_standing_and_lying():
+    lean = robot.load_model(lean=True)
     # 8 sole/floor pairs x 4 pyramidal rows, 1 HipYawPitch equality, 22 limited hinges
-    assert bound == m.npair * 4 + 1 + 22
-    d = robot.stand_data(m, robot.RobotIndex.resolve(m))
+    assert population.max_contacts(lean) == 8
+    assert population.max_constraint_rows(lean) == 8 * 4 + 1 + 22
+    m = robot.load_model()  # the body's pairs too: boxes and capsules make several contacts
+    idx = robot.RobotIndex.resolve(m)
+    bound, most = population.max_constraint_rows(m), population.max_contacts(m)
+    assert most > m.npair
+    d = robot.stand_data(m, idx)
     mujoco.mj_forward(m, d)
     assert 0 < d.nefc <= bound
+    d.qpos[2], d.qpos[3:7] = 0.03, [np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0]  # face down
+    mujoco.mj_forward(m, d)
+    assert 8 < d.ncon <= most and d.nefc <= bound
 
 
 def test_only_buffer_overflow_bits_flag_a_walk():

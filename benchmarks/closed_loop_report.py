@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
                    default=[population.default_impl(), "mujoco"],
                    help="engines, each walking every case in one batch (default: the best here and "
                         "C MuJoCo)")
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help=records.OUT_HELP)
     args = p.parse_args(argv)
     records.positive(p, duration=args.duration)
     for name in args.tables:

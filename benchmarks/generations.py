@@ -106,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="first compare scores of N robots with and without compaction")
     p.add_argument("--impl", default=None, help="warp (default on a GPU), jax or mujoco")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS,
-                   help="folder for the JSON record and its .md table (default benchmarks/results/)")
+                   help="folder for the JSON record and its .md table (default "
+                        "benchmarks/results/)")
     args = p.parse_args(argv)
     records.positive(p, duration=args.duration, segment=args.segment)
     if args.population < 4 or min(args.runs) < 1 or args.check < 0:

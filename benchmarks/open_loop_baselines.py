@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="seconds a slope walk must stay up (default 30)")
     p.add_argument("--workspace-duration", type=float, default=60.0,
                    help="seconds of the workspace walk (default 60)")
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help=records.OUT_HELP)
     args = p.parse_args(argv)
     records.positive(p, slope_duration=args.slope_duration,
                      workspace_duration=args.workspace_duration)

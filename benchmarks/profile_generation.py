@@ -1,9 +1,10 @@
 """Where a generation's time goes: the full walk (CPG + joint mapping + physics + sensors + metrics
 + fitness) against physics alone (the same number of MJX steps, constant controls), per engine;
 the full walk with the full model (lean=False: its IMU, cameras and lights, as before
-2026-12-14, and its body-ground contact pairs), which gives the same walks with more work; and on MJX-Warp, the full walk with
-MuJoCo-Warp's default block sizes instead of population.WARP_BLOCK_DIM; and the full walk with
-every feedback controller on (the closed loop: IMU and FSRs read every tick).
+2026-12-14, and its body-ground contact pairs), which gives the same walks with more work; and on
+MJX-Warp, the full walk with MuJoCo-Warp's default block sizes instead of
+population.WARP_BLOCK_DIM; and the full walk with every feedback controller on (the closed loop:
+IMU and FSRs read every tick).
 
     python benchmarks/profile_generation.py --impls warp --population 12000 --duration 5
 
@@ -71,11 +72,13 @@ VARIANTS = {  # --variants key -> (row label, PopulationEvaluator arguments)
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--impls", nargs="+", choices=("warp", "jax"), default=[population.default_impl()],
+    p.add_argument("--impls", nargs="+", choices=("warp", "jax"),
+                   default=[population.default_impl()],
                    help="MJX engines to profile (default: the best here)")
     p.add_argument("--population", type=int, default=12000, help="robots (default 12000)")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
-    p.add_argument("--repeats", type=int, default=2, help="timed calls per row, best kept (default 2)")
+    p.add_argument("--repeats", type=int, default=2,
+                   help="timed calls per row, best kept (default 2)")
     p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS),
                    help="rows to time (default: all; default-blocks on warp only)")
     p.add_argument("--out", type=pathlib.Path, default=None,

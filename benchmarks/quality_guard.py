@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="relative fitness change allowed (default 0.02)")
     p.add_argument("--backend", choices=population.IMPLS, default="mujoco",
                    help="engine for both walks (default C MuJoCo)")
-    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON record (default benchmarks/results/)")
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS, help=records.OUT_HELP)
     args = p.parse_args(argv)
     if args.factor < 2:
         p.error("--factor must be at least 2")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import math
 import pathlib
 import sys
 
@@ -28,6 +29,9 @@ def stem(prefix: str, rec: dict) -> str:
     return f"{prefix}-{rec['device'].replace(' ', '_')}-{rec['date'][:19].replace(':', '')}"
 
 
+OUT_HELP = "folder for the JSON record (default benchmarks/results/)"
+
+
 def out_folder(path) -> pathlib.Path:
     """--out checked before a long run: a folder that exists or can be made and is writable (a
     one-line error otherwise, through cli.run)."""
@@ -45,7 +49,7 @@ def out_folder(path) -> pathlib.Path:
 def positive(p, **values) -> None:
     """p.error (usage, one error line, exit 2) unless every named value is a positive number."""
     for name, v in values.items():
-        if not (v is not None and v > 0 and v == v and v != float("inf")):
+        if not (v is not None and math.isfinite(v) and v > 0):
             p.error(f"--{name.replace('_', '-')} must be positive, got {v}")
 
 

@@ -73,13 +73,10 @@ def writable_file(path, suffixes: tuple[str, ...] = ()) -> None:
     os.unlink(p)
 
 
-def seconds(name: str, value: float, low: float = 0.0) -> float:
-    """A duration option checked: finite, above `low` (or at least it, when low > 0) and at most
-    MAX_SECONDS."""
-    ok = value >= low if low > 0 else value > 0
-    if not (ok and value <= MAX_SECONDS):
-        bound = f"at least {low:g}" if low > 0 else "positive"
-        raise UserError(f"{name} must be {bound} and at most {MAX_SECONDS:g} s, got {value:g}")
+def seconds(name: str, value: float) -> float:
+    """A duration option checked: positive and at most MAX_SECONDS (NaN fails both)."""
+    if not (0 < value <= MAX_SECONDS):
+        raise UserError(f"{name} must be positive and at most {MAX_SECONDS:g} s, got {value:g}")
     return value
 
 

@@ -25,7 +25,6 @@ import numpy as np
 from mjx_cpg import cli, standalone, tables
 
 FORMATS = ("csv", "naoqi", "json")
-MAX_SECONDS = 3600.0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -80,8 +79,8 @@ def render(fmt: str, t, q, entry, table: str, k5: float) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if not (math.isfinite(args.seconds) and 0.01 <= args.seconds <= MAX_SECONDS):
-        raise cli.UserError(f"--seconds must be within 0.01 (one tick) and {MAX_SECONDS:g} "
+    if not (math.isfinite(args.seconds) and 0.01 <= args.seconds <= cli.MAX_SECONDS):
+        raise cli.UserError(f"--seconds must be within 0.01 (one tick) and {cli.MAX_SECONDS:g} "
                             f"(got {args.seconds:g})")
     limit = max_turn_k5()
     if not (math.isfinite(args.turn) and abs(args.turn) <= limit):

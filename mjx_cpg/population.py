@@ -123,11 +123,12 @@ def pair_contacts(m: mujoco.MjModel, k: int) -> int:
     """The most contacts pair k can make at once: a sphere one; against a plane a capsule two
     and a box four; otherwise (box on box, the body on the workspace) eight."""
     g = mujoco.mjtGeom
-    types = {int(m.geom_type[m.pair_geom1[k]]), int(m.geom_type[m.pair_geom2[k]])}
-    if g.mjGEOM_SPHERE in types:
+    a, b = int(m.geom_type[m.pair_geom1[k]]), int(m.geom_type[m.pair_geom2[k]])
+    if g.mjGEOM_SPHERE in (a, b):
         return 1
-    if g.mjGEOM_PLANE in types:
-        return {g.mjGEOM_CAPSULE: 2, g.mjGEOM_BOX: 4}.get(max(types), 8)
+    if g.mjGEOM_PLANE in (a, b):
+        other = b if a == g.mjGEOM_PLANE else a
+        return {g.mjGEOM_CAPSULE: 2, g.mjGEOM_BOX: 4}.get(other, 8)
     return 8
 
 
@@ -209,7 +210,8 @@ class PopulationEvaluator:
         d = robot.stand_data(self.model, self.idx)
         if self.impl == "warp":
             return self._mjx.put_data(self.model, d, impl="warp", device=self._local,
-                                      naconmax=max(1, max_contacts(self.model)) * chunk, njmax=self.njmax)
+                                      naconmax=max(1, max_contacts(self.model)) * chunk,
+                                      njmax=self.njmax)
         return self._mjx.put_data(self.model, d, impl="jax", device=self._local)
 
     # -- walks ------------------------------------------------------------------------------

@@ -247,7 +247,8 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEnt
         e = obj.table.entry(speed)
         search = {"worlds": list(s["worlds"]), "cases": obj.cases, "controllers":
                   list(obj.switches.names()), **extra}
-        return dataclasses.replace(e, extra={**e.extra, "feedback": obj.gains_json(genes),
+        kept = {k: v for k, v in e.extra.items() if k != "feedback_worlds"}  # superseded
+        return dataclasses.replace(e, extra={**kept, "feedback": obj.gains_json(genes),
                                              "feedback_search": search})
     k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
     return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)

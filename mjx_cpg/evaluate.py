@@ -58,8 +58,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", metavar="FILE",
                    help="feedback gains (JSON, schema mjx_cpg.gains/1, every field given), or "
                         "'hand-set' for the built-in defaults; default: the table entry's "
-                        "'feedback' block (the paper table's 5 cm/s gait has searched gains), "
-                        "else the built-in defaults")
+                        "gains for --world if it has some (the paper table's 5 cm/s gait has "
+                        "hand-found ones for the workspace), else its 'feedback' block (that "
+                        "gait's searched gains), else the built-in defaults")
     p.add_argument("--turn", type=float, metavar="K5",
                    help="omnidirectional controller: HipYawPitch = K5 (y1 - y3); positive turns "
                         "counterclockwise (switches on 'turn')")
@@ -189,7 +190,7 @@ def evaluate(req: Request):
 
     entry = load_table(req.table).entry(req.speed)
     try:
-        gains = req.gains if req.gains is not None else feedback.entry_gains(entry)
+        gains = req.gains if req.gains is not None else feedback.entry_gains(entry, req.world)
     except ValueError as e:
         raise cli.UserError(str(e)) from None
     xi = entry.xi if req.xi is None else req.xi
@@ -215,6 +216,8 @@ def evaluate(req: Request):
               "k5": req.k5, "duration_s": req.duration, "backend": req.backend,
               "feedback": list(req.switches.names()),
               "gains": feedback.gains_to_json(gains),
+              "gains_source": ("--gains" if req.gains is not None
+                               else feedback.entry_gains_source(entry, req.world)),
               "resets": int(np.asarray(rec.trace.reset).sum()),
               "world": req.world,
               "pushes": [{"spec": text,
@@ -237,13 +240,22 @@ def score_summary(acc, speed: float, duration: float) -> dict:
             "fitness_terms": {k: float(v) for k, v in terms.items()}}
 
 
+def gains_label(source: str) -> str:
+    """The report's words for `gains_source`."""
+    if source.startswith("feedback_worlds."):
+        return f"the table entry's for the {source.split('.', 1)[1]}"
+    return {"feedback": "the table entry's", "hand-set": "hand-set",
+            "--gains": "given by --gains"}[source]
+
+
 def report(r: dict) -> str:
     fell = f"yes, at {r['fall_time_s']:.2f} s" if r["fell"] else "no"
     return "\n".join([
         f"{r['table']} table, {r['speed_cm_s_requested']:g} cm/s (K_f {r['K_f']:.4f}, "
         f"xi {r['xi']:.4f}), {r['duration_s']:g} s, world {r['world']}, backend {r['backend']}",
         f"  feedback            {', '.join(r['feedback']) or 'none (open loop)'}"
-        + (f", k5 {r['k5']:g}" if r["k5"] else ""),
+        + (f", k5 {r['k5']:g}" if r["k5"] else "")
+        + (f"; gains {gains_label(r['gains_source'])}" if r["feedback"] else ""),
         f"  velocity            {r['velocity_cm_s']:8.3f} cm/s",
         f"  distance            {r['distance_m']:8.3f} m",
         f"  lateral deviation   {r['lateral_deviation_m']:8.3f} m",

@@ -240,8 +240,10 @@ def check_feedback_settings(s: dict) -> None:
 
     table = tables.load_table(s["table"])  # TableError: one line
     for v in s["speed"]:
-        try:
-            feedback.entry_gains(table.entry(v))  # its feedback block, if any, must be whole
+        entry = table.entry(v)
+        try:  # its gains blocks, if any, must be whole
+            for w in ("flat", *entry.extra.get("feedback_worlds", {})):
+                feedback.entry_gains(entry, w)
         except ValueError as e:
             raise cli.UserError(f"--table: {e}") from None
     try:

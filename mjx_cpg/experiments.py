@@ -284,15 +284,21 @@ def turning_in_place(ctx: Context) -> dict:
             "footprints": len(prints), "sides": "".join(p[0] for p in prints)}
 
 
-def _walk(ctx: Context, duration: float, feedback_on: str, world_name: str):
-    """One recorded walk of the entry in C MuJoCo (evaluate.py): (result, Record, model)."""
+def _walk(ctx: Context, duration: float, feedback_on: str, world_name: str, gains=None):
+    """One recorded walk of the entry in C MuJoCo (evaluate.py), with its gains for the world
+    unless `gains` are given: (result, Record, model)."""
     from mjx_cpg import evaluate, feedback, world
 
     terrain, slope = world.parse_world(world_name)
     req = evaluate.Request(ctx.table, ctx.speed, duration, "mujoco",
-                           feedback.Switches.parse(feedback_on), world=world_name,
+                           feedback.Switches.parse(feedback_on), gains, world=world_name,
                            terrain=terrain, slope_deg=slope)
     return evaluate.evaluate(req)
+
+
+def _slug(label: str) -> str:
+    """A walk's label as a file name part: 'feedback, searched gains' -> feedback-searched-gains."""
+    return "-".join(label.replace(",", " ").split())
 
 
 def _pitch_deg(qpos: np.ndarray) -> np.ndarray:
@@ -304,16 +310,23 @@ def _pitch_deg(qpos: np.ndarray) -> np.ndarray:
 @experiment("workspace", "Fig. 3: the workspace crossed with feedback; snapshots, path, pitch")
 def workspace(ctx: Context) -> dict:
     """The workspace (flat, a 10-degree ascent, a top, a descent) walked for 60 s (18 s with
-    --quick) with every feedback controller and the entry's gains, and in open loop: the torso
-    path over the terrain's profile, pitch over time, a strip of snapshots of the closed loop."""
-    from mjx_cpg import video, world
+    --quick) with every feedback controller and the entry's gains for the workspace, with its
+    general (searched) gains too where it has workspace gains of its own, and in open loop: the
+    torso path over the terrain's profile, pitch over time, a strip of snapshots of the first."""
+    from mjx_cpg import feedback, video, world
 
     duration = 18.0 if ctx.quick else 60.0
+    source = feedback.entry_gains_source(ctx.entry, "workspace")
+    own = source.startswith("feedback_worlds.")
+    runs = [("feedback, workspace gains" if own else "feedback", "all", None, source)]
+    if own:
+        runs.append(("feedback, searched gains", "all", feedback.entry_gains(ctx.entry),
+                     feedback.entry_gains_source(ctx.entry)))
     walks = {}
-    for label, fb in (("feedback", "all"), ("open loop", "none")):
+    for label, fb, gains, source in runs + [("open loop", "none", None, None)]:
         ctx.say(f"{label}: {duration:g} s on the workspace (C MuJoCo)")
-        result, rec, m = _walk(ctx, duration, fb, "workspace")
-        walks[label] = (result, np.asarray(rec.qpos), m)
+        result, rec, m = _walk(ctx, duration, fb, "workspace", gains)
+        walks[label] = (dict(result, gains_source=source), np.asarray(rec.qpos), m)
     dt = 0.01
     finish = world.WORKSPACE.finish_x
     plt = _plt()
@@ -326,14 +339,19 @@ def workspace(ctx: Context) -> dict:
         t = np.arange(1, len(qpos) + 1) * dt
         fell = result.get("fall_time_s")
         up = t < (fell if fell is not None else np.inf)
-        ax.plot(qpos[up, 0], qpos[up, 2], lw=1, label=f"torso, {label}")
-        bx.plot(t[up], _pitch_deg(qpos)[up], lw=0.8, label=label)
         crossed = bool(np.any(qpos[up, 0] >= finish))
+        outcome = (f"{label}: " + ("crossed" if crossed else "did not cross")
+                   + (f", fell at {fell:.1f} s" if fell is not None else ""))
+        ax.plot(qpos[up, 0], qpos[up, 2], lw=1, label=f"torso, {outcome}")
+        bx.plot(t[up], _pitch_deg(qpos)[up], lw=0.8, label=outcome)
         summary[label] = {"crossed": crossed, "fell_s": fell,
+                          "gains_source": result["gains_source"],
+                          "max_sustained_lean_deg": (None if fell is not None else round(
+                              result["max_posture_inclination_deg"], 2)),
                           "farthest_x_m": round(float(qpos[up, 0].max()), 3),
                           "time_to_cross_s": (round(float(t[up][qpos[up, 0] >= finish][0]), 2)
                                               if crossed else None)}
-        ctx.write_csv(f"path-{label.replace(' ', '-')}.csv", "t,x,y,z,pitch_deg",
+        ctx.write_csv(f"path-{_slug(label)}.csv", "t,x,y,z,pitch_deg",
                       [t, qpos[:, 0], qpos[:, 1], qpos[:, 2], _pitch_deg(qpos)])
     ax.axvline(finish, color="k", ls=":", lw=0.7, label="finish")
     ax.set(xlabel="x (m)", ylabel="height (m)", title=f"{ctx.table} {ctx.speed:g} cm/s gait "
@@ -345,8 +363,8 @@ def workspace(ctx: Context) -> dict:
     fig.tight_layout()
     fig.savefig(ctx.out / "workspace.png", dpi=100)
     plt.close(fig)
-    _, qpos, m = walks["feedback"]
-    fell = walks["feedback"][0].get("fall_time_s") or duration
+    result, qpos, m = walks[runs[0][0]]
+    fell = result.get("fall_time_s") or duration
     times = np.round(np.linspace(0, min(fell, duration), 6), 1)
     video.write_strip(m, qpos, dt, times, ctx.out / "workspace-snapshots.png")
     return {"duration_s": duration, "finish_x_m": finish, "walks": summary,

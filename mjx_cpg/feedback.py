@@ -160,13 +160,24 @@ def load_gains(path) -> Gains:
     return gains_from_json(doc, str(path))
 
 
-def entry_gains(entry) -> Gains:
-    """A parameter table entry's `feedback` block if it has one, else the built-in defaults
-    (ValueError for a malformed block)."""
-    block = entry.extra.get("feedback")
-    if block is None:
+def entry_gains_source(entry, world: str = "flat") -> str:
+    """Which gains `entry_gains` gives for a world: 'feedback_worlds.<world>' (gains found for
+    that world, as the paper found its workspace gains), else 'feedback' (the entry's block),
+    else 'hand-set' (the built-in defaults)."""
+    if world in entry.extra.get("feedback_worlds", {}):
+        return f"feedback_worlds.{world}"
+    return "feedback" if "feedback" in entry.extra else HAND_SET
+
+
+def entry_gains(entry, world: str = "flat") -> Gains:
+    """A parameter table entry's gains for a world (`entry_gains_source` says which block), the
+    built-in defaults if it has none (ValueError for a malformed block)."""
+    source = entry_gains_source(entry, world)
+    if source == HAND_SET:
         return gains()
-    return gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s feedback")
+    block = (entry.extra["feedback_worlds"][world] if source != "feedback"
+             else entry.extra["feedback"])
+    return gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s {source}")
 
 
 # The genes of the feedback-gains search (`evolve --evolve feedback`) and the box each is searched

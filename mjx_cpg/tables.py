@@ -116,15 +116,23 @@ class ParamTable:
 
 
 # Blocks shipped with the paper's gaits (files in data/, each with its provenance): `feedback`,
-# the gains found by `evolve --evolve feedback`; `turning`, the k5-curvature curve measured by
+# the gains found by `evolve --evolve feedback`; `feedback_worlds`, gains found for one world
+# (the workspace's by hand, as the paper's were); `turning`, the k5-curvature curve measured by
 # `python -m mjx_cpg.turning`.
-PAPER_EXTRA = {5.0: {"feedback": "paper-gains-v5.json", "turning": "paper-turning-v5.json"}}
+PAPER_EXTRA = {5.0: {"feedback": "paper-gains-v5.json",
+                     "feedback_worlds": {"workspace": "paper-workspace-gains-v5.json"},
+                     "turning": "paper-turning-v5.json"}}
 
 
 def paper_table() -> ParamTable:
     data = pathlib.Path(__file__).resolve().parent / "data"
-    extra = {s: {k: json.loads((data / name).read_text()) for k, name in blocks.items()}
-             for s, blocks in PAPER_EXTRA.items()}
+
+    def load(name):  # a file name, or a dict of them
+        if isinstance(name, dict):
+            return {k: load(v) for k, v in name.items()}
+        return json.loads((data / name).read_text())
+
+    extra = {s: load(blocks) for s, blocks in PAPER_EXTRA.items()}
     entries = tuple(
         TableEntry(s, kf, xi, TABLE_VII[s], extra.get(s, {}))
         for s, kf, xi in zip(TABLE_IV_SPEEDS, TABLE_IV_KF, TABLE_IV_XI)

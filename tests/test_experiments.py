@@ -90,10 +90,12 @@ def test_table_vii_walks_a_table_beside_the_papers(tmp_path):
 
 def test_workspace_draws_path_pitch_and_snapshots(tmp_path):
     out, r = run("workspace", tmp_path)
-    assert set(r["walks"]) == {"feedback", "open loop"}
+    assert {k: w["gains_source"] for k, w in r["walks"].items()} == {
+        "feedback, workspace gains": "feedback_worlds.workspace",
+        "feedback, searched gains": "feedback", "open loop": None}
     for label, w in r["walks"].items():
-        path = np.loadtxt(out / f"path-{label.replace(' ', '-')}.csv", delimiter=",",
-                          skiprows=1)
+        path = np.loadtxt(out / f"path-{label.replace(',', '').replace(' ', '-')}.csv",
+                          delimiter=",", skiprows=1)
         assert path.shape == (1800, 5)
         if w["fell_s"] is None:  # it reached the ascent: the torso rose with the terrain
             assert w["farthest_x_m"] > 0.4 and path[:, 3].max() > path[0, 3] + 0.015

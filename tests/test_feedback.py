@@ -282,6 +282,40 @@ def test_phase_sweep_command_writes_its_sweep(tmp_path):
     assert not (tmp_path / "new").exists()  # refused before any output
 
 
+def test_gains_found_for_a_world_are_used_on_that_world_only():
+    """The paper table's 5 cm/s entry carries gains found for the workspace beside its searched
+    ones: entry_gains gives those on the workspace and the searched ones on every other world;
+    a gains search's result supersedes them (campaign drops the world blocks it re-searched)."""
+    data = pathlib.Path(tables.__file__).parent / "data"
+    entry = tables.paper_table().entry(5.0)
+    ws = json.loads((data / tables.PAPER_EXTRA[5.0]["feedback_worlds"]["workspace"]).read_text())
+    searched = json.loads((data / tables.PAPER_EXTRA[5.0]["feedback"]).read_text())
+    assert ws["theta_ref"] != searched["theta_ref"]
+    assert feedback.entry_gains_source(entry, "workspace") == "feedback_worlds.workspace"
+    assert float(feedback.entry_gains(entry, "workspace").theta_ref) == pytest.approx(
+        ws["theta_ref"])
+    for w in ("flat", "slope:5"):
+        assert feedback.entry_gains_source(entry, w) == "feedback"
+        assert float(feedback.entry_gains(entry, w).theta_ref) == pytest.approx(
+            searched["theta_ref"])
+    plain = tables.paper_table().entry(3.0)
+    assert feedback.entry_gains_source(plain, "workspace") == feedback.HAND_SET
+
+
+def test_the_shipped_workspace_gains_cross_it_with_every_controller():
+    """Fig. 3's claim with the gains found for it: the paper's 5 cm/s gait, every controller
+    on, crosses the workspace in 60 s (C MuJoCo) without falling; its sustained lean stays
+    within 20 degrees (the open loop's reaches 26)."""
+    from mjx_cpg import evaluate
+
+    r, _, _ = evaluate.evaluate(evaluate.Request(
+        "paper", 5.0, 60.0, "mujoco", feedback.Switches.parse("all"), world="workspace",
+        terrain="workspace"))
+    assert r["gains_source"] == "feedback_worlds.workspace"
+    assert r["workspace_crossed"] and not r["fell"]
+    assert r["max_posture_inclination_deg"] < 20.0
+
+
 def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):
     """evaluate uses a table entry's `feedback` block (tables without one still load), and
     --gains overrides it."""

@@ -129,6 +129,8 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
     best = json.loads((out / "runs.jsonl").read_text())["best_genes"]
     assert float(g.k1) == pytest.approx(best["k1"], rel=1e-5)
     assert e.extra["feedback_search"]["cases"] == 2
+    assert "feedback_worlds" not in e.extra  # the input's workspace gains are superseded
+    assert feedback.entry_gains_source(e, "workspace") == "feedback"
     log = json.loads((out / "log.jsonl").read_text().splitlines()[0])
     assert set(log["metrics_of_best"]) == {"flat", "slope +5 deg"}
     assert set(log["terms_of_best"]) == {"scenario_fitness", "survival"}

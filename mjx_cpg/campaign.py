@@ -235,7 +235,8 @@ class Campaign:
 def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEntry:
     """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
     did, the best run's parameters, marked as not passed. Gait runs give the genes; feedback
-    runs the table's entry with those gains as its `feedback` block."""
+    runs the table's entry with those gains as its `feedback` block, in place of any gains the
+    entry had for single worlds (`feedback_worlds`)."""
     passed = [r for r in runs if r["passed"]]
     chosen = passed or [max(runs, key=lambda r: r["best_fitness"])]
     genes = np.median([[r["best_genes"][g] for g in obj.gene_names] for r in chosen], axis=0)
@@ -247,7 +248,7 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEnt
         e = obj.table.entry(speed)
         search = {"worlds": list(s["worlds"]), "cases": obj.cases, "controllers":
                   list(obj.switches.names()), **extra}
-        kept = {k: v for k, v in e.extra.items() if k != "feedback_worlds"}  # superseded
+        kept = {k: v for k, v in e.extra.items() if k != "feedback_worlds"}
         return dataclasses.replace(e, extra={**kept, "feedback": obj.gains_json(genes),
                                              "feedback_search": search})
     k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))

@@ -109,14 +109,20 @@ class Request:
     duration: float = 30.0
     backend: str = "mujoco"
     switches: feedback.Switches = feedback.Switches()
-    gains: feedback.Gains | None = None  # None: the entry's feedback block, else the defaults
+    gains: feedback.Gains | None = None  # None: the entry's gains for the world
     k5: float = 0.0
     xi: float | None = None
     k_f: float | None = None
     world: str = "flat"
-    terrain: str = "flat"
-    slope_deg: float = 0.0
     pushes: tuple[str, ...] = ()
+
+    @property
+    def terrain(self) -> str:
+        return world.parse_world(self.world)[0]
+
+    @property
+    def slope_deg(self) -> float:
+        return world.parse_world(self.world)[1]
 
 
 def resolve(args) -> Request:
@@ -126,7 +132,10 @@ def resolve(args) -> Request:
     cli.seconds("--duration", args.duration)
     if not np.isfinite(args.speed):
         raise cli.UserError("--speed must be a number")
-    load_table(args.table).entry(args.speed)  # fail on a bad table before any simulation
+    try:  # fail on a bad table before any simulation
+        feedback.check_entry_gains(load_table(args.table).entry(args.speed))
+    except ValueError as e:
+        raise cli.UserError(str(e)) from None
     try:
         switches = feedback.Switches.parse(args.feedback)
     except ValueError as e:
@@ -155,7 +164,7 @@ def resolve(args) -> Request:
     if args.kf is not None and not (args.kf > 0):
         raise cli.UserError(f"--kf must be positive, got {args.kf:g}")
     try:
-        terrain, slope = world.parse_world(args.world)
+        world.parse_world(args.world)
         for text in args.push:
             world.parse_push(text)
     except ValueError as e:
@@ -177,7 +186,7 @@ def resolve(args) -> Request:
             raise cli.UserError(f"--radius: {e}") from None
         switches = dataclasses.replace(switches, turn=True)
     return Request(args.table, args.speed, args.duration, args.backend, switches, gains, k5,
-                   args.xi, args.kf, args.world, terrain, slope, tuple(args.push))
+                   args.xi, args.kf, args.world, tuple(args.push))
 
 
 def evaluate(req: Request):
@@ -190,7 +199,8 @@ def evaluate(req: Request):
 
     entry = load_table(req.table).entry(req.speed)
     try:
-        gains = req.gains if req.gains is not None else feedback.entry_gains(entry, req.world)
+        gains, source = ((req.gains, "--gains") if req.gains is not None
+                         else feedback.entry_gains_and_source(entry, req.world))
     except ValueError as e:
         raise cli.UserError(str(e)) from None
     xi = entry.xi if req.xi is None else req.xi
@@ -216,8 +226,7 @@ def evaluate(req: Request):
               "k5": req.k5, "duration_s": req.duration, "backend": req.backend,
               "feedback": list(req.switches.names()),
               "gains": feedback.gains_to_json(gains),
-              "gains_source": ("--gains" if req.gains is not None
-                               else feedback.entry_gains_source(entry, req.world)),
+              "gains_source": source,
               "resets": int(np.asarray(rec.trace.reset).sum()),
               "world": req.world,
               "pushes": [{"spec": text,
@@ -244,7 +253,7 @@ def gains_label(source: str) -> str:
     """The report's words for `gains_source`."""
     if source.startswith("feedback_worlds."):
         return f"the table entry's for the {source.split('.', 1)[1]}"
-    return {"feedback": "the table entry's", "hand-set": "hand-set",
+    return {"feedback": "the table entry's searched", "hand-set": "hand-set",
             "--gains": "given by --gains"}[source]
 
 

@@ -240,10 +240,8 @@ def check_feedback_settings(s: dict) -> None:
 
     table = tables.load_table(s["table"])  # TableError: one line
     for v in s["speed"]:
-        entry = table.entry(v)
-        try:  # its gains blocks, if any, must be whole
-            for w in ("flat", *entry.extra.get("feedback_worlds", {})):
-                feedback.entry_gains(entry, w)
+        try:
+            feedback.check_entry_gains(table.entry(v))
         except ValueError as e:
             raise cli.UserError(f"--table: {e}") from None
     try:

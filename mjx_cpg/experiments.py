@@ -284,16 +284,14 @@ def turning_in_place(ctx: Context) -> dict:
             "footprints": len(prints), "sides": "".join(p[0] for p in prints)}
 
 
-def _walk(ctx: Context, duration: float, feedback_on: str, world_name: str, gains=None):
-    """One recorded walk of the entry in C MuJoCo (evaluate.py), with its gains for the world
-    unless `gains` are given: (result, Record, model)."""
-    from mjx_cpg import evaluate, feedback, world
+def _walk(ctx: Context, duration: float, world_name: str, gains=None):
+    """One recorded walk of the entry in C MuJoCo (evaluate.py) with every controller and these
+    gains, or in open loop (gains None): (result, Record, model)."""
+    from mjx_cpg import evaluate, feedback
 
-    terrain, slope = world.parse_world(world_name)
-    req = evaluate.Request(ctx.table, ctx.speed, duration, "mujoco",
-                           feedback.Switches.parse(feedback_on), gains, world=world_name,
-                           terrain=terrain, slope_deg=slope)
-    return evaluate.evaluate(req)
+    switches = feedback.Switches.parse("none" if gains is None else "all")
+    return evaluate.evaluate(evaluate.Request(ctx.table, ctx.speed, duration, "mujoco",
+                                              switches, gains, world=world_name))
 
 
 def _slug(label: str) -> str:
@@ -310,22 +308,23 @@ def _pitch_deg(qpos: np.ndarray) -> np.ndarray:
 @experiment("workspace", "Fig. 3: the workspace crossed with feedback; snapshots, path, pitch")
 def workspace(ctx: Context) -> dict:
     """The workspace (flat, a 10-degree ascent, a top, a descent) walked for 60 s (18 s with
-    --quick) with every feedback controller and the entry's gains for the workspace, with its
-    general (searched) gains too where it has workspace gains of its own, and in open loop: the
+    --quick) with every feedback controller and the entry's gains for the workspace (and its
+    gains for every other world too, where the workspace has its own), and in open loop: the
     torso path over the terrain's profile, pitch over time, a strip of snapshots of the first."""
     from mjx_cpg import feedback, video, world
 
     duration = 18.0 if ctx.quick else 60.0
-    source = feedback.entry_gains_source(ctx.entry, "workspace")
-    own = source.startswith("feedback_worlds.")
-    runs = [("feedback, workspace gains" if own else "feedback", "all", None, source)]
-    if own:
-        runs.append(("feedback, searched gains", "all", feedback.entry_gains(ctx.entry),
-                     feedback.entry_gains_source(ctx.entry)))
+    gains, source = feedback.entry_gains_and_source(ctx.entry, "workspace")
+    runs = [("feedback", gains, source)]
+    if source.startswith("feedback_worlds."):  # and the gains it has for every other world
+        other, other_source = feedback.entry_gains_and_source(ctx.entry)
+        runs = [("feedback, workspace gains", gains, source),
+                ("feedback, " + ("searched" if other_source == "feedback" else other_source)
+                 + " gains", other, other_source)]
     walks = {}
-    for label, fb, gains, source in runs + [("open loop", "none", None, None)]:
+    for label, gains, source in runs + [("open loop", None, None)]:
         ctx.say(f"{label}: {duration:g} s on the workspace (C MuJoCo)")
-        result, rec, m = _walk(ctx, duration, fb, "workspace", gains)
+        result, rec, m = _walk(ctx, duration, "workspace", gains)
         walks[label] = (dict(result, gains_source=source), np.asarray(rec.qpos), m)
     dt = 0.01
     finish = world.WORKSPACE.finish_x

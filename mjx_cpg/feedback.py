@@ -160,24 +160,47 @@ def load_gains(path) -> Gains:
     return gains_from_json(doc, str(path))
 
 
-def entry_gains_source(entry, world: str = "flat") -> str:
-    """Which gains `entry_gains` gives for a world: 'feedback_worlds.<world>' (gains found for
-    that world, as the paper found its workspace gains), else 'feedback' (the entry's block),
-    else 'hand-set' (the built-in defaults)."""
-    if world in entry.extra.get("feedback_worlds", {}):
-        return f"feedback_worlds.{world}"
-    return "feedback" if "feedback" in entry.extra else HAND_SET
+def _world_blocks(entry) -> dict:
+    """An entry's `feedback_worlds` (gains found for one world, as the paper found its workspace
+    gains) keyed by world_name; ValueError if it is not an object of world -> gains block."""
+    from mjx_cpg import world
+
+    blocks = entry.extra.get("feedback_worlds", {})
+    where = f"table entry {entry.speed_cm_s:g} cm/s feedback_worlds"
+    if not isinstance(blocks, dict) or not all(isinstance(b, dict) for b in blocks.values()):
+        raise ValueError(f"{where}: expected an object of world name -> gains block")
+    try:
+        return {world.world_name(k): b for k, b in blocks.items()}
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def entry_gains_and_source(entry, world: str = "flat") -> tuple[Gains, str]:
+    """A parameter table entry's gains for a world and where they come from:
+    'feedback_worlds.<world>' (its gains for that world), else 'feedback' (its block, the
+    searched gains), else 'hand-set' (the built-in defaults). ValueError for a malformed block."""
+    from mjx_cpg.world import world_name
+
+    name = world_name(world)
+    blocks = _world_blocks(entry)
+    if name in blocks:
+        source, block = f"feedback_worlds.{name}", blocks[name]
+    elif "feedback" in entry.extra:
+        source, block = "feedback", entry.extra["feedback"]
+    else:
+        return gains(), HAND_SET
+    return gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s {source}"), source
 
 
 def entry_gains(entry, world: str = "flat") -> Gains:
-    """A parameter table entry's gains for a world (`entry_gains_source` says which block), the
-    built-in defaults if it has none (ValueError for a malformed block)."""
-    source = entry_gains_source(entry, world)
-    if source == HAND_SET:
-        return gains()
-    block = (entry.extra["feedback_worlds"][world] if source != "feedback"
-             else entry.extra["feedback"])
-    return gains_from_json(block, f"table entry {entry.speed_cm_s:g} cm/s {source}")
+    """A parameter table entry's gains for a world (entry_gains_and_source says which)."""
+    return entry_gains_and_source(entry, world)[0]
+
+
+def check_entry_gains(entry) -> None:
+    """Every gains block of a table entry is whole (ValueError, one line, if not)."""
+    for name in ("flat", *_world_blocks(entry)):
+        entry_gains(entry, name)
 
 
 # The genes of the feedback-gains search (`evolve --evolve feedback`) and the box each is searched

@@ -1,7 +1,8 @@
 """`python -m mjx_cpg.robustness TABLE --speed V`: how much the feedback buys, measured.
 
 Compares, for one table gait, the open loop, the hand-set gains (feedback.DEFAULT_GAINS, every
-controller on) and the searched gains (the entry's `feedback` block, or `--gains FILE`):
+controller on), the searched gains (the entry's `feedback` block, or `--gains FILE`) and, without
+`--gains`, the gains the entry has for the workspace (`feedback_worlds`), each on every case:
 * slopes: survival for the walk's duration (30 s) on every slope from -20 to +20 degrees in
   1-degree steps;
 * pushes: survival against a 0.1 s half-sine head push at the paper's event (left single
@@ -40,7 +41,8 @@ def parser() -> argparse.ArgumentParser:
     cli.add_table_speed(p)
     p.add_argument("--gains", metavar="FILE",
                    help="searched gains (JSON, schema mjx_cpg.gains/1); default: the entry's "
-                        "feedback block (none: open loop and hand-set only)")
+                        "feedback block and its workspace gains, where it has them (none: open "
+                        "loop and hand-set only)")
     p.add_argument("--duration", type=float, default=30.0,
                    help="seconds of each slope and push walk (default 30)")
     p.add_argument("--workspace-duration", type=float, default=WORKSPACE_S,
@@ -58,15 +60,21 @@ def parser() -> argparse.ArgumentParser:
 
 
 def controllers(entry, gains_file: str | None) -> dict:
-    """name -> (Switches, Gains): open loop, hand-set, and searched if there are such gains."""
+    """name -> (Switches, Gains): open loop, hand-set, searched if there are such gains (--gains
+    or the entry's block) and, without --gains, the entry's workspace gains if it has some."""
     on = feedback.Switches.parse("all")
     out = {"open loop": (feedback.Switches(), feedback.gains()),
            "hand-set": (on, feedback.gains())}
     try:
         if gains_file:
             out["searched"] = (on, feedback.load_gains(gains_file))
-        elif "feedback" in entry.extra:
-            out["searched"] = (on, feedback.entry_gains(entry))
+        else:
+            g, source = feedback.entry_gains_and_source(entry)
+            if source == "feedback":
+                out["searched"] = (on, g)
+            g, source = feedback.entry_gains_and_source(entry, "workspace")
+            if source.startswith("feedback_worlds."):
+                out["workspace gains"] = (on, g)
     except ValueError as e:
         raise cli.UserError(f"--gains: {e}" if gains_file else str(e)) from None
     return out

@@ -171,6 +171,13 @@ def parse_world(text: str) -> tuple[str, float]:
     raise ValueError(f"unknown world {text!r} (use flat, slope:DEG or workspace)")
 
 
+def world_name(text: str) -> str:
+    """A world's one spelling: 'flat', 'workspace' or 'slope:DEG' (DEG as %g; 'slope:0' is
+    flat); ValueError as parse_world."""
+    terrain, deg = parse_world(text)
+    return f"slope:{deg:g}" if deg else terrain
+
+
 def tilted_scene(slope_deg: float):
     """C MuJoCo model of the flat scene with its floor tilted by slope_deg about y (ascent along
     +x, gravity straight down): the geometric slope, against which the rotated-gravity slope is

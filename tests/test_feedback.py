@@ -1,6 +1,7 @@
 """The feedback controllers (section II.C-E) on hand-made sensor readings, and closed-loop walks
 on both backends."""
 
+import dataclasses
 import json
 import pathlib
 import subprocess
@@ -284,36 +285,71 @@ def test_phase_sweep_command_writes_its_sweep(tmp_path):
 
 def test_gains_found_for_a_world_are_used_on_that_world_only():
     """The paper table's 5 cm/s entry carries gains found for the workspace beside its searched
-    ones: entry_gains gives those on the workspace and the searched ones on every other world;
-    a gains search's result supersedes them (campaign drops the world blocks it re-searched)."""
+    ones: those on the workspace (however it is spelled), the searched ones on every other
+    world; an entry without blocks gets the hand-set gains."""
     data = pathlib.Path(tables.__file__).parent / "data"
     entry = tables.paper_table().entry(5.0)
     ws = json.loads((data / tables.PAPER_EXTRA[5.0]["feedback_worlds"]["workspace"]).read_text())
     searched = json.loads((data / tables.PAPER_EXTRA[5.0]["feedback"]).read_text())
     assert ws["theta_ref"] != searched["theta_ref"]
-    assert feedback.entry_gains_source(entry, "workspace") == "feedback_worlds.workspace"
-    assert float(feedback.entry_gains(entry, "workspace").theta_ref) == pytest.approx(
-        ws["theta_ref"])
+    for w in ("workspace", " Workspace"):
+        g, source = feedback.entry_gains_and_source(entry, w)
+        assert source == "feedback_worlds.workspace"
+        assert float(g.theta_ref) == pytest.approx(ws["theta_ref"])
     for w in ("flat", "slope:5"):
-        assert feedback.entry_gains_source(entry, w) == "feedback"
-        assert float(feedback.entry_gains(entry, w).theta_ref) == pytest.approx(
-            searched["theta_ref"])
+        g, source = feedback.entry_gains_and_source(entry, w)
+        assert source == "feedback"
+        assert float(g.theta_ref) == pytest.approx(searched["theta_ref"])
     plain = tables.paper_table().entry(3.0)
-    assert feedback.entry_gains_source(plain, "workspace") == feedback.HAND_SET
+    assert feedback.entry_gains_and_source(plain, "workspace")[1] == feedback.HAND_SET
+
+
+def test_world_gains_keys_are_spelled_once_and_survive_a_written_table(tmp_path):
+    """A table's `feedback_worlds` keys match however the world is written (slope:+5.0 is
+    slope:5) and come back from a written table; a malformed block is refused in one line by
+    evaluate and by a gains search, before any walk."""
+    entry = tables.paper_table().entry(5.0)
+    doc = tables.to_json(tables.ParamTable((entry,)))
+    doc["speeds"][0]["feedback_worlds"] = {"slope:+5.0": feedback.gains_to_json(
+        feedback.gains(k1=-0.7))}
+    path = tmp_path / "table.json"
+    path.write_text(json.dumps(doc))
+    t = tables.load_table(str(path))
+    tables.write_json(t, tmp_path / "again.json")
+    again = tables.load_table(str(tmp_path / "again.json")).entry(5.0)
+    g, source = feedback.entry_gains_and_source(again, "slope:5")
+    assert source == "feedback_worlds.slope:5" and float(g.k1) == pytest.approx(-0.7)
+    assert feedback.entry_gains_and_source(again, "workspace")[1] == "feedback"
+    for bad, words in (([], "expected an object"), ({"workspace": "x"}, "expected an object"),
+                       ({"wrkspace": feedback.gains_to_json(feedback.gains())}, "unknown world"),
+                       ({"workspace": {"k1": 1.0}}, "missing field")):
+        doc["speeds"][0]["feedback_worlds"] = bad
+        path.write_text(json.dumps(doc))
+        for cmd in (["mjx_cpg.evaluate", str(path), "--speed", "5", "--duration", "0.1"],
+                    ["mjx_cpg.evolve", "--evolve", "feedback", "--table", str(path), "--speed",
+                     "5", "--worlds", "flat", "--out", str(tmp_path / "run")]):
+            r = subprocess.run([sys.executable, "-m", *cmd], capture_output=True, text=True)
+            assert r.returncode == 2 and words in r.stderr, (cmd, r.stderr)
+            assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_the_shipped_workspace_gains_cross_it_with_every_controller():
     """Fig. 3's claim with the gains found for it: the paper's 5 cm/s gait, every controller
     on, crosses the workspace in 60 s (C MuJoCo) without falling; its sustained lean stays
-    within 20 degrees (the open loop's reaches 26)."""
+    within 20 degrees (the open loop's reaches 26). --gains overrides them."""
     from mjx_cpg import evaluate
 
-    r, _, _ = evaluate.evaluate(evaluate.Request(
-        "paper", 5.0, 60.0, "mujoco", feedback.Switches.parse("all"), world="workspace",
-        terrain="workspace"))
+    req = evaluate.Request("paper", 5.0, 60.0, "mujoco", feedback.Switches.parse("all"),
+                           world="workspace")
+    r, _, _ = evaluate.evaluate(req)
     assert r["gains_source"] == "feedback_worlds.workspace"
+    assert "gains the table entry's for the workspace" in evaluate.report(r)
     assert r["workspace_crossed"] and not r["fell"]
     assert r["max_posture_inclination_deg"] < 20.0
+    given = dataclasses.replace(req, duration=0.1, gains=feedback.gains(k1=-0.9))
+    r, _, _ = evaluate.evaluate(given)
+    assert r["gains_source"] == "--gains" and r["gains"]["k1"] == pytest.approx(-0.9)
 
 
 def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):

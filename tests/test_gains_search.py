@@ -130,7 +130,7 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
     assert float(g.k1) == pytest.approx(best["k1"], rel=1e-5)
     assert e.extra["feedback_search"]["cases"] == 2
     assert "feedback_worlds" not in e.extra  # the input's workspace gains are superseded
-    assert feedback.entry_gains_source(e, "workspace") == "feedback"
+    assert feedback.entry_gains_and_source(e, "workspace")[1] == "feedback"
     log = json.loads((out / "log.jsonl").read_text().splitlines()[0])
     assert set(log["metrics_of_best"]) == {"flat", "slope +5 deg"}
     assert set(log["terms_of_best"]) == {"scenario_fitness", "survival"}
@@ -185,14 +185,15 @@ def test_robustness_bad_gains_file_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 def test_robustness_quick_writes_its_report(tmp_path):
-    """The report at a smoke size: three controllers (the paper table's 5 cm/s gait ships
-    searched gains), every walk in the JSON, a PNG and a markdown table."""
+    """The report at a smoke size: four controllers (the paper table's 5 cm/s gait ships
+    searched gains and gains for the workspace), every walk in the JSON, a PNG and a markdown
+    table."""
     out = tmp_path / "report"
     assert robustness.main(["paper", "--speed", "5", "--quick", "--duration", "12.5",
                             "--workspace-duration", "5", "--max-force", "15", "--backend",
                             "mujoco", "--out", str(out)]) == 0
     r = json.loads((out / "robustness.json").read_text())
-    assert list(r["controllers"]) == ["open loop", "hand-set", "searched"]
+    assert list(r["controllers"]) == ["open loop", "hand-set", "searched", "workspace gains"]
     for c in r["controllers"].values():
         assert len(c["walks"]["fell"]) == len(r["slopes_deg"]) + 4 * len(r["push_forces_n"])
         assert c["summary"]["pushes"].keys() == robustness.AZIMUTHS.keys()

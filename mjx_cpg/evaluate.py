@@ -253,7 +253,7 @@ def gains_label(source: str) -> str:
     """The report's words for `gains_source`."""
     if source.startswith("feedback_worlds."):
         return f"the table entry's for the {source.split('.', 1)[1]}"
-    return {"feedback": "the table entry's searched", "hand-set": "hand-set",
+    return {"feedback": "the table entry's feedback block", "hand-set": "hand-set",
             "--gains": "given by --gains"}[source]
 
 

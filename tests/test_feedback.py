@@ -304,10 +304,12 @@ def test_gains_found_for_a_world_are_used_on_that_world_only():
     assert feedback.entry_gains_and_source(plain, "workspace")[1] == feedback.HAND_SET
 
 
-def test_world_gains_keys_are_spelled_once_and_survive_a_written_table(tmp_path):
+def test_world_gains_keys_are_spelled_once_and_survive_a_written_table(tmp_path, capsys):
     """A table's `feedback_worlds` keys match however the world is written (slope:+5.0 is
     slope:5) and come back from a written table; a malformed block is refused in one line by
     evaluate and by a gains search, before any walk."""
+    from mjx_cpg import cli, evaluate, evolve
+
     entry = tables.paper_table().entry(5.0)
     doc = tables.to_json(tables.ParamTable((entry,)))
     doc["speeds"][0]["feedback_worlds"] = {"slope:+5.0": feedback.gains_to_json(
@@ -325,12 +327,13 @@ def test_world_gains_keys_are_spelled_once_and_survive_a_written_table(tmp_path)
                        ({"workspace": {"k1": 1.0}}, "missing field")):
         doc["speeds"][0]["feedback_worlds"] = bad
         path.write_text(json.dumps(doc))
-        for cmd in (["mjx_cpg.evaluate", str(path), "--speed", "5", "--duration", "0.1"],
-                    ["mjx_cpg.evolve", "--evolve", "feedback", "--table", str(path), "--speed",
-                     "5", "--worlds", "flat", "--out", str(tmp_path / "run")]):
-            r = subprocess.run([sys.executable, "-m", *cmd], capture_output=True, text=True)
-            assert r.returncode == 2 and words in r.stderr, (cmd, r.stderr)
-            assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+        for main, argv in ((evaluate.main, [str(path), "--speed", "5", "--duration", "0.1"]),
+                           (evolve.main, ["--evolve", "feedback", "--table", str(path),
+                                          "--speed", "5", "--worlds", "flat", "--out",
+                                          str(tmp_path / "run")])):
+            assert cli.run(main, argv) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and words in err[0], (argv, err)
     assert not (tmp_path / "run").exists()
 
 

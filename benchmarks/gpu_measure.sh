@@ -9,12 +9,12 @@
 #        robots), first and late generations of 4 and 16 GA runs together
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
-# The project's commit: $MJX_CPG_COMMIT, else the file .gpujobs/COMMIT that travels with the tree.
+# The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
 step=$1; BUDGET=${2:-560}; N=${3:-2000}; POP=${4:-12000}
 T0=$(date +%s)
 left() { echo $((BUDGET - ($(date +%s) - T0))); }
 source benchmarks/gpu_env.sh || { echo "staging failed"; exit 3; }
-export MJX_CPG_COMMIT=${MJX_CPG_COMMIT:-$(cat .gpujobs/COMMIT)}
+[ -n "${MJX_CPG_COMMIT:-}" ] || echo "MJX_CPG_COMMIT is not set: the records will not name the commit"
 quiet() { grep -v Warning | tail -"$1"; }
 echo "staged in $(( $(date +%s) - T0 )) s"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 
 from mjx_cpg import cpg, stability
 from mjx_cpg.robot import Sensors
+from mjx_cpg.world import world_name
 
 CONTROLLERS = ("posture", "stepping", "stride", "turn", "reset")
 ATTITUDE_TAU_S = 1.0  # complementary filter: accelerometer weight dt / (tau + dt) per tick
@@ -163,14 +164,12 @@ def load_gains(path) -> Gains:
 def _world_blocks(entry) -> dict:
     """An entry's `feedback_worlds` (gains found for one world, as the paper found its workspace
     gains) keyed by world_name; ValueError if it is not an object of world -> gains block."""
-    from mjx_cpg import world
-
     blocks = entry.extra.get("feedback_worlds", {})
     where = f"table entry {entry.speed_cm_s:g} cm/s feedback_worlds"
     if not isinstance(blocks, dict) or not all(isinstance(b, dict) for b in blocks.values()):
         raise ValueError(f"{where}: expected an object of world name -> gains block")
     try:
-        return {world.world_name(k): b for k, b in blocks.items()}
+        return {world_name(k): b for k, b in blocks.items()}
     except ValueError as e:
         raise ValueError(f"{where}: {e}") from None
 
@@ -179,8 +178,6 @@ def entry_gains_and_source(entry, world: str = "flat") -> tuple[Gains, str]:
     """A parameter table entry's gains for a world and where they come from:
     'feedback_worlds.<world>' (its gains for that world), else 'feedback' (its block, the
     searched gains), else 'hand-set' (the built-in defaults). ValueError for a malformed block."""
-    from mjx_cpg.world import world_name
-
     name = world_name(world)
     blocks = _world_blocks(entry)
     if name in blocks:

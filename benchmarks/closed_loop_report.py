@@ -64,12 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help=records.OUT_HELP)
     args = p.parse_args(argv)
     records.positive(p, duration=args.duration)
-    for name in args.tables:
-        tables.load_table(name).entry(args.speed)  # a bad table: before any walk
+    entries = [(name, tables.load_table(name).entry(args.speed))  # a bad table: before any walk
+               for name in args.tables]
     records.out_folder(args.out)
     rows = []
-    for name in args.tables:
-        entry = tables.load_table(name).entry(args.speed)
+    for name, entry in entries:
         for impl in args.impls:
             print(f"{name}: {impl} ...", file=sys.stderr, flush=True)
             rows += [{"table": name, **r} for r in walks(entry, args.k5, args.duration, impl)]

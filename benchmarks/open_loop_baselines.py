@@ -103,12 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     records.positive(p, slope_duration=args.slope_duration,
                      workspace_duration=args.workspace_duration)
-    for name in args.tables:
-        tables.load_table(name).entry(args.speed)  # a bad table: before any walk
+    entries = [(name, tables.load_table(name).entry(args.speed))  # a bad table: before any walk
+               for name in args.tables]
     records.out_folder(args.out)
     rows = []
-    for name in args.tables:
-        entry = tables.load_table(name).entry(args.speed)
+    for name, entry in entries:
         print(f"{name}: slopes ...", file=sys.stderr, flush=True)
         slopes = slope_sweep(entry, np.arange(-20.0, 21.0, 1.0), args.slope_duration, args.impl)
         print(f"{name}: pushes ...", file=sys.stderr, flush=True)

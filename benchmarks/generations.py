@@ -10,8 +10,9 @@ Workloads, at 7 cm/s (Table IV's K_f and xi), `--population` robots per GA run:
 Each row walks R runs' populations together in one batched call, with survivor compaction
 (`--segment`, default 1 s) and, for R in `--uncompacted-runs`, without. A row's walk is timed
 once; its compile time is measured and reported apart (`compile_s`, outside `walk_s`).
-`--check N` first walks N robots of the first workload with and without compaction and reports
-how far their scores differ (the tolerance batch composition causes).
+`--check N` first walks N robots of the first workload whole, compacted, and whole in the
+reverse order, and reports how far the compacted and the reordered walks score from the whole
+walk: the second is the tolerance batch composition alone causes.
 
 Writes benchmarks/results/generations-<device>-<date>.json after every row.
 """
@@ -23,6 +24,7 @@ import pathlib
 import sys
 import time
 
+import jax
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
@@ -70,23 +72,34 @@ def walk_row(ev, genes, compaction, label: str, runs: int) -> dict:
             "fell_fraction": float((code == 2).mean()), "chunk": ev.chunk_used}
 
 
+def differences(a, b) -> dict:
+    """How far two walks of the same robots score apart."""
+    fa, fb = np.asarray(a.fitness), np.asarray(b.fitness)
+    ra, rb = np.asarray(a.reason), np.asarray(b.reason)
+    ta, tb = np.asarray(a.metrics.fall_time), np.asarray(b.metrics.fall_time)
+    ok = (ra == 0) & (rb == 0)
+    fell = np.isfinite(ta) & np.isfinite(tb)
+    dt = np.abs(ta - tb)[fell]
+    return {"accepted_both": int(ok.sum()), "accepted_either": int(((ra == 0) | (rb == 0)).sum()),
+            "max_abs_fitness_diff_accepted": float(np.abs(fa - fb)[ok].max()) if ok.any() else None,
+            "floor_agrees": float(((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).mean()),
+            "reason_agrees": float((ra == rb).mean()),
+            "fell_both": int(fell.sum()),
+            "max_abs_fall_time_diff_s": float(dt.max()) if fell.any() else None,
+            "fall_time_equal_fraction": float((dt == 0).mean()) if fell.any() else None}
+
+
 def check(ev, n: int, compaction) -> dict:
-    """Scores of n robots walked with and without compaction."""
+    """Scores of n robots walked whole, compacted, and whole in the reverse order: the
+    compacted walk's differences beside those a change of batch composition alone causes."""
     genes = first_generation(n, 1)
     plain = ev.evaluate(genes, SPEED)
     comp = ev.evaluate(genes, SPEED, compaction=compaction)
-    fa, fb = np.asarray(plain.fitness), np.asarray(comp.fitness)
-    ra, rb = np.asarray(plain.reason), np.asarray(comp.reason)
-    ta, tb = np.asarray(plain.metrics.fall_time), np.asarray(comp.metrics.fall_time)
-    ok = (ra == 0) & (rb == 0)
-    fell = np.isfinite(ta) & np.isfinite(tb)
-    return {"robots": n, "accepted_both": int(ok.sum()),
-            "accepted_either": int(((ra == 0) | (rb == 0)).sum()),
-            "max_abs_fitness_diff_accepted": float(np.abs(fa - fb)[ok].max()) if ok.any() else None,
-            "floor_agrees": float(((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).mean()),
-            "fell_both": int(fell.sum()),
-            "max_abs_fall_time_diff_s": float(np.abs(ta - tb)[fell].max()) if fell.any() else None,
-            "simulated_fraction": ev.simulated_fraction}
+    simulated = ev.simulated_fraction
+    rev = ev.evaluate(genes[::-1], SPEED)
+    rev = jax.tree.map(lambda x: np.asarray(x)[::-1], rev)
+    return {"robots": n, "simulated_fraction": simulated,
+            "compacted": differences(plain, comp), "reordered": differences(plain, rev)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--late", type=pathlib.Path, help="evolve run folder: also its late "
                                                      "generation")
     p.add_argument("--check", type=int, default=0, metavar="N",
-                   help="first compare scores of N robots with and without compaction")
+                   help="first compare scores of N robots walked whole, compacted and reordered")
     p.add_argument("--impl", default=None, help="warp (default on a GPU), jax or mujoco")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS,
                    help="folder for the JSON record and its .md table (default "

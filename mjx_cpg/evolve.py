@@ -107,9 +107,9 @@ def parser() -> argparse.ArgumentParser:
                    help="survivor compaction: every S simulated seconds (default 1), robots "
                         "whose score is already decided (fell, diverged, leaned too long) stop "
                         "being simulated and the rest walk on in a smaller batch; 0: walk every "
-                        "robot for the whole --duration. Scores do not depend on it (C MuJoCo: "
-                        "bit for bit). Default 0 on MJX-Warp until its compacted walk is checked "
-                        "on a GPU (benchmarks/generations.py --check)")
+                        "robot for the whole --duration. Scores do not depend on it beyond "
+                        "float rounding (C MuJoCo, and MJX-Warp on the CPU: bit for bit; MJX on a "
+                        "GPU: as much as walking the robots in another order changes them)")
     p.add_argument("--batch-robots", type=int, metavar="N",
                    help="at most N robots walked in one batched call (default 240000: 20 GA runs "
                         "of 12,000); the runs of --repeats and --speed beyond it walk in further "
@@ -374,8 +374,6 @@ def main(argv: list[str] | None = None) -> int:
         else:
             backend = resolve_backend(settings["backend"])
             refuse_c_mujoco(backend)
-            if args.segment is None and not population.compacts_by_default(backend):
-                settings["segment"] = 0.0
             folder = RunFolder.create(args.out, settings)
             config = {"schema": SCHEMA, "settings": settings, "backend": backend,
                       "ga": dataclasses.asdict(ga_config(settings, objective_of(settings))),

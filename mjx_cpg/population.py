@@ -65,13 +65,6 @@ class PopulationResult:
 IMPLS = ("warp", "jax", "mujoco")
 
 
-def compacts_by_default(impl: str) -> bool:
-    """Whether walks compact survivors unless told otherwise: not on MJX-Warp, whose compacted
-    walk (the carry without Warp's shared contact buffers) is checked against the whole walk on
-    Warp's CPU device (tests/) but not yet on a GPU (benchmarks/generations.py --check)."""
-    return impl != "warp"
-
-
 # MJX-JAX on the CPU walks at most this many robots at once. XLA's CPU runtime (jaxlib 0.10.2)
 # never finishes one vmapped walk of 56 or more robots here (2 cores; 48 finish): every thread
 # waits in block_until_ready, with or without --xla_cpu_multi_thread_eigen=false. Chunks of 32

@@ -188,7 +188,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
     state = dataclasses.replace(ga.init(jax.random.key(seed), cfg), population=jnp.asarray(
         np.stack(seeds).reshape(population, n), jnp.float32))  # the seeds as generation 0
     ev = pop_mod.PopulationEvaluator(rollout.Scenario(duration=WALK_S), impl=impl)
-    compaction = pop_mod.Compaction() if pop_mod.compacts_by_default(ev.impl) else None
+    compaction = pop_mod.Compaction()
     key = jax.random.key(seed)
     per_speed = None
     for g in range(generations):

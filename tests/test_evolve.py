@@ -216,10 +216,11 @@ def config_handed_to_campaign(monkeypatch, backend: str, argv: list[str]) -> dic
     return stop.value.args[0]
 
 
-@pytest.mark.parametrize("given, expected", [([], 0.0), (["--segment", "1"], 1.0)])
-def test_mjx_warp_walks_whole_unless_segment_is_given(given, expected, tmp_path, monkeypatch):
-    """Survivor compaction is off on MJX-Warp by default (not yet checked on a GPU), and on when
-    asked for; the run folder records what was walked with."""
+@pytest.mark.parametrize("given, expected", [([], 1.0), (["--segment", "0"], 0.0),
+                                             (["--segment", "2.5"], 2.5)])
+def test_mjx_warp_compacts_unless_told_not_to(given, expected, tmp_path, monkeypatch):
+    """Survivor compaction is on by default on MJX-Warp too (checked on a GPU: NOTES 35), off
+    with --segment 0; the run folder records what was walked with."""
     config = config_handed_to_campaign(monkeypatch, "warp",
                                        ["--speed", "5", "--out", str(tmp_path / "run"), *given])
     assert config["settings"]["segment"] == expected

@@ -8,7 +8,7 @@
 #   bash benchmarks/gpu_measure.sh more BUDGET   the fixed cost of a step (throughput at 1000-12000
 #        robots), first and late generations of 4 and 16 GA runs together
 #   bash benchmarks/gpu_measure.sh rest BUDGET   on a fresh machine after `check`: the check again
-#        with the reordered whole walk beside it, the fixed cost of a step, then `proto`
+#        with the reordered whole walk beside it, then `proto`
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
@@ -41,11 +41,9 @@ case $step in
     timeout $(( $(left) - 20 )) python3 benchmarks/generations.py --runs 4 16 --uncompacted-runs 4 \
       $late --out /root/res/gen 2>&1 | quiet 12 ;;
   rest)
-    mkdir -p /root/res/check2 /root/res/tp
+    mkdir -p /root/res/check2
     timeout 150 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \
       --uncompacted-runs --out /root/res/check2 2>&1 | quiet 6
-    timeout 150 python3 benchmarks/throughput.py --impls warp --populations 1000 2000 4000 12000 \
-      --out /root/res/tp 2>&1 | quiet 10
     exec bash "$0" proto "$(left)" ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"

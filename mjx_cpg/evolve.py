@@ -109,7 +109,8 @@ def parser() -> argparse.ArgumentParser:
                         "being simulated and the rest walk on in a smaller batch; 0: walk every "
                         "robot for the whole --duration. Scores do not depend on it beyond "
                         "float rounding (C MuJoCo, and MJX-Warp on the CPU: bit for bit; MJX on a "
-                        "GPU: as much as walking the robots in another order changes them)")
+                        "GPU: within the rounding of its atomic sums, "
+                        "benchmarks/generations.py --check)")
     p.add_argument("--batch-robots", type=int, metavar="N",
                    help="at most N robots walked in one batched call (default 240000: 20 GA runs "
                         "of 12,000); the runs of --repeats and --speed beyond it walk in further "

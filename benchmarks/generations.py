@@ -79,7 +79,7 @@ def differences(a, b) -> dict:
     ta, tb = np.asarray(a.metrics.fall_time), np.asarray(b.metrics.fall_time)
     ok = (ra == 0) & (rb == 0)
     fell = np.isfinite(ta) & np.isfinite(tb)
-    dt = np.abs(ta - tb)[fell]
+    dt = np.abs(ta[fell] - tb[fell])
     return {"accepted_both": int(ok.sum()), "accepted_either": int(((ra == 0) | (rb == 0)).sum()),
             "max_abs_fitness_diff_accepted": float(np.abs(fa - fb)[ok].max()) if ok.any() else None,
             "floor_agrees": float(((fa == fitness.FLOOR) == (fb == fitness.FLOOR)).mean()),

@@ -1,14 +1,16 @@
-"""The benchmark scripts' own logic: records, kernel names, and the C MuJoCo physics-only bound
-walking the same robots as the tick-by-tick C MuJoCo walk."""
+"""The benchmark scripts' own logic: records, kernel names, the C MuJoCo physics-only bound
+walking the same robots as the tick-by-tick C MuJoCo walk, and the compaction check."""
 
 import pathlib
 import sys
 
+import jax
 import numpy as np
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
 
+import generations  # noqa: E402
 import records  # noqa: E402
 import throughput  # noqa: E402
 import warp_kernels  # noqa: E402
@@ -80,3 +82,22 @@ def test_variant_specs_parse_and_bad_ones_are_named():
                       ("", "empty")):
         with pytest.raises(ValueError, match=says):
             warp_kernels.parse_variant(bad, fields)
+
+
+def test_compaction_check_compares_each_robot_with_itself():
+    """C MuJoCo walks bit for bit whatever the order and compaction: every difference is zero,
+    which it is only if the reordered walk's results are put back in the robots' order."""
+    from mjx_cpg import population, rollout
+
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="mujoco", threads=2)
+    out = generations.check(ev, 8, population.Compaction(segment_s=0.5))
+    for case in ("compacted", "reordered"):
+        d = out[case]
+        assert d["floor_agrees"] == 1.0 and d["fell_both"] >= 4
+        assert d["max_abs_fall_time_diff_s"] == 0.0 and d["fall_time_equal_fraction"] == 1.0
+    assert out["reordered"]["reason_agrees"] == 1.0
+    assert out["simulated_fraction"] < 1.0  # the fallen were dropped
+    # robots compared with other robots differ: the statistics can see it
+    walk = ev.evaluate(generations.first_generation(8, 1), generations.SPEED)
+    shifted = jax.tree.map(lambda x: np.roll(np.asarray(x), 1, axis=0), walk)
+    assert generations.differences(walk, shifted)["max_abs_fall_time_diff_s"] > 0.0

@@ -347,7 +347,7 @@ def workspace(ctx: Context) -> dict:
                           "gains_source": result["gains_source"],
                           "max_sustained_lean_deg": (None if fell is not None else round(
                               result["max_posture_inclination_deg"], 2)),
-                          "farthest_x_m": round(float(qpos[up, 0].max()), 3),
+                          "farthest_x_m": round(float(result["farthest_x_m"]), 3),
                           "time_to_cross_s": (round(float(t[up][qpos[up, 0] >= finish][0]), 2)
                                               if crossed else None)}
         ctx.write_csv(f"path-{_slug(label)}.csv", "t,x,y,z,pitch_deg",

@@ -75,7 +75,8 @@ class Metrics:
     heading_change: jax.Array  # unwrapped heading change since the start (rad)
     path_sums: jax.Array  # (9,) sums of x, y, xx, yy, xy, xxx, yyy, xyy, xxy of the floor path
     #                       relative to the start, for the circle fit
-    max_x: jax.Array  # farthest torso x reached while standing (m; workspace progress)
+    max_x: jax.Array  # farthest world x of the torso while standing (m; the workspace's
+    #   finish is a world x)
     smooth_xy: jax.Array  # (2,) the torso's floor position, moving average over PATH_TAU_S
     path_length: jax.Array  # length of that smoothed path (m): the distance along the path
     push_onset: jax.Array  # (K,) each push's onset (s), +inf if it never came
@@ -219,7 +220,7 @@ def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
         "diverged": m.diverged,
         "heading_change_deg": jnp.rad2deg(m.heading_change),
         "path_radius_m": path_radius(m),
-        "farthest_x_m": m.max_x - m.start_pos[..., 0],
+        "farthest_x_m": m.max_x,
         "path_length_m": m.path_length,
     }
 

@@ -97,6 +97,9 @@ def test_workspace_draws_path_pitch_and_snapshots(tmp_path):
         path = np.loadtxt(out / f"path-{label.replace(',', '').replace(' ', '-')}.csv",
                           delimiter=",", skiprows=1)
         assert path.shape == (1800, 5)
+        up = path[:, 0] < (w["fell_s"] if w["fell_s"] is not None else np.inf)
+        # the farthest x is the world x the path reached standing, the one the finish line is
+        assert abs(w["farthest_x_m"] - path[up, 1].max()) < 1e-3
         if w["fell_s"] is None:  # it reached the ascent: the torso rose with the terrain
             assert w["farthest_x_m"] > 0.4 and path[:, 3].max() > path[0, 3] + 0.015
     assert (out / "workspace.png").stat().st_size > 20_000

@@ -108,9 +108,8 @@ def parser() -> argparse.ArgumentParser:
                         "whose score is already decided (fell, diverged, leaned too long) stop "
                         "being simulated and the rest walk on in a smaller batch; 0: walk every "
                         "robot for the whole --duration. Scores do not depend on it beyond "
-                        "float rounding (C MuJoCo, and MJX-Warp on the CPU: bit for bit; MJX on a "
-                        "GPU: within the rounding of its atomic sums, "
-                        "benchmarks/generations.py --check)")
+                        "float rounding (C MuJoCo, and MJX-Warp on the CPU: bit for bit; "
+                        "benchmarks/generations.py --check measures it on a GPU)")
     p.add_argument("--batch-robots", type=int, metavar="N",
                    help="at most N robots walked in one batched call (default 240000: 20 GA runs "
                         "of 12,000); the runs of --repeats and --speed beyond it walk in further "

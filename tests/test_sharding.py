@@ -49,8 +49,13 @@ GENERATION = textwrap.dedent("""
 
 
 def cpu_env(devices: int) -> dict:
+    """CPU devices; XLA's backend optimisation off, which makes these compile-bound walks
+    compile in two thirds of the time. Every case of a test compiles with the same flags, and
+    they compare within tolerances (at this level vectorised and single walks no longer round
+    alike, so the suite's bit-for-bit tests keep XLA's default)."""
     return {**os.environ, "JAX_PLATFORMS": "cpu",
-            "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
+            "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices} "
+                         "--xla_backend_optimization_level=0"}
 
 
 def test_one_device_and_four_devices_whole_or_compacted_give_the_same_generation():

@@ -4,7 +4,7 @@
 # before BUDGET seconds. After staging (benchmarks/gpu_stage.sh), from the project root:
 #   bash benchmarks/gpu_measure.sh check BUDGET [N] [POP]  the MJX-Warp compaction check (N robots,
 #        default 2000), a first generation of POP (12000) with and without, then the default
-#        `evolve --speed 7 --segment 1` in /root/v7
+#        `evolve --speed 7` in /root/v7
 #   bash benchmarks/gpu_measure.sh more BUDGET   the fixed cost of a step (throughput at 1000-12000
 #        robots), first and late generations of 4 and 16 GA runs together
 #   bash benchmarks/gpu_measure.sh rest BUDGET   on a fresh machine after `check`: the check again
@@ -29,7 +29,7 @@ case $step in
       --runs 1 --uncompacted-runs 1 --out /root/res/check 2>&1 | quiet 25
     if [ "$(left)" -gt 150 ]; then
       rm -rf /root/v7
-      timeout $(( $(left) - 30 )) python3 -m mjx_cpg.evolve --speed 7 --segment 1 --out /root/v7 \
+      timeout $(( $(left) - 30 )) python3 -m mjx_cpg.evolve --speed 7 --out /root/v7 \
         --quiet --video-seconds 0 2>&1 | quiet 30
       mkdir -p /root/res/v7 && cp /root/v7/*.json* /root/v7/*.csv /root/v7/*.png /root/res/v7/
     fi ;;
@@ -47,7 +47,7 @@ case $step in
     exec bash "$0" proto "$(left)" ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
-    else a="--speed 1 3 5 7 9 --repeats 4 --segment 1 --out /root/proto"; fi
+    else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi
     timeout --signal=KILL $(( BUDGET - 25 )) python3 -m mjx_cpg.evolve $a --quiet \
       --video-seconds 0 2>&1 | quiet 40
     mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/ ;;

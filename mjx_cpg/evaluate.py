@@ -238,7 +238,7 @@ def evaluate(req: Request):
               "wall_s": wall}
     if req.terrain == "workspace":
         result["workspace_crossed"] = bool(
-            not result["fell"] and float(np.asarray(acc.max_x)) >= world.WORKSPACE.finish_x)
+            not result["fell"] and float(result["farthest_x_m"]) >= world.WORKSPACE.finish_x)
     return result, rec, m
 
 

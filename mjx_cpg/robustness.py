@@ -108,7 +108,7 @@ def walk_set(items, entry, switches, gains, duration, impl):
                             for t in np.asarray(acc.fall_time)],
             "velocity_cm_s": np.asarray(q["velocity_cm_s"]).round(4).tolist(),
             "impulse_Ns": np.asarray(acc.push_impulse)[:, 0].round(5).tolist(),
-            "farthest_x_m": np.asarray(acc.max_x).round(4).tolist()}
+            "farthest_x_m": np.asarray(q["farthest_x_m"]).round(4).tolist()}
 
 
 def summarise(walks: dict, slopes, forces) -> dict:

@@ -15,6 +15,10 @@ alone (`mujoco.rollout` on every core, controls precomputed, no metrics): an upp
 MuJoCo for this work, since `mujoco` pays a jax controller and metrics call every control tick.
 `--feedback` times each row once per controller setting (none = open loop, all = the paper's
 five feedback controllers, reading the IMU and FSRs every tick), the cost of the closed loop.
+`--warp-variants` times each MJX-Warp row once per way of running the physics step (issue 22,
+item 6): `fused` / `unfused` (a tick's physics steps in one Warp call or one call each,
+physics_steps.py) and MJX-Warp options (`graph_mode=WARP_STAGED`, `deterministic=ALL`), joined
+by "+"; each row reports how far its fitnesses are from the first variant's at that size.
 
 Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows),
 the same rows as a markdown table (.md, also printed) and a plot (.png), after every row.
@@ -73,13 +77,30 @@ def peak_memory(impl: str, devices, warp_pool: int | None = None) -> int | None:
     return None if None in peaks else max(peaks) + (warp_pool or 0)
 
 
+def parse_variant(text: str) -> dict:
+    """'fused+graph_mode=WARP_STAGED' -> PopulationEvaluator keywords; 'default' -> {}."""
+    kw, opt = {}, []
+    for item in filter(None, text.split("+")):
+        if item in ("fused", "unfused"):
+            kw["fused_steps"] = item == "fused"
+        elif item != "default":
+            opt.append(item)
+    if opt:
+        kw["warp_opt"] = population.parse_warp_opt(",".join(opt))
+    return kw
+
+
 def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int,
-            n_devices: int | None = None, switches: str = "none") -> dict:
+            n_devices: int | None = None, switches: str = "none", variant: str = "default",
+            fitness_out: dict | None = None) -> dict:
     """One timed row; MJX rows spread the population over the first `n_devices` devices;
-    `switches`: the feedback controllers that run (feedback.Switches.parse)."""
+    `switches`: the feedback controllers that run (feedback.Switches.parse); `variant`: how
+    MJX-Warp runs the step (parse_variant). `fitness_out`: {(impl, population, switches,
+    n_devices): fitness of the first variant timed}, filled and compared against."""
     scenario = rollout.Scenario(duration=duration, feedback=feedback.Switches.parse(switches))
     devices = jax.devices()[:n_devices] if impl != "mujoco" else []
-    ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads, devices=devices)
+    ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads, devices=devices,
+                                        **(parse_variant(variant) if impl == "warp" else {}))
     genes = workload(pop)
     t0 = time.perf_counter()
     ev.evaluate(genes, 5.0)  # compiles (MJX) or warms up (C): not timed as a generation
@@ -94,9 +115,14 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
     steps = pop * round(duration / ev.model.opt.timestep)
     v0 = float(100 * (r.metrics.last_pos[0, 0] - r.metrics.start_pos[0, 0]) / duration)
     pool = warp_mempool_peak(ev.devices) if impl == "warp" else None
+    fit = np.asarray(r.fitness)
+    first_fit = fit if fitness_out is None else fitness_out.setdefault((impl, pop, switches, n_devices), fit)
     return {
         "backend": {"warp": "mjx-warp", "jax": "mjx-jax", "mujoco": "mujoco-c"}[impl],
         "feedback": ",".join(scenario.feedback.names()) or "none",
+        "variant": variant if impl == "warp" else "default",
+        "fused_steps": bool(getattr(ev, "fused_steps", False)),
+        "max_fitness_diff_vs_first_variant": float(np.max(np.abs(fit - first_fit))),
         "population": pop,
         "duration_s": duration,
         "seconds_per_generation": sec,
@@ -181,16 +207,19 @@ def markdown(rows: list[dict]) -> str:
     """The rows as a markdown table. `chunk`: robots per vmapped walk (MJX; mujoco-physics:
     robots per rollout call); an MJX chunk below the population means the device ran out of
     memory and the population was walked in parts."""
-    header = ["backend", "feedback", "devices", "population", "duration (s)", "s / generation",
-              "robot-s / s", "steps / s", "peak memory (GB)", "compile (s)", "threads", "chunk",
-              "paper gait (cm/s)"]
+    header = ["backend", "feedback", "variant", "devices", "population", "duration (s)",
+              "s / generation", "robot-s / s", "steps / s", "peak memory (GB)", "compile (s)",
+              "threads", "chunk", "paper gait (cm/s)", "fitness diff vs first variant"]
     return md.table(header, [[
-        r["backend"], r.get("feedback", "none"), r.get("devices") or "", r["population"],
+        r["backend"], r.get("feedback", "none"), r.get("variant", "default"),
+        r.get("devices") or "", r["population"],
         f"{r['duration_s']:g}", f"{r['seconds_per_generation']:.2f}",
         f"{r['robot_seconds_per_second']:,.0f}", f"{r['steps_per_second']:,.0f}",
         "" if r["peak_memory_bytes"] is None else f"{r['peak_memory_bytes'] / 1e9:.2f}",
         f"{r['compile_s']:.1f}", r["threads"] or "", r.get("chunk") or "",
-        f"{r['paper_gait_velocity_cm_s']:.3f}"] for r in rows])
+        f"{r['paper_gait_velocity_cm_s']:.3f}",
+        "" if r.get("max_fitness_diff_vs_first_variant") is None
+        else f"{r['max_fitness_diff_vs_first_variant']:.2g}"] for r in rows])
 
 
 def write_results(out: pathlib.Path, stem: str, record: dict) -> None:
@@ -224,6 +253,11 @@ def main() -> int:
                    help="time every MJX and C MuJoCo row once per feedback setting: none (open "
                         "loop, default), all, or a comma-separated list of "
                         + ", ".join(feedback.CONTROLLERS))
+    p.add_argument("--warp-variants", nargs="+", default=["default"], metavar="VARIANT",
+                   help="time every MJX-Warp row once per variant: default (the package's), "
+                        "fused or unfused (a tick's physics steps in one Warp call, or one "
+                        "call per step), MJX-Warp options such as graph_mode=WARP_STAGED or "
+                        "deterministic=ALL; join several with +, e.g. fused+deterministic=ALL")
     p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON and .md")
     args = p.parse_args()
@@ -237,8 +271,13 @@ def main() -> int:
             feedback.Switches.parse(f)
         except ValueError as e:
             p.error(f"--feedback: {e}")
+    for v in args.warp_variants:
+        try:
+            parse_variant(v)
+        except (ValueError, KeyError, ImportError) as e:
+            p.error(f"--warp-variants {v}: {e}")
     threads = args.threads or os.cpu_count()
-    rows = []
+    rows, fits = [], {}
     record = records.record(population.device_name(), host_cpus=os.cpu_count(),
                             platform=platform.platform(), jax=jax.__version__, rows=rows)
     stem = records.stem("throughput", record)
@@ -248,15 +287,16 @@ def main() -> int:
         for n in [None] if on_cpu else args.devices:
             for pop in pops:
                 for fb in ["none"] if impl == "mujoco-physics" else args.feedback:
-                    print(f"{impl}: {pop} robots x {args.duration:g} s on "
-                          f"{n or jax.device_count()} device(s), feedback {fb} ...",
-                          file=sys.stderr, flush=True)
-                    rows.append(c_physics_row(pop, args.duration, threads, args.repeats)
-                                if impl == "mujoco-physics"
-                                else run_row(impl, pop, args.duration, threads, args.repeats, n,
-                                             fb))
-                    print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-                    write_results(args.out, stem, record)  # a killed run keeps its rows
+                    for v in args.warp_variants if impl == "warp" else ["default"]:
+                        print(f"{impl}: {pop} robots x {args.duration:g} s on "
+                              f"{n or jax.device_count()} device(s), feedback {fb}, {v} ...",
+                              file=sys.stderr, flush=True)
+                        rows.append(c_physics_row(pop, args.duration, threads, args.repeats)
+                                    if impl == "mujoco-physics"
+                                    else run_row(impl, pop, args.duration, threads,
+                                                 args.repeats, n, fb, v, fits))
+                        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+                        write_results(args.out, stem, record)  # a killed run keeps its rows
     print(markdown(rows))
     return 0
 

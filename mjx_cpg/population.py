@@ -42,7 +42,7 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mjx_cpg import controller, fitness, metrics, multihost, robot, rollout
+from mjx_cpg import controller, fitness, metrics, multihost, physics_steps, robot, rollout
 from mjx_cpg.tables import kf_xi_for_speed
 
 
@@ -76,18 +76,44 @@ CPU_CHUNK = 32
 # H200 (benchmarks/NOTES.md, entry 11); every other size tried was slower or no faster.
 WARP_BLOCK_DIM = {"update_gradient_cholesky": 32}
 
+# A control tick's physics steps in one MJX-Warp call (physics_steps.py), by default.
+FUSED_STEPS = False
 
-def _tuned_warp_model(mx, block_dim: dict):
-    """An MJX-Warp model with `block_dim` (BlockDim field -> threads) applied and the printf for
-    hitting the solver's iteration limits off (5 iterations are by design)."""
+
+def _tuned_warp_model(mx, block_dim: dict, warp_opt: dict):
+    """An MJX-Warp model with `block_dim` (BlockDim field -> threads) and `warp_opt` (fields of
+    MJX-Warp's own options, e.g. graph_mode, deterministic) applied and the printf for hitting
+    the solver's iteration limits off (5 iterations are by design)."""
     o, impl = mx.opt, mx._impl
     quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
     unknown = sorted(set(block_dim) - {f.name for f in dataclasses.fields(impl.block_dim)})
+    unknown += sorted(set(warp_opt) - {f.name for f in dataclasses.fields(o._impl)})
     if unknown:
-        raise ValueError(f"MuJoCo-Warp has no block size {', '.join(unknown)}")
-    return mx.replace(opt=o.replace(_impl=o._impl.replace(warn_overflow=quiet)),
+        raise ValueError(f"MuJoCo-Warp has no block size or option {', '.join(unknown)}")
+    return mx.replace(opt=o.replace(_impl=o._impl.replace(**{"warn_overflow": quiet,
+                                                             **warp_opt})),
                       _impl=impl.replace(block_dim=dataclasses.replace(impl.block_dim,
                                                                        **block_dim)))
+
+
+def parse_warp_opt(text: str) -> dict:
+    """'graph_mode=WARP_STAGED,deterministic=ALL' -> MJX-Warp option fields (graph_mode: a
+    warp.JaxCallableGraphMode name; deterministic: a mujoco_warp DeterminismType name or
+    number); '' -> {}."""
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        key, sep, val = item.partition("=")
+        if not sep:
+            raise ValueError(f"{item!r} is not KEY=VALUE")
+        if key == "graph_mode":
+            import warp
+            out[key] = warp.JaxCallableGraphMode[val.upper()]
+        elif key == "deterministic":
+            from mujoco.mjx.third_party.mujoco_warp import DeterminismType
+            out[key] = int(val) if val.isdigit() else int(DeterminismType[val.upper()])
+        else:
+            out[key] = int(val)
+    return out
 
 
 def default_impl() -> str:
@@ -148,13 +174,16 @@ class PopulationEvaluator:
     """Compiles and runs the batched evaluation of populations on one scene.
 
     block_dim: MuJoCo-Warp tiled-kernel block sizes for impl 'warp' (default WARP_BLOCK_DIM;
-    {} keeps MuJoCo-Warp's own); other implementations ignore it.
+    {} keeps MuJoCo-Warp's own); warp_opt: MJX-Warp options (parse_warp_opt); fused_steps: a
+    tick's physics steps in one Warp call (physics_steps.py; default FUSED_STEPS). Other
+    implementations ignore them.
     """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
                  timestep: float | None = None, devices=None, lean: bool = True,
-                 block_dim: dict | None = None):
+                 block_dim: dict | None = None, fused_steps: bool | None = None,
+                 warp_opt: dict | None = None):
         self.scenario = scenario
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
@@ -175,6 +204,8 @@ class PopulationEvaluator:
             self.model.opt.timestep = timestep
         self.idx = robot.RobotIndex.resolve(self.model)
         self.n_substeps = scenario.n_substeps(self.model)
+        self.fused_steps = (FUSED_STEPS if fused_steps is None else fused_steps) and \
+            self.impl == "warp" and physics_steps.fused_supported()
         self.njmax = max_constraint_rows(self.model)
         self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
         # robot-ticks the last walk simulated / robots x ticks (on MJX the padding of a bucket
@@ -196,7 +227,7 @@ class PopulationEvaluator:
             self._mx = self._mjx.put_model(self.model, impl=self.impl, device=self._local)
             if self.impl == "warp":
                 self._mx = _tuned_warp_model(self._mx, WARP_BLOCK_DIM if block_dim is None
-                                             else block_dim)
+                                             else block_dim, warp_opt or {})
 
     def initial_data(self, chunk: int):
         """One robot's mjx.Data at the stand pose (Warp: buffers for `chunk` worlds)."""
@@ -340,7 +371,7 @@ class PopulationEvaluator:
                 c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if carry is None
                      else _restore(c, d0, self.impl))
                 c, _ = rollout.mjx_advance(mx, self.idx, ind, c, k0, n, self.scenario,
-                                           self.n_substeps)
+                                           self.n_substeps, fused_steps=self.fused_steps)
                 fin = rollout.mjx_finish(self.idx, ind, c, self.scenario)
                 if carry is None:
                     return fin, c.overflow

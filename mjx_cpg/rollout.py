@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_cpg import controller, feedback, metrics, world
+from mjx_cpg import controller, feedback, metrics, physics_steps, world
 from mjx_cpg.robot import (OBSERVED_FIELDS, RobotIndex, Sensors, import_mjx, observe,
                            observe_data, stand_data)
 
@@ -192,23 +192,21 @@ def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenari
 
 
 def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
-                scenario: Scenario, n_substeps: int, record: bool = False):
+                scenario: Scenario, n_substeps: int, record: bool = False,
+                fused_steps: bool = False):
     """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
-    Returns (Carry, Record or None): a walk cut into pieces is the same walk."""
-    mjx = import_mjx()
+    Returns (Carry, Record or None): a walk cut into pieces is the same walk. `fused_steps`:
+    on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py); the same walk."""
     head = idx.head_body
     mx = mjx_model(mx, idx, ind, scenario)
-
-    def substep(_, carry):
-        d, overflow = carry
-        d = mjx.step(mx, d)
-        return d, overflow | buffer_overflow(d)
 
     def body(c: Carry, k):
         st, ctrl, force, trace = tick(ind, c.walk, observe_data(idx, c.data), k, idx, scenario)
         xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
-        d, overflow = jax.lax.fori_loop(0, n_substeps, substep,
-                                        (c.data.replace(ctrl=ctrl, xfrc_applied=xfrc), c.overflow))
+        d = physics_steps.mjx_steps(mx, c.data.replace(ctrl=ctrl, xfrc_applied=xfrc), n_substeps,
+                                    fused_steps)
+        # Warp's overflow bits are only ever set (until a reset): one look per tick sees them all
+        overflow = c.overflow | buffer_overflow(d)
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None
         return Carry(data=d, walk=st, overflow=overflow), out
 

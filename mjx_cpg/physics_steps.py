@@ -1,0 +1,102 @@
+"""The physics steps of one control tick (rollout.mjx_advance).
+
+MJX-JAX steps them one `mjx.step` at a time. On MJX-Warp every `mjx.step` is one call from XLA
+into Warp, and a call costs a fixed time whatever the batch: Warp's FFI handler is Python that
+reads each of the step's ~500 buffer addresses before it replays the step's CUDA graph, and MJX
+then rebuilds the rotation matrices in JAX. `fused=True` runs all n steps of a tick in ONE Warp
+call, one CUDA graph holding n `mujoco_warp.step`s: the same kernels on the same buffers in the
+same order, so the same numbers, with one call's fixed cost per tick instead of n.
+
+MJX's Warp bindings offer no n-step call, so `_fused_warp_step` builds one from MJX's own
+`step` binding: the same FFI shim and the same buffer lists, with the shim's `mujoco_warp.step`
+run n times. It depends on how mujoco-mjx 4.1.0 writes that binding (a module-level
+`_step_shim`, wrapped by `ffi.format_args_for_warp`, called from `_step_jax_impl`); `fused_supported()` says whether the installed MJX
+still does.
+"""
+
+from __future__ import annotations
+
+import functools
+import types
+
+import jax
+
+from mjx_cpg.robot import import_mjx
+
+
+def _warp_forward():
+    from mujoco.mjx.warp import forward  # noqa: PLC0415 (needs warp-lang)
+    return forward
+
+
+def fused_supported() -> bool:
+    """Whether the installed MJX-Warp binding has the shape `_fused_warp_step` rebuilds."""
+    try:
+        fw = _warp_forward()
+    except ImportError:
+        return False
+    return (callable(getattr(fw, "_step_jax_impl", None))
+            and callable(getattr(getattr(fw, "_step_shim", None), "__wrapped__", None)))
+
+
+def _clone(fn, name: str, **globals_):
+    """fn with some of its module globals replaced (same code, signature and annotations)."""
+    g = types.FunctionType(fn.__code__, {**fn.__globals__, **globals_}, name, fn.__defaults__,
+                           fn.__closure__)
+    g.__annotations__ = dict(fn.__annotations__)
+    g.__kwdefaults__ = fn.__kwdefaults__
+    g.__module__ = fn.__module__
+    g.__qualname__ = name
+    return g
+
+
+class _RepeatedStep:
+    """Stands in for the mujoco_warp module inside the cloned shim: `step` runs n times."""
+
+    def __init__(self, mjwarp, n: int):
+        self._mjwarp, self._n = mjwarp, n
+
+    def __getattr__(self, name):
+        return getattr(self._mjwarp, name)
+
+    def step(self, m, d):
+        for _ in range(self._n):
+            self._mjwarp.step(m, d)
+
+
+@functools.cache
+def _fused_warp_step(n: int):
+    """step(m, d) for MJX-Warp (vmappable like mjx.step) that advances n physics steps in one
+    Warp FFI call."""
+    fw = _warp_forward()
+    from mujoco.mjx.warp import ffi  # noqa: PLC0415
+    shim = ffi.format_args_for_warp(_clone(fw._step_shim.__wrapped__, f"_step{n}_shim",
+                                           mjwarp=_RepeatedStep(fw.mjwarp, n)))
+    impl = _clone(fw._step_jax_impl, f"_step{n}_jax_impl", _step_shim=shim)
+
+    @jax.custom_batching.custom_vmap
+    @ffi.marshal_jax_warp_callable
+    def step(m, d):
+        return impl(m, d)
+
+    @step.def_vmap
+    @ffi.marshal_custom_vmap
+    def step_vmap(unused_axis_size, is_batched, m, d):
+        return step(m, d), is_batched[1]
+
+    return step
+
+
+def is_warp(mx) -> bool:
+    """Whether mx is an MJX model of the Warp implementation."""
+    return str(getattr(mx, "impl", "")).lower().endswith("warp")
+
+
+def mjx_steps(mx, d, n: int, fused: bool = False):
+    """d after n physics steps of model mx (one robot; vmap it). `fused` (MJX-Warp only): the n
+    steps in one Warp call; the same result (tests/test_physics_steps.py)."""
+    mjx = import_mjx()
+    if fused and is_warp(mx) and n > 1:
+        from mujoco.mjx._src import support  # noqa: PLC0415
+        return support.sync_warp_xmat(_fused_warp_step(n)(mx, d))
+    return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d)

@@ -10,7 +10,7 @@
 #   bash benchmarks/gpu_measure.sh rest BUDGET   on a fresh machine after `check`: the check again
 #        with the reordered whole walk beside it, then `proto`
 #   bash benchmarks/gpu_measure.sh steps BUDGET  the ways of running a physics step (a tick's steps
-#        in one Warp call or not, graph modes, deterministic) at 1000-12000 robots, 10 s walks
+#        in one Warp call or not, deterministic) at 1000 and 12000 robots, 5 s walks
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
@@ -44,9 +44,9 @@ case $step in
       $late --out /root/res/gen 2>&1 | quiet 12 ;;
   steps)
     mkdir -p /root/res/steps
-    timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 10 \
-      --repeats 2 --populations 1000 4000 12000 --warp-variants unfused fused \
-      fused+graph_mode=WARP_STAGED fused+deterministic=ALL --out /root/res/steps 2>&1 | quiet 16 ;;
+    timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
+      --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+deterministic=ALL \
+      --out /root/res/steps 2>&1 | quiet 12 ;;
   rest)
     mkdir -p /root/res/check2
     timeout 150 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \

@@ -45,8 +45,8 @@ case $step in
   steps)
     mkdir -p /root/res/steps
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
-      --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+deterministic=ALL \
-      --out /root/res/steps 2>&1 | quiet 12 ;;
+      --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
+      fused+deterministic=ALL --out /root/res/steps 2>&1 | quiet 14 ;;
   rest)
     mkdir -p /root/res/check2
     timeout 150 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \

@@ -79,7 +79,7 @@ def workspace(entry, duration, impl):
     q = metrics.summary(jax_first(ev.evaluate(ind, entry.speed_cm_s).metrics), duration)
     return {"duration_s": duration, "fell": q["fell"], "fall_time_s": q["fall_time_s"],
             "farthest_x_m": q["farthest_x_m"], "finish_x_m": world.WORKSPACE.finish_x,
-            "crossed": (not q["fell"]) and q["farthest_x_m"] >= world.WORKSPACE.finish_x}
+            "crossed": world.WORKSPACE.crossed(q["farthest_x_m"])}
 
 
 def jax_first(tree):

@@ -17,7 +17,7 @@ MuJoCo for this work, since `mujoco` pays a jax controller and metrics call ever
 five feedback controllers, reading the IMU and FSRs every tick), the cost of the closed loop.
 `--warp-variants` times each MJX-Warp row once per way of running the physics step (issue 22,
 item 6): `fused` / `unfused` (a tick's physics steps in one Warp call or one call each,
-physics_steps.py) and MJX-Warp options (`graph_mode=WARP_STAGED`, `deterministic=ALL`), joined
+physics_steps.py), `unroll=N` (ticks per iteration of the walk's scan loop) and MJX-Warp options (`graph_mode=WARP_STAGED`, `deterministic=ALL`), joined
 by "+"; each row reports how far its fitnesses are from the first variant's at that size.
 
 Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows),
@@ -83,6 +83,8 @@ def parse_variant(text: str) -> dict:
     for item in filter(None, text.split("+")):
         if item in ("fused", "unfused"):
             kw["fused_steps"] = item == "fused"
+        elif item.startswith("unroll="):
+            kw["unroll"] = int(item.partition("=")[2])
         elif item != "default":
             opt.append(item)
     if opt:
@@ -256,7 +258,8 @@ def main() -> int:
     p.add_argument("--warp-variants", nargs="+", default=["default"], metavar="VARIANT",
                    help="time every MJX-Warp row once per variant: default (the package's), "
                         "fused or unfused (a tick's physics steps in one Warp call, or one "
-                        "call per step), MJX-Warp options such as graph_mode=WARP_STAGED or "
+                        "call per step), unroll=N (ticks per iteration of the walk's scan "
+                        "loop), MJX-Warp options such as graph_mode=WARP_STAGED or "
                         "deterministic=ALL; join several with +, e.g. fused+deterministic=ALL")
     p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS, help="folder for the JSON and .md")

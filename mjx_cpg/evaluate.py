@@ -237,8 +237,7 @@ def evaluate(req: Request):
               **metrics.summary(acc, req.duration), **score_summary(acc, req.speed, req.duration),
               "wall_s": wall}
     if req.terrain == "workspace":
-        result["workspace_crossed"] = bool(
-            not result["fell"] and float(result["farthest_x_m"]) >= world.WORKSPACE.finish_x)
+        result["workspace_crossed"] = world.WORKSPACE.crossed(result["farthest_x_m"])
     return result, rec, m
 
 

@@ -338,7 +338,8 @@ def workspace(ctx: Context) -> dict:
         t = np.arange(1, len(qpos) + 1) * dt
         fell = result.get("fall_time_s")
         up = t < (fell if fell is not None else np.inf)
-        crossed = bool(np.any(qpos[up, 0] >= finish))
+        crossed = world.WORKSPACE.crossed(result["farthest_x_m"])
+        beyond = t[up][qpos[up, 0] >= finish]  # the recorded path, for the time it took
         outcome = (f"{label}: " + ("crossed" if crossed else "did not cross")
                    + (f", fell at {fell:.1f} s" if fell is not None else ""))
         ax.plot(qpos[up, 0], qpos[up, 2], lw=1, label=f"torso, {outcome}")
@@ -348,8 +349,8 @@ def workspace(ctx: Context) -> dict:
                           "max_sustained_lean_deg": (None if fell is not None else round(
                               result["max_posture_inclination_deg"], 2)),
                           "farthest_x_m": round(float(result["farthest_x_m"]), 3),
-                          "time_to_cross_s": (round(float(t[up][qpos[up, 0] >= finish][0]), 2)
-                                              if crossed else None)}
+                          "time_to_cross_s": (round(float(beyond[0]), 2)
+                                              if crossed and len(beyond) else None)}
         ctx.write_csv(f"path-{_slug(label)}.csv", "t,x,y,z,pitch_deg",
                       [t, qpos[:, 0], qpos[:, 1], qpos[:, 2], _pitch_deg(qpos)])
     ax.axvline(finish, color="k", ls=":", lw=0.7, label="finish")

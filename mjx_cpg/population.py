@@ -176,14 +176,14 @@ class PopulationEvaluator:
     block_dim: MuJoCo-Warp tiled-kernel block sizes for impl 'warp' (default WARP_BLOCK_DIM;
     {} keeps MuJoCo-Warp's own); warp_opt: MJX-Warp options (parse_warp_opt); fused_steps: a
     tick's physics steps in one Warp call (physics_steps.py; default FUSED_STEPS). Other
-    implementations ignore them.
+    implementations ignore them. unroll: ticks per iteration of an MJX walk's scan loop.
     """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
                  timestep: float | None = None, devices=None, lean: bool = True,
                  block_dim: dict | None = None, fused_steps: bool | None = None,
-                 warp_opt: dict | None = None):
+                 warp_opt: dict | None = None, unroll: int = 1):
         self.scenario = scenario
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
@@ -206,6 +206,7 @@ class PopulationEvaluator:
         self.n_substeps = scenario.n_substeps(self.model)
         self.fused_steps = (FUSED_STEPS if fused_steps is None else fused_steps) and \
             self.impl == "warp" and physics_steps.fused_supported()
+        self.unroll = unroll
         self.njmax = max_constraint_rows(self.model)
         self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
         # robot-ticks the last walk simulated / robots x ticks (on MJX the padding of a bucket
@@ -371,7 +372,8 @@ class PopulationEvaluator:
                 c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if carry is None
                      else _restore(c, d0, self.impl))
                 c, _ = rollout.mjx_advance(mx, self.idx, ind, c, k0, n, self.scenario,
-                                           self.n_substeps, fused_steps=self.fused_steps)
+                                           self.n_substeps, fused_steps=self.fused_steps,
+                                           unroll=self.unroll)
                 fin = rollout.mjx_finish(self.idx, ind, c, self.scenario)
                 if carry is None:
                     return fin, c.overflow

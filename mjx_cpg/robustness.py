@@ -249,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         walks = walk_set(items, entry, switches, gains, args.duration, impl)
         print(f"{name}: the workspace ...", file=sys.stderr, flush=True)
         ws = walk_set(["workspace"], entry, switches, gains, args.workspace_duration, impl)
-        crossed = (not ws["fell"][0]) and ws["farthest_x_m"][0] >= world.WORKSPACE.finish_x
+        crossed = world.WORKSPACE.crossed(ws["farthest_x_m"][0])
         report["controllers"][name] = {
             "switches": list(switches.names()), "gains": feedback.gains_to_json(gains),
             "walks": walks, "summary": summarise(walks, slopes, forces),

@@ -193,10 +193,11 @@ def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenari
 
 def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
                 scenario: Scenario, n_substeps: int, record: bool = False,
-                fused_steps: bool = False):
+                fused_steps: bool = False, unroll: int = 1):
     """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
     Returns (Carry, Record or None): a walk cut into pieces is the same walk. `fused_steps`:
-    on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py); the same walk."""
+    on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py); `unroll`: ticks
+    per iteration of the scan's loop. Neither changes the walk."""
     head = idx.head_body
     mx = mjx_model(mx, idx, ind, scenario)
 
@@ -210,7 +211,7 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None
         return Carry(data=d, walk=st, overflow=overflow), out
 
-    return jax.lax.scan(body, c, k0 + jnp.arange(n))
+    return jax.lax.scan(body, c, k0 + jnp.arange(n), unroll=unroll)
 
 
 def mjx_finish(idx: RobotIndex, ind: controller.Individual, c: Carry,

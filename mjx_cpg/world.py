@@ -106,6 +106,12 @@ class Workspace:
     def finish_x(self) -> float:
         return self.knots[-1][0] + self.finish_into_last_flat
 
+    def crossed(self, farthest_x) -> bool:
+        """Whether a walk crossed the workspace: its torso reached the finish line while the
+        robot stood (`farthest_x`: metrics' farthest_x_m, which stops growing at a fall). A fall
+        after the finish does not undo the crossing."""
+        return bool(float(farthest_x) >= self.finish_x)
+
 
 WORKSPACE = Workspace()
 

@@ -210,3 +210,11 @@ def test_evaluate_reports_the_world_and_its_pushes():
     (p,) = out["pushes"]
     assert p["time_s"] == pytest.approx(1.5) and p["impulse_Ns"] == pytest.approx(
         10 * 0.2 * 2 / np.pi, rel=0.02)
+
+
+def test_workspace_crossed_means_the_standing_torso_reached_the_finish():
+    """One rule for every report (evaluate, experiments, robustness, baselines): metrics'
+    farthest_x_m (it stops growing at a fall) against the finish line."""
+    w = world.WORKSPACE
+    assert w.crossed(w.finish_x) and w.crossed(w.finish_x + 0.5)
+    assert not w.crossed(w.finish_x - 1e-3) and not w.crossed(float("-inf"))

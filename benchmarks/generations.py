@@ -118,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", type=int, default=0, metavar="N",
                    help="first compare scores of N robots walked whole, compacted and reordered")
     p.add_argument("--impl", default=None, help="warp (default on a GPU), jax or mujoco")
+    p.add_argument("--variant", default="default",
+                   help="how MJX-Warp runs the step: default, or items joined by +: fused, "
+                        "unfused, unroll=N, MJX-Warp options such as deterministic=ALL")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS,
                    help="folder for the JSON record and its .md table (default "
                         "benchmarks/results/)")
@@ -126,9 +129,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.population < 4 or min(args.runs) < 1 or args.check < 0:
         p.error("--population must be at least 4, --runs at least 1, --check 0 or more")
     records.out_folder(args.out)
-    ev = population.PopulationEvaluator(rollout.Scenario(duration=args.duration), impl=args.impl)
+    try:
+        variant = records.evaluator_variant(args.variant)
+    except (ValueError, KeyError, ImportError) as e:
+        p.error(f"--variant: {e}")
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=args.duration), impl=args.impl,
+                                        **variant)
     compaction = population.Compaction(segment_s=args.segment)
-    rec = records.record(population.device_name(), impl=ev.impl, population=args.population,
+    rec = records.record(population.device_name(), impl=ev.impl, variant=args.variant,
+                         fused_steps=ev.fused_steps, population=args.population,
                          duration_s=args.duration, speed_cm_s=SPEED, rows=[])
     name = records.stem("generations", rec)
     if args.check:

@@ -8,7 +8,8 @@
 #   bash benchmarks/gpu_measure.sh more BUDGET   the fixed cost of a step (throughput at 1000-12000
 #        robots), first and late generations of 4 and 16 GA runs together
 #   bash benchmarks/gpu_measure.sh rest BUDGET   on a fresh machine after `check`: the check again
-#        with the reordered whole walk beside it, then `proto`
+#        with the reordered whole walk beside it, once more with MuJoCo-Warp's deterministic
+#        mode and fused steps, then `proto`
 #   bash benchmarks/gpu_measure.sh steps BUDGET  the ways of running a physics step (a tick's steps
 #        in one Warp call or not, deterministic) at 1000 and 12000 robots, 5 s walks
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
@@ -51,6 +52,8 @@ case $step in
     mkdir -p /root/res/check2
     timeout 150 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \
       --uncompacted-runs --out /root/res/check2 2>&1 | quiet 6
+    timeout 120 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \
+      --uncompacted-runs --variant fused+deterministic=ALL --out /root/res/check2 2>&1 | quiet 6
     exec bash "$0" proto "$(left)" ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"

@@ -9,6 +9,7 @@ import math
 import pathlib
 import sys
 
+from mjx_cpg import population
 from mjx_cpg.provenance import commit, versions
 
 
@@ -59,3 +60,20 @@ def write(out: pathlib.Path, name: str, rec: dict) -> pathlib.Path:
     path = out / f"{name}.json"
     path.write_text(json.dumps(rec, indent=2) + "\n")
     return path
+
+
+def evaluator_variant(text: str) -> dict:
+    """How MJX-Warp runs the step, as PopulationEvaluator keywords: 'default' -> {}; items
+    joined by "+": fused / unfused (fused_steps), unroll=N, MJX-Warp options (parse_warp_opt),
+    e.g. 'fused+unroll=4+deterministic=ALL'."""
+    kw, opt = {}, []
+    for item in filter(None, text.split("+")):
+        if item in ("fused", "unfused"):
+            kw["fused_steps"] = item == "fused"
+        elif item.startswith("unroll="):
+            kw["unroll"] = int(item.partition("=")[2])
+        elif item != "default":
+            opt.append(item)
+    if opt:
+        kw["warp_opt"] = population.parse_warp_opt(",".join(opt))
+    return kw

@@ -17,8 +17,9 @@ MuJoCo for this work, since `mujoco` pays a jax controller and metrics call ever
 five feedback controllers, reading the IMU and FSRs every tick), the cost of the closed loop.
 `--warp-variants` times each MJX-Warp row once per way of running the physics step (issue 22,
 item 6): `fused` / `unfused` (a tick's physics steps in one Warp call or one call each,
-physics_steps.py), `unroll=N` (ticks per iteration of the walk's scan loop) and MJX-Warp options (`graph_mode=WARP_STAGED`, `deterministic=ALL`), joined
-by "+"; each row reports how far its fitnesses are from the first variant's at that size.
+physics_steps.py), `unroll=N` (ticks per iteration of the walk's scan loop) and MJX-Warp
+options (`graph_mode=WARP_STAGED`, `deterministic=ALL`), joined by "+"; each row reports how far
+its fitnesses are from the first variant's at that size.
 
 Writes benchmarks/results/throughput-<device>-<date>.json (device, date, commit, command, rows),
 the same rows as a markdown table (.md, also printed) and a plot (.png), after every row.
@@ -77,32 +78,18 @@ def peak_memory(impl: str, devices, warp_pool: int | None = None) -> int | None:
     return None if None in peaks else max(peaks) + (warp_pool or 0)
 
 
-def parse_variant(text: str) -> dict:
-    """'fused+graph_mode=WARP_STAGED' -> PopulationEvaluator keywords; 'default' -> {}."""
-    kw, opt = {}, []
-    for item in filter(None, text.split("+")):
-        if item in ("fused", "unfused"):
-            kw["fused_steps"] = item == "fused"
-        elif item.startswith("unroll="):
-            kw["unroll"] = int(item.partition("=")[2])
-        elif item != "default":
-            opt.append(item)
-    if opt:
-        kw["warp_opt"] = population.parse_warp_opt(",".join(opt))
-    return kw
-
-
 def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: int,
             n_devices: int | None = None, switches: str = "none", variant: str = "default",
             fitness_out: dict | None = None) -> dict:
     """One timed row; MJX rows spread the population over the first `n_devices` devices;
     `switches`: the feedback controllers that run (feedback.Switches.parse); `variant`: how
-    MJX-Warp runs the step (parse_variant). `fitness_out`: {(impl, population, switches,
-    n_devices): fitness of the first variant timed}, filled and compared against."""
+    MJX-Warp runs the step (records.evaluator_variant). `fitness_out`: {(impl, population,
+    switches, n_devices): fitness of the first variant timed}, filled and compared against."""
     scenario = rollout.Scenario(duration=duration, feedback=feedback.Switches.parse(switches))
     devices = jax.devices()[:n_devices] if impl != "mujoco" else []
+    variant_kw = records.evaluator_variant(variant) if impl == "warp" else {}
     ev = population.PopulationEvaluator(scenario, impl=impl, threads=threads, devices=devices,
-                                        **(parse_variant(variant) if impl == "warp" else {}))
+                                        **variant_kw)
     genes = workload(pop)
     t0 = time.perf_counter()
     ev.evaluate(genes, 5.0)  # compiles (MJX) or warms up (C): not timed as a generation
@@ -118,7 +105,8 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
     v0 = float(100 * (r.metrics.last_pos[0, 0] - r.metrics.start_pos[0, 0]) / duration)
     pool = warp_mempool_peak(ev.devices) if impl == "warp" else None
     fit = np.asarray(r.fitness)
-    first_fit = fit if fitness_out is None else fitness_out.setdefault((impl, pop, switches, n_devices), fit)
+    first_fit = (fit if fitness_out is None
+                 else fitness_out.setdefault((impl, pop, switches, n_devices), fit))
     return {
         "backend": {"warp": "mjx-warp", "jax": "mjx-jax", "mujoco": "mujoco-c"}[impl],
         "feedback": ",".join(scenario.feedback.names()) or "none",
@@ -276,7 +264,7 @@ def main() -> int:
             p.error(f"--feedback: {e}")
     for v in args.warp_variants:
         try:
-            parse_variant(v)
+            records.evaluator_variant(v)
         except (ValueError, KeyError, ImportError) as e:
             p.error(f"--warp-variants {v}: {e}")
     threads = args.threads or os.cpu_count()

@@ -57,7 +57,7 @@ def test_results_written_after_each_row_keep_the_rows(tmp_path):
     throughput.write_results(tmp_path, "t", rec)
     assert (tmp_path / "t.json").read_text().count('"backend": "mujoco-c"') == 1
     table = (tmp_path / "t.md").read_text().splitlines()
-    assert table[-1].startswith("| mujoco-c | none |  | 2 | 0.2 |") and len(table) == 7
+    assert table[-1].startswith("| mujoco-c | none | default |  | 2 | 0.2 |") and len(table) == 7
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -7,9 +7,8 @@
 #        `evolve --speed 7` in /root/v7
 #   bash benchmarks/gpu_measure.sh more BUDGET   the fixed cost of a step (throughput at 1000-12000
 #        robots), first and late generations of 4 and 16 GA runs together
-#   bash benchmarks/gpu_measure.sh rest BUDGET   on a fresh machine after `check`: the check again
-#        with the reordered whole walk beside it, once more with MuJoCo-Warp's deterministic
-#        mode and fused steps, then `proto`
+#   bash benchmarks/gpu_measure.sh checks BUDGET  the check with the reordered whole walk beside
+#        it, once more with MuJoCo-Warp's deterministic mode and fused steps
 #   bash benchmarks/gpu_measure.sh steps BUDGET  the ways of running a physics step (a tick's steps
 #        in one Warp call or not, deterministic) at 1000 and 12000 robots, 5 s walks
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
@@ -48,20 +47,20 @@ case $step in
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
       --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
       fused+deterministic=ALL --out /root/res/steps 2>&1 | quiet 14 ;;
-  rest)
+  checks)
     mkdir -p /root/res/check2
-    timeout 150 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \
-      --uncompacted-runs --out /root/res/check2 2>&1 | quiet 6
-    timeout 120 python3 benchmarks/generations.py --check "$N" --population "$POP" --runs 1 \
-      --uncompacted-runs --variant fused+deterministic=ALL --out /root/res/check2 2>&1 | quiet 6
-    exec bash "$0" proto "$(left)" ;;
+    timeout $(( BUDGET / 2 )) python3 benchmarks/generations.py --check "$N" --population "$POP" \
+      --runs 1 --uncompacted-runs --out /root/res/check2 2>&1 | quiet 6
+    timeout $(( $(left) - 15 )) python3 benchmarks/generations.py --check "$N" --population \
+      "$POP" --runs 1 --uncompacted-runs --variant fused+deterministic=ALL \
+      --out /root/res/check2 2>&1 | quiet 6 ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
     else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi
     timeout --signal=KILL $(( BUDGET - 25 )) python3 -m mjx_cpg.evolve $a --quiet \
       --video-seconds 0 2>&1 | quiet 40
     mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/ ;;
-  *) echo "step: check, more, rest or proto"; exit 2 ;;
+  *) echo "step: check, more, steps, checks or proto"; exit 2 ;;
 esac
 echo "== $(left) s of the budget left"
 tar -czf "$OUT/res-$step-$(date +%H%M%S).tgz" -C /root res

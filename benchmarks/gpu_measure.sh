@@ -46,7 +46,11 @@ case $step in
     mkdir -p /root/res/steps
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
       --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
-      fused+deterministic=ALL --out /root/res/steps 2>&1 | quiet 14 ;;
+      fused+deterministic=ALL --out /root/res/steps 2>&1 | quiet 14
+    # XLA capturing Warp's call in its own graphs (MJX's tests call it incompatible): a try
+    [ "$(left)" -gt 60 ] && timeout $(( $(left) - 15 )) python3 benchmarks/throughput.py \
+      --impls warp --duration 5 --populations 1000 --warp-variants \
+      fused+graph_mode=JAX+graph_conditional=0 --out /root/res/steps 2>&1 | quiet 8 ;;
   checks)
     mkdir -p /root/res/check2
     timeout $(( BUDGET / 2 )) python3 benchmarks/generations.py --check "$N" --population "$POP" \

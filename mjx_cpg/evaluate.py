@@ -46,8 +46,9 @@ def parser() -> argparse.ArgumentParser:
                         "degrees) or workspace (the paper's Fig. 3: flat, 10-degree ascent, flat "
                         "top, descent, flat; give --duration 60 to cross it)")
     p.add_argument("--push", action="append", default=[], metavar="F,D,AZ,WHEN",
-                   help="a force on the head: peak FORCE_N, DURATION_S, AZIMUTH_DEG (direction it "
-                        "points in the floor plane: 0 = the robot's forward, 90 = its left), WHEN "
+                   help="a force on the head: peak FORCE_N (>= 0), DURATION_S, AZIMUTH_DEG "
+                        "(the direction it points in the floor plane: 0 = the robot's forward, "
+                        "90 = its left, -90 = its right), WHEN "
                         "(seconds, or 'support': the paper's event, left single support with the "
                         "right foot highest, after 10 s); half-sine, or add ',rectangular'. "
                         "'paper': the paper's experiment (25 N, 0.1 s, to the left, at the event). "

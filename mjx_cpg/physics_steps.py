@@ -10,8 +10,8 @@ same order, so the same numbers, with one call's fixed cost per tick instead of 
 MJX's Warp bindings offer no n-step call, so `_fused_warp_step` builds one from MJX's own
 `step` binding: the same FFI shim and the same buffer lists, with the shim's `mujoco_warp.step`
 run n times. It depends on how mujoco-mjx 4.1.0 writes that binding (a module-level
-`_step_shim`, wrapped by `ffi.format_args_for_warp`, called from `_step_jax_impl`); `fused_supported()` says whether the installed MJX
-still does.
+`_step_shim`, wrapped by `ffi.format_args_for_warp`, called from `_step_jax_impl`);
+`fused_supported()` says whether the installed MJX still does.
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def _fused_warp_step(n: int):
 
 def is_warp(mx) -> bool:
     """Whether mx is an MJX model of the Warp implementation."""
-    return str(getattr(mx, "impl", "")).lower().endswith("warp")
+    return getattr(mx, "impl", None) == import_mjx().Impl.WARP
 
 
 def mjx_steps(mx, d, n: int, fused: bool = False):

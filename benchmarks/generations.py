@@ -69,7 +69,11 @@ def walk_row(ev, genes, compaction, label: str, runs: int) -> dict:
             "walk_s_per_run": walk_s / runs,
             "simulated_fraction": ev.simulated_fraction,
             "robot_seconds_per_second": len(genes) * ev.scenario.duration / walk_s,
-            "fell_fraction": float((code == 2).mean()), "chunk": ev.chunk_used}
+            "fell_fraction": float((code == 2).mean()), "chunk": ev.chunk_used,
+            # where a compacted walk's time goes, segment by segment (PopulationEvaluator)
+            "segments_call_s": sum(s["call_s"] for s in ev.segments),
+            "segments_host_s": sum(s["host_s"] for s in ev.segments),
+            "segments": ev.segments}
 
 
 def differences(a, b) -> dict:
@@ -156,11 +160,12 @@ def main(argv: list[str] | None = None) -> int:
                 records.write(args.out, name, rec)
     text = markdown.table(
         ["workload", "runs", "robots", "compaction", "walk s", "s per run", "simulated",
-         "robot-s / s", "compile s"],
+         "robot-s / s", "compile s", "segments: calls s", "host s"],
         [[r["workload"], r["runs"], f"{r['robots']:,}",
           "off" if r["compaction_segment_s"] is None else f"{r['compaction_segment_s']} s",
           f"{r['walk_s']:.2f}", f"{r['walk_s_per_run']:.2f}", f"{r['simulated_fraction']:.3f}",
-          f"{r['robot_seconds_per_second']:,.0f}", f"{r['compile_s']:.1f}"] for r in rec["rows"]])
+          f"{r['robot_seconds_per_second']:,.0f}", f"{r['compile_s']:.1f}",
+          f"{r['segments_call_s']:.2f}", f"{r['segments_host_s']:.2f}"] for r in rec["rows"]])
     print(text)
     (args.out / f"{name}.md").write_text(text + "\n")
     return 0

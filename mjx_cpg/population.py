@@ -212,6 +212,7 @@ class PopulationEvaluator:
         # robot-ticks the last walk simulated / robots x ticks (on MJX the padding of a bucket
         # counts: it is simulated too)
         self.simulated_fraction = 1.0
+        self.segments = []  # the last compacted MJX walk's segments: ticks, robots, seconds
         self.chunk_used = None
         self._in_flight = None  # the chunk of the compiled call running (walk's OOM retry)
         self._cache = {}  # (kind, chunk, key, shapes) -> compiled call, initial data bound
@@ -252,6 +253,7 @@ class PopulationEvaluator:
         compiling (0 when every program was cached)."""
         pop = _population(inds)
         self.compile_s, self.simulated_fraction, self._in_flight = 0.0, 1.0, None
+        self.segments = []
         if compaction is not None and jax.process_count() > 1:
             raise ValueError("survivor compaction needs a single process")
         if self.impl == "mujoco":
@@ -317,6 +319,7 @@ class PopulationEvaluator:
         start = self._compiled(("start",), self._start, (inds,), 1)
         carry, k0 = start(inds), 0
         while k0 < n_ticks and len(alive):
+            t_top, compiled_s = time.perf_counter(), self.compile_s
             n = min(seg, n_ticks - k0)
             last = k0 + n == n_ticks
             size = next(b for b in reversed(buckets) if b >= len(alive))
@@ -329,16 +332,24 @@ class PopulationEvaluator:
                                 functools.partial(self._segment, chunk=chunk, n=n,
                                                   decided=compaction.decided), args, chunk)
             self._in_flight = chunk
+            t0 = time.perf_counter()
             inds, carry, m, ovf, dec = fn(*args)
             rows = rows[sel]
             real = np.arange(padded) < len(alive)
             done = real & (np.asarray(dec) | last)
+            t1 = time.perf_counter()
             m = jax.tree.map(np.asarray, m)
             if out_m is None:
                 out_m = jax.tree.map(lambda a: np.zeros((pop,) + a.shape[1:], a.dtype), m)
             for o, a in zip(jax.tree.leaves(out_m), jax.tree.leaves(m)):
                 o[rows[done]] = a[done]
             out_ovf[rows[done]] = np.asarray(ovf)[done]
+            # call_s: from the call to its decisions on the host (the walk); host_s: the rest of
+            # the segment (gathering its arguments, reading the metrics back), compiling left out
+            self.segments.append({
+                "k0": k0, "ticks": n, "walking": len(alive), "bucket": padded,
+                "call_s": t1 - t0, "host_s": time.perf_counter() - t_top - (t1 - t0)
+                - (self.compile_s - compiled_s)})
             alive = np.flatnonzero(real & ~done)
             k0 += n
             walked += padded * n

@@ -74,4 +74,8 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     assert ev.fused_steps
     comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))
     assert ev.simulated_fraction < 0.8  # the fallen were dropped
+    walking = [s["walking"] for s in ev.segments]  # the segments' log: 1 s each, fewer walk on
+    assert [s["ticks"] for s in ev.segments] == [100] * len(walking) and walking[0] == len(g)
+    assert walking == sorted(walking, reverse=True) and walking[-1] < len(g)
+    assert all(s["bucket"] >= s["walking"] and s["call_s"] > 0 for s in ev.segments)
     assert_same_scores(plain, comp)

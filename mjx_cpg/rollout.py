@@ -196,8 +196,9 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
                 fused_steps: bool = False, unroll: int = 1):
     """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
     Returns (Carry, Record or None): a walk cut into pieces is the same walk. `fused_steps`:
-    on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py); `unroll`: ticks
-    per iteration of the scan's loop. Neither changes the walk."""
+    on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py), the same walk;
+    `unroll`: ticks per iteration of the scan's loop, the same computation (XLA may fuse and
+    round it differently)."""
     head = idx.head_body
     mx = mjx_model(mx, idx, ind, scenario)
 

@@ -13,6 +13,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks
 import generations  # noqa: E402
 import records  # noqa: E402
 import throughput  # noqa: E402
+import warp_ffi_handler  # noqa: E402
 import warp_kernels  # noqa: E402
 
 
@@ -101,3 +102,16 @@ def test_compaction_check_compares_each_robot_with_itself():
     walk = ev.evaluate(generations.first_generation(8, 1), generations.SPEED)
     shifted = jax.tree.map(lambda x: np.roll(np.asarray(x), 1, axis=0), walk)
     assert generations.differences(walk, shifted)["max_abs_fall_time_diff_s"] > 0.0
+
+
+def test_a_fused_tick_calls_warp_with_the_buffers_of_one_step():
+    """physics_steps' fused call is MJX's step binding with more steps inside: the same FFI
+    buffers, so the handler's per-call lookup (warp_ffi_handler.py) is paid once a tick."""
+    pytest.importorskip("warp")
+    calls = warp_ffi_handler.step_callables()
+    one, fused = calls["_step_shim"], calls["_step2_shim"]
+    assert (fused.num_inputs, fused.num_outputs) == (one.num_inputs, one.num_outputs)
+    assert fused.array_input_indices == one.array_input_indices
+    assert len(one.array_input_indices) > 500  # the handler reads hundreds of addresses a call
+    seconds = warp_ffi_handler.handler_lookup_seconds(one, calls=3, rounds=2)
+    assert len(seconds) == 2 and min(seconds) > 0

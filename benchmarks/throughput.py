@@ -111,7 +111,7 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
         "backend": {"warp": "mjx-warp", "jax": "mjx-jax", "mujoco": "mujoco-c"}[impl],
         "feedback": ",".join(scenario.feedback.names()) or "none",
         "variant": variant if impl == "warp" else "default",
-        "fused_steps": bool(getattr(ev, "fused_steps", False)),
+        "fused_steps": ev.fused_steps,
         "max_fitness_diff_vs_first_variant": float(np.max(np.abs(fit - first_fit))),
         "population": pop,
         "duration_s": duration,

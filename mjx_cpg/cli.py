@@ -24,6 +24,22 @@ def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) 
         return 130
 
 
+def attach_negative_values(argv: list[str] | None, options: tuple[str, ...]) -> list[str]:
+    """argv with `--opt -5,...` written `--opt=-5,...` for each of `options`: argparse takes a
+    value that starts with '-' and is no plain number for another option ("expected one
+    argument"), so that the option's own check can name what is wrong with the value."""
+    import re
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    out = []
+    for tok in argv:
+        if out and out[-1] in options and re.match(r"-[\d.]", tok):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 BACKENDS = ("auto", "warp", "jax", "mujoco")
 
 

@@ -292,7 +292,7 @@ def report(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    args = parser().parse_args(cli.attach_negative_values(argv, ("--push",)))
     req = resolve(args)
     result, rec, m = evaluate(req)
     dt = 0.01

@@ -189,6 +189,7 @@ def test_parse_world_and_push():
     (["--push", "20,0.1,0"], "expected FORCE_N,DURATION_S,AZIMUTH_DEG,WHEN"),
     (["--push", "20,fast,0,3"], "must be numbers"),
     (["--push=-5,0.1,0,3"], "force must be >= 0"),
+    (["--push", "-25,0.1,90,support"], "force must be >= 0"),
 ])
 def test_world_bad_input_is_one_line_and_exit_2(args, message, capsys):
     """In-process through cli.run, as `python -m mjx_cpg.evaluate` runs it (test_rollout checks

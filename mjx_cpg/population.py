@@ -87,13 +87,19 @@ def _tuned_warp_model(mx, block_dim: dict, warp_opt: dict):
     o, impl = mx.opt, mx._impl
     quiet = int(o._impl.warn_overflow) & ~rollout.WARP_ITERATION_BITS
     unknown = sorted(set(block_dim) - {f.name for f in dataclasses.fields(impl.block_dim)})
-    unknown += sorted(set(warp_opt) - {f.name for f in dataclasses.fields(o._impl)})
+    unknown += _unknown_warp_options(warp_opt)
     if unknown:
         raise ValueError(f"MuJoCo-Warp has no block size or option {', '.join(unknown)}")
     return mx.replace(opt=o.replace(_impl=o._impl.replace(**{"warn_overflow": quiet,
                                                              **warp_opt})),
                       _impl=impl.replace(block_dim=dataclasses.replace(impl.block_dim,
                                                                        **block_dim)))
+
+
+def _unknown_warp_options(keys) -> list[str]:
+    """The names among `keys` that are no field of MJX-Warp's own options."""
+    from mujoco.mjx.warp.types import OptionWarp
+    return sorted(set(keys) - {f.name for f in dataclasses.fields(OptionWarp)})
 
 
 def parse_warp_opt(text: str) -> dict:
@@ -105,14 +111,22 @@ def parse_warp_opt(text: str) -> dict:
         key, sep, val = item.partition("=")
         if not sep:
             raise ValueError(f"{item!r} is not KEY=VALUE")
-        if key == "graph_mode":
-            import warp
-            out[key] = warp.JaxCallableGraphMode[val.upper()]
-        elif key == "deterministic":
-            from mujoco.mjx.third_party.mujoco_warp import DeterminismType
-            out[key] = int(val) if val.isdigit() else int(DeterminismType[val.upper()])
+        if key in ("graph_mode", "deterministic"):
+            if key == "graph_mode":
+                from warp import JaxCallableGraphMode as names
+            else:
+                from mujoco.mjx.third_party.mujoco_warp import DeterminismType as names
+            if val.isdigit() and key == "deterministic":
+                out[key] = int(val)
+            elif val.upper() in names.__members__:
+                out[key] = names[val.upper()] if key == "graph_mode" else int(names[val.upper()])
+            else:
+                raise ValueError(f"{key} must be one of {', '.join(names.__members__)}, "
+                                 f"not {val!r}")
         else:
             out[key] = int(val)
+    if _unknown_warp_options(out):
+        raise ValueError(f"MuJoCo-Warp has no option {', '.join(_unknown_warp_options(out))}")
     return out
 
 

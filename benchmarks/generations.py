@@ -28,7 +28,7 @@ import jax
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import cli, fitness, markdown, population, rollout, tables
+from mjx_cpg import cli, fitness, markdown, physics_steps, population, rollout, tables
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 SPEED = 7.0
@@ -58,7 +58,7 @@ def walk_row(ev, genes, compaction, label: str, runs: int) -> dict:
     inds = ev.individuals(genes, SPEED)
     if ev.impl == "mujoco":  # its jitted controller compiles in the first walk, untracked
         ev.walk(inds, compaction)
-    t0 = time.perf_counter()
+    graphs, t0 = physics_steps.warp_graph_count(), time.perf_counter()
     m, _ = ev.walk(inds, compaction)
     seconds = time.perf_counter() - t0
     walk_s = seconds - ev.compile_s
@@ -73,6 +73,9 @@ def walk_row(ev, genes, compaction, label: str, runs: int) -> dict:
             # where a compacted walk's time goes, segment by segment (PopulationEvaluator)
             "segments_call_s": sum(s["call_s"] for s in ev.segments),
             "segments_host_s": sum(s["host_s"] for s in ev.segments),
+            # Warp captures a graph for each new set of buffer addresses: > 0 in a timed walk
+            # means captures were paid inside it
+            "warp_graphs_captured": physics_steps.warp_graph_count() - graphs,
             "segments": ev.segments}
 
 
@@ -160,12 +163,13 @@ def main(argv: list[str] | None = None) -> int:
                 records.write(args.out, name, rec)
     text = markdown.table(
         ["workload", "runs", "robots", "compaction", "walk s", "s per run", "simulated",
-         "robot-s / s", "compile s", "segments: calls s", "host s"],
+         "robot-s / s", "compile s", "segments: calls s", "host s", "graphs captured"],
         [[r["workload"], r["runs"], f"{r['robots']:,}",
           "off" if r["compaction_segment_s"] is None else f"{r['compaction_segment_s']} s",
           f"{r['walk_s']:.2f}", f"{r['walk_s_per_run']:.2f}", f"{r['simulated_fraction']:.3f}",
           f"{r['robot_seconds_per_second']:,.0f}", f"{r['compile_s']:.1f}",
-          f"{r['segments_call_s']:.2f}", f"{r['segments_host_s']:.2f}"] for r in rec["rows"]])
+          f"{r['segments_call_s']:.2f}", f"{r['segments_host_s']:.2f}",
+          r["warp_graphs_captured"]] for r in rec["rows"]])
     print(text)
     (args.out / f"{name}.md").write_text(text + "\n")
     return 0

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import records  # benchmarks/ is the script's folder
-from mjx_cpg import feedback, fitness, plots, population, rollout, tables
+from mjx_cpg import feedback, fitness, physics_steps, plots, population, rollout, tables
 from mjx_cpg import markdown as md  # this module has its own markdown()
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
@@ -95,7 +95,7 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
     ev.evaluate(genes, 5.0)  # compiles (MJX) or warms up (C): not timed as a generation
     first = time.perf_counter() - t0
     compile_s = ev.compile_s
-    times = []
+    times, graphs = [], physics_steps.warp_graph_count()
     for _ in range(repeats):
         t0 = time.perf_counter()
         r = ev.evaluate(genes, 5.0)
@@ -123,6 +123,10 @@ def run_row(impl: str, pop: int, duration: float, threads: int | None, repeats: 
         "devices": len(ev.devices) or None,
         "compile_s": compile_s if impl != "mujoco" else 0.0,
         "first_call_s": first,
+        "repeat_s": times,
+        # Warp captures a graph for each new set of buffer addresses: > 0 means the timed
+        # repeats paid captures
+        "warp_graphs_captured_in_repeats": physics_steps.warp_graph_count() - graphs,
         "threads": ev.threads if impl == "mujoco" else None,
         "chunk": ev.chunk_used if impl != "mujoco" else None,
         "paper_gait_velocity_cm_s": v0,

@@ -100,3 +100,15 @@ def mjx_steps(mx, d, n: int, fused: bool = False):
         from mujoco.mjx._src import support  # noqa: PLC0415
         return support.sync_warp_xmat(_fused_warp_step(n)(mx, d))
     return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d)
+
+
+def warp_graph_count() -> int:
+    """CUDA graphs Warp's FFI has captured so far for MJX's calls (0 off the GPU). Warp keys a
+    captured graph on every buffer address of a call, so a call whose buffers moved captures
+    (and instantiates) a new one: a count that grows segment after segment says so."""
+    try:
+        from mujoco.mjx.warp import ffi  # noqa: PLC0415
+    except ImportError:
+        return 0
+    registry = getattr(ffi, "_JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY", {})
+    return sum(len(getattr(c, "captures", ())) for c in list(registry.values()))

@@ -363,7 +363,8 @@ class PopulationEvaluator:
             self.segments.append({
                 "k0": k0, "ticks": n, "walking": len(alive), "bucket": padded,
                 "call_s": t1 - t0, "host_s": time.perf_counter() - t_top - (t1 - t0)
-                - (self.compile_s - compiled_s)})
+                - (self.compile_s - compiled_s),
+                "warp_graphs": physics_steps.warp_graph_count()})
             alive = np.flatnonzero(real & ~done)
             k0 += n
             walked += padded * n

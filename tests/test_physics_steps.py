@@ -47,3 +47,17 @@ def test_warp_options_reach_the_model_and_unknown_ones_are_refused():
                                        warp_opt={"no_such_option": 1})
     with pytest.raises(ValueError, match="KEY=VALUE"):
         population.parse_warp_opt("deterministic")
+
+
+def test_warp_graph_count_sums_every_callable_of_mjx(monkeypatch):
+    """The count reads MJX's registry of Warp callables, each with its cache of captured graphs
+    (none off the GPU): a callable registered after another adds its own."""
+    from types import SimpleNamespace
+
+    from mujoco.mjx.warp import ffi
+    registry = {"step": SimpleNamespace(captures={1: "g", 2: "g"}),
+                "step2": SimpleNamespace(captures={3: "g"})}
+    monkeypatch.setattr(ffi, "_JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY", registry)
+    assert physics_steps.warp_graph_count() == 3
+    registry["forward"] = SimpleNamespace(captures={4: "g", 5: "g"})
+    assert physics_steps.warp_graph_count() == 5

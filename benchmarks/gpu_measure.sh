@@ -10,8 +10,8 @@
 #   bash benchmarks/gpu_measure.sh checks BUDGET  the check with the reordered whole walk beside
 #        it, once more with MuJoCo-Warp's deterministic mode and fused steps
 #   bash benchmarks/gpu_measure.sh steps BUDGET  the ways of running a physics step (a tick's steps
-#        in one Warp call or not, deterministic; more in $STEP_VARIANTS, e.g. fused+unroll=4) at
-#        1000 and 12000 robots, 5 s walks
+#        in one Warp call or not, 4 ticks a loop iteration; more in $STEP_VARIANTS, e.g.
+#        fused+deterministic=ALL) at 1000 and 12000 robots, 5 s walks
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
@@ -46,8 +46,8 @@ case $step in
   steps)
     mkdir -p /root/res/steps
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
-      --repeats 2 --populations 1000 12000 --warp-variants unfused fused \
-      fused+deterministic=ALL ${STEP_VARIANTS:-} --out /root/res/steps 2>&1 | quiet 14
+      --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
+      ${STEP_VARIANTS:-} --out /root/res/steps 2>&1 | quiet 14
     # XLA capturing Warp's call in its own graphs (MJX's tests call it incompatible): a try
     [ "$(left)" -gt 60 ] && timeout $(( $(left) - 15 )) python3 benchmarks/throughput.py \
       --impls warp --duration 5 --populations 1000 --warp-variants \

@@ -12,6 +12,9 @@
 #   bash benchmarks/gpu_measure.sh steps BUDGET  the ways of running a physics step (a tick's steps
 #        in one Warp call or not, 4 ticks a loop iteration; more in $STEP_VARIANTS, e.g.
 #        fused+deterministic=ALL) at 1000 and 12000 robots, 5 s walks
+#   bash benchmarks/gpu_measure.sh segments BUDGET  a compacted first generation of 12000 walked
+#        twice (the second with every program compiled and every Warp graph captured), per
+#        variant in $SEG_VARIANTS (default: default, fused+donate), with its segment log
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
@@ -59,13 +62,20 @@ case $step in
     timeout $(( $(left) - 15 )) python3 benchmarks/generations.py --check "$N" --population \
       "$POP" --runs 1 --uncompacted-runs --variant fused+deterministic=ALL \
       --out /root/res/check2 2>&1 | quiet 6 ;;
+  segments)
+    mkdir -p /root/res/seg
+    for v in ${SEG_VARIANTS:-default fused+donate}; do
+      [ "$(left)" -gt 60 ] && timeout $(( $(left) - 15 )) python3 benchmarks/generations.py \
+        --population "$POP" --runs 1 1 --uncompacted-runs --variant "$v" \
+        --out /root/res/seg 2>&1 | quiet 6
+    done ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
     else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi
     timeout --signal=KILL $(( BUDGET - 25 )) python3 -m mjx_cpg.evolve $a --quiet \
       --video-seconds 0 2>&1 | quiet 40
     mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/ ;;
-  *) echo "step: check, more, steps, checks or proto"; exit 2 ;;
+  *) echo "step: check, more, steps, checks, segments or proto"; exit 2 ;;
 esac
 echo "== $(left) s of the budget left"
 tar -czf "$OUT/res-$step-$(date +%H%M%S).tgz" -C /root res

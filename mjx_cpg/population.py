@@ -35,6 +35,7 @@ import dataclasses
 import functools
 import os
 import time
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -190,14 +191,16 @@ class PopulationEvaluator:
     block_dim: MuJoCo-Warp tiled-kernel block sizes for impl 'warp' (default WARP_BLOCK_DIM;
     {} keeps MuJoCo-Warp's own); warp_opt: MJX-Warp options (parse_warp_opt); fused_steps: a
     tick's physics steps in one Warp call (physics_steps.py; default FUSED_STEPS). Other
-    implementations ignore them. unroll: ticks per iteration of an MJX walk's scan loop.
+    implementations ignore them. unroll: ticks per iteration of an MJX walk's scan loop;
+    donate_carry: a compacted MJX walk's segments hand their carry's buffers to the next
+    segment (jit donation) instead of allocating new ones, the same walk.
     """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
                  chunk: int | None = None, scene: str = "scene.xml", threads: int | None = None,
                  timestep: float | None = None, devices=None, lean: bool = True,
                  block_dim: dict | None = None, fused_steps: bool | None = None,
-                 warp_opt: dict | None = None, unroll: int = 1):
+                 warp_opt: dict | None = None, unroll: int = 1, donate_carry: bool = False):
         self.scenario = scenario
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
@@ -220,7 +223,7 @@ class PopulationEvaluator:
         self.n_substeps = scenario.n_substeps(self.model)
         self.fused_steps = (FUSED_STEPS if fused_steps is None else fused_steps) and \
             self.impl == "warp" and physics_steps.fused_supported()
-        self.unroll = unroll
+        self.unroll, self.donate_carry = unroll, donate_carry
         self.njmax = max_constraint_rows(self.model)
         self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
         # robot-ticks the last walk simulated / robots x ticks (on MJX the padding of a bucket
@@ -466,8 +469,12 @@ class PopulationEvaluator:
             kw = {}
             if self.mesh is not None:  # small outputs replicated: every host reads them
                 kw = {"out_shardings": self._replicated} if key[0] == "whole" else {}
+            if key[0] == "segment" and self.donate_carry:
+                kw["donate_argnums"] = (1,)
             t0 = time.perf_counter()
-            compiled = jax.jit(call, **kw).lower(*shapes, d0).compile()
+            with warnings.catch_warnings():  # a carry of another bucket's size: not reusable
+                warnings.filterwarnings("ignore", "Some donated buffers were not usable")
+                compiled = jax.jit(call, **kw).lower(*shapes, d0).compile()
             self.compile_s += time.perf_counter() - t0
             self._cache[full] = functools.partial(lambda c, d, *a: c(*a, d), compiled, d0)
         return self._cache[full]

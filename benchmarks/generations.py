@@ -76,6 +76,7 @@ def walk_row(ev, genes, compaction, label: str, runs: int) -> dict:
             # Warp captures a graph for each new set of buffer addresses: > 0 in a timed walk
             # means captures were paid inside it
             "warp_graphs_captured": physics_steps.warp_graph_count() - graphs,
+            "warp_graphs_fullest_cache": max(physics_steps.warp_graph_counts(), default=0),
             "segments": ev.segments}
 
 

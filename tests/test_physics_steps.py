@@ -61,3 +61,4 @@ def test_warp_graph_count_sums_every_callable_of_mjx(monkeypatch):
     assert physics_steps.warp_graph_count() == 3
     registry["forward"] = SimpleNamespace(captures={4: "g", 5: "g"})
     assert physics_steps.warp_graph_count() == 5
+    assert sorted(physics_steps.warp_graph_counts()) == [1, 2, 2]

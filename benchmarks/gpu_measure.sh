@@ -51,10 +51,16 @@ case $step in
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
       --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
       ${STEP_VARIANTS:-} --out /root/res/steps 2>&1 | quiet 14
-    # XLA capturing Warp's call in its own graphs (MJX's tests call it incompatible): a try
-    [ "$(left)" -gt 60 ] && timeout $(( $(left) - 15 )) python3 benchmarks/throughput.py \
-      --impls warp --duration 5 --populations 1000 --warp-variants \
-      fused+graph_mode=JAX+graph_conditional=0 --out /root/res/steps 2>&1 | quiet 8 ;;
+    # XLA capturing Warp's call in its own graphs, the tick's loop too (MJX's tests call it
+    # incompatible): a try
+    [ "$(left)" -gt 60 ] && XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
+      timeout $(( $(left) - 15 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
+      --populations 1000 --warp-variants fused+graph_mode=JAX+graph_conditional=0 \
+      --out /root/res/steps 2>&1 | quiet 8
+    # whether XLA's own graphs (command buffers) shorten the tick today: the same without them
+    [ "$(left)" -gt 50 ] && XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=" \
+      timeout $(( $(left) - 10 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
+      --populations 1000 --warp-variants fused --out /root/res/steps 2>&1 | quiet 8 ;;
   checks)
     mkdir -p /root/res/check2
     timeout $(( BUDGET / 2 )) python3 benchmarks/generations.py --check "$N" --population "$POP" \

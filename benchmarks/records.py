@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime
 import json
 import math
+import os
 import pathlib
 import sys
 
@@ -14,14 +15,16 @@ from mjx_cpg.provenance import commit, versions
 
 
 def record(device: str, **fields) -> dict:
-    """A record of this run: device, UTC date, commit, command, library versions, then
-    `fields`."""
+    """A record of this run: device, UTC date, commit, command (with XLA_FLAGS where set: they
+    change the program), library versions, then `fields`."""
+    env = {k: os.environ[k] for k in ("XLA_FLAGS",) if os.environ.get(k)}
     return {"device": device,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "commit": commit(),
             "command": " ".join(["python", f"benchmarks/{pathlib.Path(sys.argv[0]).name}",
                                  *sys.argv[1:]]),
             "versions": versions(),
+            **({"environment": env} if env else {}),
             **fields}
 
 

@@ -28,6 +28,9 @@ def test_record_names_device_date_commit_and_command(tmp_path, monkeypatch):
     assert " " not in name and ":" not in name
     path = records.write(tmp_path / "out", name, rec)
     assert path.read_text().startswith('{\n  "device": "NVIDIA H100 80GB HBM3"')
+    assert "environment" not in rec or "XLA_FLAGS" in rec["environment"]
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_command_buffer=")  # changes the program
+    assert records.record("x")["environment"] == {"XLA_FLAGS": "--xla_gpu_enable_command_buffer="}
 
 
 @pytest.mark.parametrize("raw, name", [

@@ -15,6 +15,9 @@
 #   bash benchmarks/gpu_measure.sh segments BUDGET  a compacted first generation of 12000 walked
 #        twice (the second with every program compiled and every Warp graph captured), per
 #        variant in $SEG_VARIANTS (default: default, fused+donate), with its segment log
+#   bash benchmarks/gpu_measure.sh quick BUDGET  for one short call: unfused and fused steps at 1000
+#        and 12000 robots, the JAX-graph try, the tick's cost beside the physics at 1000 robots
+#        (profile_generation walk vs physics), then the segments step's two variants
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
@@ -75,13 +78,28 @@ case $step in
         --population "$POP" --runs 1 1 --uncompacted-runs --variant "$v" \
         --out /root/res/seg 2>&1 | quiet 6
     done ;;
+  quick)
+    mkdir -p /root/res/steps /root/res/prof /root/res/seg
+    timeout $(( BUDGET / 3 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
+      --repeats 2 --populations 1000 12000 --warp-variants unfused fused \
+      --out /root/res/steps 2>&1 | quiet 8
+    [ "$(left)" -gt 200 ] && XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
+      timeout 60 python3 benchmarks/throughput.py --impls warp --duration 5 --populations 1000 \
+      --warp-variants fused+graph_mode=JAX+graph_conditional=0 --out /root/res/steps 2>&1 | quiet 6
+    [ "$(left)" -gt 180 ] && timeout 70 python3 benchmarks/profile_generation.py --impls warp \
+      --population 1000 --duration 5 --variants walk physics --out /root/res/prof 2>&1 | quiet 6
+    for v in fused+donate default; do
+      [ "$(left)" -gt 70 ] && timeout $(( $(left) - 15 )) python3 benchmarks/generations.py \
+        --population "$POP" --runs 1 1 --uncompacted-runs --variant "$v" \
+        --out /root/res/seg 2>&1 | quiet 6
+    done ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
     else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi
     timeout --signal=KILL $(( BUDGET - 25 )) python3 -m mjx_cpg.evolve $a --quiet \
       --video-seconds 0 2>&1 | quiet 40
     mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/ ;;
-  *) echo "step: check, more, steps, checks, segments or proto"; exit 2 ;;
+  *) echo "step: check, more, steps, checks, segments, quick or proto"; exit 2 ;;
 esac
 echo "== $(left) s of the budget left"
 tar -czf "$OUT/res-$step-$(date +%H%M%S).tgz" -C /root res

@@ -31,6 +31,23 @@ echo "staged in $(( $(date +%s) - T0 )) s"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python3 -c "import sys, jax, mujoco, warp; print(sys.version.split()[0], 'jax', jax.__version__, 'mujoco', mujoco.__version__, 'warp', warp.__version__)" 2>&1 | tail -1
 mkdir -p /root/res
+# XLA capturing Warp's call in its own graphs, the tick's loop too (MJX's tests call it
+# incompatible): a try at 1000 robots, within $1 seconds
+jax_graph_try() {
+  XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
+    timeout "$1" python3 benchmarks/throughput.py --impls warp --duration 5 --populations 1000 \
+    --warp-variants fused+graph_mode=JAX+graph_conditional=0 --out /root/res/steps 2>&1 | quiet 8
+}
+# a compacted first generation of $POP walked twice (the second warm: every program compiled,
+# every Warp graph captured) with its segment log, for each variant named
+warm_generations() {
+  mkdir -p /root/res/seg
+  for v in "$@"; do
+    [ "$(left)" -gt 70 ] && timeout $(( $(left) - 15 )) python3 benchmarks/generations.py \
+      --population "$POP" --runs 1 1 --uncompacted-runs --variant "$v" \
+      --out /root/res/seg 2>&1 | quiet 6
+  done
+}
 case $step in
   check)
     mkdir -p /root/res/check
@@ -54,12 +71,7 @@ case $step in
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
       --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
       ${STEP_VARIANTS:-} --out /root/res/steps 2>&1 | quiet 14
-    # XLA capturing Warp's call in its own graphs, the tick's loop too (MJX's tests call it
-    # incompatible): a try
-    [ "$(left)" -gt 60 ] && XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
-      timeout $(( $(left) - 15 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
-      --populations 1000 --warp-variants fused+graph_mode=JAX+graph_conditional=0 \
-      --out /root/res/steps 2>&1 | quiet 8
+    [ "$(left)" -gt 60 ] && jax_graph_try $(( $(left) - 15 ))
     # whether XLA's own graphs (command buffers) shorten the tick today: the same without them
     [ "$(left)" -gt 50 ] && XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=" \
       timeout $(( $(left) - 10 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
@@ -72,27 +84,16 @@ case $step in
       "$POP" --runs 1 --uncompacted-runs --variant fused+deterministic=ALL \
       --out /root/res/check2 2>&1 | quiet 6 ;;
   segments)
-    mkdir -p /root/res/seg
-    for v in ${SEG_VARIANTS:-default fused+donate}; do
-      [ "$(left)" -gt 60 ] && timeout $(( $(left) - 15 )) python3 benchmarks/generations.py \
-        --population "$POP" --runs 1 1 --uncompacted-runs --variant "$v" \
-        --out /root/res/seg 2>&1 | quiet 6
-    done ;;
+    warm_generations ${SEG_VARIANTS:-default fused+donate} ;;
   quick)
-    mkdir -p /root/res/steps /root/res/prof /root/res/seg
+    mkdir -p /root/res/steps /root/res/prof
     timeout $(( BUDGET / 3 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
       --repeats 2 --populations 1000 12000 --warp-variants unfused fused \
       --out /root/res/steps 2>&1 | quiet 8
-    [ "$(left)" -gt 200 ] && XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
-      timeout 60 python3 benchmarks/throughput.py --impls warp --duration 5 --populations 1000 \
-      --warp-variants fused+graph_mode=JAX+graph_conditional=0 --out /root/res/steps 2>&1 | quiet 6
+    [ "$(left)" -gt 200 ] && jax_graph_try 60
     [ "$(left)" -gt 180 ] && timeout 70 python3 benchmarks/profile_generation.py --impls warp \
       --population 1000 --duration 5 --variants walk physics --out /root/res/prof 2>&1 | quiet 6
-    for v in fused+donate default; do
-      [ "$(left)" -gt 70 ] && timeout $(( $(left) - 15 )) python3 benchmarks/generations.py \
-        --population "$POP" --runs 1 1 --uncompacted-runs --variant "$v" \
-        --out /root/res/seg 2>&1 | quiet 6
-    done ;;
+    warm_generations fused+donate default ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
     else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi

@@ -36,15 +36,13 @@ RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 def step_callables(n_substeps: int = 2):
     """The FFI callables MJX-Warp registered for one step and for a fused tick, by shim name."""
-    from mujoco.mjx.warp import ffi as mjx_ffi
-
     ev = population.PopulationEvaluator(rollout.Scenario(duration=0.1), impl="warp")
     d0 = ev.initial_data(2)
     ds = jax.vmap(lambda u: d0.replace(ctrl=d0.ctrl + u))(jnp.array([0.0, 0.1]))
     for fused in (False, True):
         walk = jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, n_substeps, fused))
         jax.block_until_ready(jax.jit(walk)(ds))
-    return {key[0].__name__: fc for key, fc in mjx_ffi._JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY.items()}
+    return {fn.__name__: fc for fn, fc in physics_steps.warp_callables().items()}
 
 
 def handler_lookup_seconds(fc, calls: int, rounds: int) -> list[float]:

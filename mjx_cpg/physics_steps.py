@@ -102,18 +102,24 @@ def mjx_steps(mx, d, n: int, fused: bool = False):
     return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d)
 
 
+def warp_callables() -> dict:
+    """The Warp FFI callables MJX has registered so far, keyed by the Python function each
+    wraps (MJX's private registry: the one place this module reads it; {} without Warp)."""
+    try:
+        from mujoco.mjx.warp import ffi  # noqa: PLC0415
+    except ImportError:
+        return {}
+    registry = getattr(ffi, "_JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY", {})
+    return {key[0]: c for key, c in list(registry.items())}
+
+
 def warp_graph_counts() -> list[int]:
     """CUDA graphs Warp's FFI holds for each of MJX's Warp calls (none off the GPU). Warp keys a
     captured graph on every buffer address of a call, so a call whose buffers moved captures
     (and instantiates) a new one: a total that grows segment after segment says so. A call keeps
     at most its `graph_cache_max` (32) graphs and drops the oldest: a count at that cap can
     hide captures."""
-    try:
-        from mujoco.mjx.warp import ffi  # noqa: PLC0415
-    except ImportError:
-        return []
-    registry = getattr(ffi, "_JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY", {})
-    return [len(getattr(c, "captures", ())) for c in list(registry.values())]
+    return [len(getattr(c, "captures", ())) for c in warp_callables().values()]
 
 
 def warp_graph_count() -> int:

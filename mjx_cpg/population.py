@@ -126,8 +126,9 @@ def parse_warp_opt(text: str) -> dict:
                                  f"not {val!r}")
         else:
             out[key] = int(val)
-    if _unknown_warp_options(out):
-        raise ValueError(f"MuJoCo-Warp has no option {', '.join(_unknown_warp_options(out))}")
+    unknown = _unknown_warp_options(out)
+    if unknown:
+        raise ValueError(f"MuJoCo-Warp has no option {', '.join(unknown)}")
     return out
 
 

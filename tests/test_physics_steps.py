@@ -55,10 +55,10 @@ def test_warp_graph_count_sums_every_callable_of_mjx(monkeypatch):
     from types import SimpleNamespace
 
     from mujoco.mjx.warp import ffi
-    registry = {"step": SimpleNamespace(captures={1: "g", 2: "g"}),
-                "step2": SimpleNamespace(captures={3: "g"})}
+    registry = {("step",): SimpleNamespace(captures={1: "g", 2: "g"}),
+                ("step2",): SimpleNamespace(captures={3: "g"})}
     monkeypatch.setattr(ffi, "_JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY", registry)
     assert physics_steps.warp_graph_count() == 3
-    registry["forward"] = SimpleNamespace(captures={4: "g", 5: "g"})
+    registry[("forward",)] = SimpleNamespace(captures={4: "g", 5: "g"})
     assert physics_steps.warp_graph_count() == 5
     assert sorted(physics_steps.warp_graph_counts()) == [1, 2, 2]

@@ -76,7 +76,10 @@ def evaluator_variant(text: str) -> dict:
         elif item == "donate":
             kw["donate_carry"] = True
         elif item.startswith("unroll="):
-            kw["unroll"] = int(item.partition("=")[2])
+            n = item.partition("=")[2]
+            if not n.isdigit() or int(n) < 1:
+                raise ValueError(f"unroll must be a whole number of ticks >= 1, not {n!r}")
+            kw["unroll"] = int(n)
         elif item != "default":
             opt.append(item)
     if opt:

@@ -118,3 +118,12 @@ def test_a_fused_tick_calls_warp_with_the_buffers_of_one_step():
     assert len(one.array_input_indices) > 500  # the handler reads hundreds of addresses a call
     seconds = warp_ffi_handler.handler_lookup_seconds(one, calls=3, rounds=2)
     assert len(seconds) == 2 and min(seconds) > 0
+
+
+def test_evaluator_variant_items_and_a_bad_unroll():
+    assert records.evaluator_variant("default") == {}
+    assert records.evaluator_variant("fused+donate+unroll=4") == {
+        "fused_steps": True, "donate_carry": True, "unroll": 4}
+    for bad in ("unroll=x", "unroll=0"):
+        with pytest.raises(ValueError, match="unroll must be a whole number"):
+            records.evaluator_variant(bad)

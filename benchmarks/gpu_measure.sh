@@ -14,7 +14,8 @@
 #        fused+deterministic=ALL) at 1000 and 12000 robots, 5 s walks
 #   bash benchmarks/gpu_measure.sh segments BUDGET  a compacted first generation of 12000 walked
 #        twice (the second with every program compiled and every Warp graph captured), per
-#        variant in $SEG_VARIANTS (default: default, fused+donate), with its segment log
+#        variant in $SEG_VARIANTS (default: default, fused+donate, fused+graph_mode=WARP_STAGED:
+#        one Warp graph whatever the buffer addresses), with its segment log
 #   bash benchmarks/gpu_measure.sh quick BUDGET  for one short call: unfused and fused steps at 1000
 #        and 12000 robots, the JAX-graph try, the tick's cost beside the physics at 1000 robots
 #        (profile_generation walk vs physics), then the segments step's two variants
@@ -84,7 +85,7 @@ case $step in
       "$POP" --runs 1 --uncompacted-runs --variant fused+deterministic=ALL \
       --out /root/res/check2 2>&1 | quiet 6 ;;
   segments)
-    warm_generations ${SEG_VARIANTS:-default fused+donate} ;;
+    warm_generations ${SEG_VARIANTS:-default fused+donate fused+graph_mode=WARP_STAGED} ;;
   quick)
     mkdir -p /root/res/steps /root/res/prof
     timeout $(( BUDGET / 3 )) python3 benchmarks/throughput.py --impls warp --duration 5 \

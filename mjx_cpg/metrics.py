@@ -63,7 +63,7 @@ class Metrics:
     posture_tilt: jax.Array  # moving average of the inclination (rad)
     max_posture_tilt: jax.Array  # its largest value (rad)
     fall_time: jax.Array  # first time a fall was seen (s), +inf if none
-    diverged: jax.Array  # any non-finite state seen
+    diverged: jax.Array  # a non-finite state seen before any fall (a fall fixes the score)
     n: jax.Array  # samples seen
     n_margin_ok: jax.Array  # samples with a stability margin above ZMP_MARGIN_THRESHOLD_M
     sum_margin: jax.Array  # sum of stability margins (m)
@@ -157,7 +157,7 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
         max_posture_tilt=keep(jnp.maximum(m.max_posture_tilt, posture), m.max_posture_tilt),
         fall_time=jnp.where(jnp.isinf(m.fall_time) & fell_now, jnp.asarray(t, z.dtype),
                             m.fall_time),
-        diverged=m.diverged | ~finite,
+        diverged=m.diverged | (~finite & jnp.isinf(m.fall_time)),
         n=m.n + 1,
         n_margin_ok=m.n_margin_ok + (finite & (margin > ZMP_MARGIN_THRESHOLD_M)),
         sum_margin=keep(m.sum_margin + margin, m.sum_margin),

@@ -290,9 +290,10 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
         arrays = lambda: [np.asarray(f) for f in fields]  # noqa: E731
         st = start_b(inds, arrays())
         stopped, ids, stepped = np.zeros(pop, bool), None, 0  # ids None: all
+        warned, diverged = np.zeros(pop, bool), np.zeros(pop, bool)
         for k in range(n):
             if decided is not None and k and k % segment_ticks == 0:
-                stopped |= np.asarray(_decided_b(decided)(st.metrics)) | diverged_in_c(b.warning)
+                stopped |= np.asarray(_decided_b(decided)(st.metrics)) | diverged
                 ids = np.flatnonzero(~stopped)
                 if not len(ids):
                     break
@@ -309,6 +310,10 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
             else:
                 b.step(ids, nstep=n_sub)
             stepped += pop if ids is None else len(ids)
+            new = diverged_in_c(b.warning) & ~warned & ~stopped
+            if new.any():  # as Metrics.diverged: only a robot not fallen before this tick
+                diverged |= new & np.isinf(np.asarray(st.metrics.fall_time))
+                warned |= new
             if record:
                 recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
                              jax.device_get(trace), np.asarray(force), np.stack(sub, 1)
@@ -316,7 +321,7 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
         if stats is not None:
             stats["simulated_fraction"] = stepped / (pop * n)
         acc = finish_b(inds, st, arrays(), stopped)
-    acc = dataclasses.replace(acc, diverged=acc.diverged | diverged_in_c(b.warning))
+    acc = dataclasses.replace(acc, diverged=acc.diverged | diverged)
     rec = None
     if record:
         qpos, traces, force, sub = zip(*recs)

@@ -61,6 +61,33 @@ def test_c_mujoco_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     assert_same_scores(plain, comp)
 
 
+def test_a_c_mujoco_divergence_counts_only_for_a_robot_still_standing(monkeypatch):
+    """C MuJoCo's instability warning (its only trace of a divergence), here raised for every
+    robot from 1.5 s on: the walking gaits diverged, the robots fallen before it only fell, and
+    the compacted walk (which no longer steps a fallen robot) scores them all the same."""
+    ticks = {"n": 0}
+
+    def warned_from_150(warnings):
+        ticks["n"] += 1
+        return np.full(np.shape(warnings)[0], ticks["n"] > 150)
+
+    monkeypatch.setattr(rollout, "diverged_in_c", warned_from_150)
+    g = genes(6)
+    ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="mujoco", threads=2)
+    plain = ev.evaluate(g, SPEED)
+    ticks["n"] = 0
+    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=0.5))
+    (fa, ra), (fb, rb) = scores(plain), scores(comp)
+    np.testing.assert_array_equal(fa, fb)
+    lean = rb == fitness.REASONS.index("torso_inclination")  # dropped for it: it fell later
+    np.testing.assert_array_equal(ra[~lean], rb[~lean])
+    assert (ra[:2] == fitness.REASONS.index("diverged")).all()  # the walking ones
+    early = np.asarray(plain.metrics.fall_time) < 1.5
+    assert early.sum() >= 2 and (ra[early] == fitness.REASONS.index("fell")).all()
+    assert not np.asarray(plain.metrics.diverged)[early].any()
+    assert not np.asarray(comp.metrics.diverged)[2:].any()
+
+
 def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     """MJX-Warp on Warp's CPU device: between segments a robot's state travels without the
     contact buffers its world shares with the others, and each bucket supplies its own. The

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_cpg import controller, evaluate, metrics, robot, rollout, tables, world
+from mjx_cpg import controller, evaluate, fitness, metrics, robot, rollout, tables, world
 
 
 @pytest.fixture(scope="module")
@@ -111,10 +111,18 @@ def test_metrics_fall_tilt_and_divergence():
     acc = _update(acc, _obs(z=0.1), 1.5)
     acc = _update(acc, _obs(z=0.05), 2.0)
     assert float(acc.fall_time) == 1.5 and float(acc.min_height) == pytest.approx(0.05)
+    # non-finite after the fall: the walk was decided at the fall (a compacted walk no longer
+    # simulates the robot), so it fell and did not diverge, and no running value goes NaN
     acc = _update(acc, _obs(nan=True), 2.5)
     s = metrics.summary(acc, 3.0)
-    assert s["diverged"] and s["fell"] and s["fall_time_s"] == 1.5
+    assert not s["diverged"] and s["fell"] and s["fall_time_s"] == 1.5
     assert np.isfinite(s["min_torso_height_m"]) and np.isfinite(s["velocity_cm_s"])
+    # non-finite while standing: diverged, at that tick, and the gains search's survival is 0
+    up = _update(_update(_init(_obs()), _obs(), 0.5), _obs(nan=True), 1.0)
+    assert bool(up.diverged) and float(up.fall_time) == 1.0
+    both = jax.tree.map(lambda a, b: jnp.stack([a, b]), acc, up)
+    _, terms, _, _ = fitness.robust_score(both, 5.0, 3.0, 1)
+    np.testing.assert_allclose(terms["survival"], [0.5, 0.0])
     acc = _update(_init(_obs()), _obs(tilt_deg=60.0), 0.7)
     assert float(acc.fall_time) == pytest.approx(0.7)
 

@@ -19,8 +19,8 @@ the request; passing 2.4 needs |v - request| < 0.21 request even with a perfect 
 term and no drift (2 exp(-8 d^2) >= 1.4).
 
 Rejected individuals get FLOOR (below every valid score, which is at least -MAX_DEVIATION_M) and a
-reason, first that applies: diverged (non-finite state before any fall), fell, torso inclination (the sustained
-lean, metrics.max_posture_tilt, over MAX_INCLINATION_DEG), swing foot (under
+reason, first that applies: diverged (non-finite state before any fall), fell, torso inclination
+(the sustained lean, metrics.max_posture_tilt, over MAX_INCLINATION_DEG), swing foot (under
 MIN_SWING_GOOD_FRACTION of swing samples clear of the floor by 1 cm and parallel to it, or no swing
 at all: a robot that shuffles or stands never lifts a foot). Never NaN.
 """

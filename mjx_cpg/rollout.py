@@ -290,7 +290,7 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
         arrays = lambda: [np.asarray(f) for f in fields]  # noqa: E731
         st = start_b(inds, arrays())
         stopped, ids, stepped = np.zeros(pop, bool), None, 0  # ids None: all
-        warned, diverged = np.zeros(pop, bool), np.zeros(pop, bool)
+        diverged = np.zeros(pop, bool)  # C MuJoCo's warning while the robot still stood
         for k in range(n):
             if decided is not None and k and k % segment_ticks == 0:
                 stopped |= np.asarray(_decided_b(decided)(st.metrics)) | diverged
@@ -310,10 +310,9 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
             else:
                 b.step(ids, nstep=n_sub)
             stepped += pop if ids is None else len(ids)
-            new = diverged_in_c(b.warning) & ~warned & ~stopped
-            if new.any():  # as Metrics.diverged: only a robot not fallen before this tick
-                diverged |= new & np.isinf(np.asarray(st.metrics.fall_time))
-                warned |= new
+            warned = diverged_in_c(b.warning) & ~stopped & ~diverged
+            if warned.any():  # as Metrics.diverged: only a robot not fallen before this tick
+                diverged |= warned & np.isinf(np.asarray(st.metrics.fall_time))
             if record:
                 recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
                              jax.device_get(trace), np.asarray(force), np.stack(sub, 1)

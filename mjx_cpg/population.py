@@ -316,8 +316,8 @@ class PopulationEvaluator:
         chunk, rows = self._chunking(pop, cap)
         self.chunk_used = self._in_flight = chunk
         inds = self._on_mesh(_pad(inds, rows))
-        fn = self._compiled(("whole", chunk, rows), lambda i, d0: self._advance(
-            i, None, d0, 0, chunk, self.scenario.n_ticks()), (inds,), chunk)
+        fn = self._compiled(("whole", chunk, rows), lambda i, d0, mx: self._advance(
+            i, None, d0, mx, 0, chunk, self.scenario.n_ticks()), (inds,), chunk)
         acc, overflow = fn(inds)
         return jax.tree.map(lambda a: np.asarray(a)[:pop], (acc, overflow))
 
@@ -375,25 +375,25 @@ class PopulationEvaluator:
         self.simulated_fraction = walked / (pop * n_ticks)
         return out_m, out_ovf
 
-    def _start(self, inds, d0):
+    def _start(self, inds, d0, mx):
         """Jittable: every robot's Carry at t = 0 (without its world's shared fields), each
-        device starting its own share."""
+        device starting its own share (`mx`, bound to every compiled call, is not needed)."""
         def local(inds, d0):
             return jax.vmap(lambda i: _strip(rollout.mjx_start(d0, self.idx, i, self.scenario),
                                              self.impl))(inds)
 
         return self._each_device(local, split=1, whole=1)(inds, d0)
 
-    def _segment(self, inds, carry, sel, k0, last, d0, *, chunk, n, decided):
+    def _segment(self, inds, carry, sel, k0, last, d0, mx, *, chunk, n, decided):
         """Jittable: gather rows `sel` of (inds, carry), walk them n ticks from tick k0.
         Returns (inds, carry, Metrics, overflow, decided) of the rows walked; the Metrics are
         the finished ones (the walk's last sample) where `last`, else the running ones."""
         inds, carry = jax.tree.map(lambda a: a[sel], (inds, carry))
-        fin, run, overflow, carry = self._advance(inds, carry, d0, k0, chunk, n)
+        fin, run, overflow, carry = self._advance(inds, carry, d0, mx, k0, chunk, n)
         m = jax.tree.map(lambda f, r: jnp.where(last, f, r), fin, run)
         return inds, carry, m, overflow, jax.vmap(decided)(m)
 
-    def _advance(self, inds, carry, d0, k0, chunk: int, n: int):
+    def _advance(self, inds, carry, d0, mx, k0, chunk: int, n: int):
         """Robots walked n ticks from k0, each device walking its share in chunks of `chunk`
         (`lax.map`). From the start (carry None): (finished Metrics, overflow); from a carry:
         (finished Metrics, running Metrics, overflow, carry)."""
@@ -412,7 +412,7 @@ class PopulationEvaluator:
             return in_chunks(jax.vmap(one), _population(inds) // chunk, chunk)(inds, carry)
 
         return self._each_device(local, split=2, whole=3)(inds, carry, d0,
-                                                          jnp.asarray(k0, jnp.int32), self._mx)
+                                                          jnp.asarray(k0, jnp.int32), mx)
 
     def _each_device(self, local, split: int, whole: int):
         """`local` run by each device on its share of the first `split` arguments (and on the
@@ -457,16 +457,17 @@ class PopulationEvaluator:
                             else multihost.replicate(a, self._replicated), tree)
 
     def _compiled(self, key, fn, args, chunk: int):
-        """fn(*args, d0) jitted, compiled ahead of time once per key, argument shapes (and, on
-        a mesh, shardings), with this chunk's initial data bound; `compile_s` adds the compile
-        time."""
+        """fn(*args, d0, mx) jitted, compiled ahead of time once per key, argument shapes (and,
+        on a mesh, shardings), with this chunk's initial data and the MJX model bound as
+        arguments; `compile_s` adds the compile time. (A model closed over would be constants,
+        which XLA sinks into the walk's loop and materializes again every tick.)"""
         shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(
             jnp.shape(a), jnp.result_type(a),
             sharding=a.sharding if self.mesh is not None else None), args)
         full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
         if full not in self._cache:
-            d0 = self._initial(chunk)
-            call = lambda *a: fn(*a[:-1], d0=a[-1])  # noqa: E731
+            d0, mx = self._initial(chunk), self._on_mesh(self._mx)
+            call = lambda *a: fn(*a[:-2], d0=a[-2], mx=a[-1])  # noqa: E731
             kw = {}
             if self.mesh is not None:  # small outputs replicated: every host reads them
                 kw = {"out_shardings": self._replicated} if key[0] == "whole" else {}
@@ -475,14 +476,14 @@ class PopulationEvaluator:
             t0 = time.perf_counter()
             with warnings.catch_warnings():  # a carry of another bucket's size: not reusable
                 warnings.filterwarnings("ignore", "Some donated buffers were not usable")
-                compiled = jax.jit(call, **kw).lower(*shapes, d0).compile()
+                compiled = jax.jit(call, **kw).lower(*shapes, d0, mx).compile()
             self.compile_s += time.perf_counter() - t0
-            self._cache[full] = functools.partial(lambda c, d, *a: c(*a, d), compiled, d0)
+            self._cache[full] = functools.partial(lambda c, d, m, *a: c(*a, d, m), compiled,
+                                                  d0, mx)
         return self._cache[full]
 
     def _initial(self, chunk: int):
-        d0 = self.initial_data(chunk)
-        return multihost.replicate(d0, self._replicated) if self.mesh is not None else d0
+        return self._on_mesh(self.initial_data(chunk))
 
     def evaluate(self, population, speed_cm_s, xi=None, k_f=None, extrapolate: bool = False,
                  compaction: "Compaction | None" = None) -> PopulationResult:

@@ -82,11 +82,15 @@ def tick(ind: controller.Individual, st: State, obs, k, idx: RobotIndex, scenari
     """One control tick of one robot: the metrics see the observation, the controller its
     sensors, the pushes the true pose. Returns (State, controls, head force (3,), Trace)."""
     t, dt = k * scenario.control_dt, scenario.control_dt
-    acc = metrics.update(st.metrics, obs, world.view(scenario.terrain, ind.ground, obs.truth),
-                         st.pushes, t, dt)
-    cs, ctrl, trace = controller.tick(ind, st.controller, obs.sensors, t, idx, scenario.feedback,
-                                      dt, scenario.ramp_s)
-    ps, force = world.push_step(ind.push, st.pushes, obs.truth, obs.sensors.fsr, t, dt)
+    # named scopes label the compiled kernels by part (benchmarks/diag/tick_kernels.py)
+    with jax.named_scope("metrics"):
+        acc = metrics.update(st.metrics, obs, world.view(scenario.terrain, ind.ground, obs.truth),
+                             st.pushes, t, dt)
+    with jax.named_scope("controller"):
+        cs, ctrl, trace = controller.tick(ind, st.controller, obs.sensors, t, idx,
+                                          scenario.feedback, dt, scenario.ramp_s)
+    with jax.named_scope("pushes"):
+        ps, force = world.push_step(ind.push, st.pushes, obs.truth, obs.sensors.fsr, t, dt)
     return State(controller=cs, pushes=ps, metrics=acc), ctrl, force, trace
 
 
@@ -203,10 +207,13 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
     mx = mjx_model(mx, idx, ind, scenario)
 
     def body(c: Carry, k):
-        st, ctrl, force, trace = tick(ind, c.walk, observe_data(idx, c.data), k, idx, scenario)
-        xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
-        d = physics_steps.mjx_steps(mx, c.data.replace(ctrl=ctrl, xfrc_applied=xfrc), n_substeps,
-                                    fused_steps)
+        with jax.named_scope("observation"):
+            obs = observe_data(idx, c.data)
+        st, ctrl, force, trace = tick(ind, c.walk, obs, k, idx, scenario)
+        with jax.named_scope("physics"):
+            xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
+            d = physics_steps.mjx_steps(mx, c.data.replace(ctrl=ctrl, xfrc_applied=xfrc),
+                                        n_substeps, fused_steps)
         # Warp's overflow bits are only ever set (until a reset): one look per tick sees them all
         overflow = c.overflow | buffer_overflow(d)
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None

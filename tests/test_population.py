@@ -50,6 +50,19 @@ def test_vmapped_result_equals_evaluating_alone(evaluator, genes, batch):
                 np.testing.assert_allclose(alone.terms[name][0], batch.terms[name][i], atol=1e-4)
 
 
+def test_a_compiled_walk_reads_the_model_it_is_given(evaluator, genes, batch):
+    """The MJX model is an argument of the compiled walk, not constants inside it (XLA would
+    build a closed-over model's single-valued arrays again every tick: docs/design.md)."""
+    (compiled, d0, mx), = [c.args for k, c in evaluator._cache.items()
+                           if k[0] == "whole" and k[1] == len(genes)]
+    inds = evaluator.individuals(genes, SPEED)
+    same, _ = compiled(inds, d0, mx)
+    np.testing.assert_array_equal(same.last_pos, batch.metrics.last_pos)
+    damped, _ = compiled(inds, d0, mx.replace(dof_damping=mx.dof_damping + 5.0))
+    moved = np.linalg.norm(np.asarray(damped.last_pos) - np.asarray(same.last_pos), axis=-1)
+    assert (moved[:2] > 1e-3).all()  # the paper gaits walk another way with damped joints
+
+
 def test_diverging_individual_is_floored_and_isolated(evaluator, genes, batch):
     k_f = np.full(len(genes), tables.kf_xi_for_speed(SPEED)[0], np.float32)
     k_f[1] = 1e-4  # tau 1e4 times too short: the CPG's RK4 step explodes to NaN

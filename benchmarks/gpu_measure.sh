@@ -18,7 +18,8 @@
 #        one Warp graph whatever the buffer addresses), with its segment log
 #   bash benchmarks/gpu_measure.sh quick BUDGET  for one short call: unfused and fused steps at 1000
 #        and 12000 robots, the JAX-graph try, the tick's cost beside the physics at 1000 robots
-#        (profile_generation walk vs physics), then the segments step's two variants
+#        (profile_generation walk vs physics), the segments step's two variants, then the
+#        kernels a tick launches (benchmarks/diag/tick_kernels.py, unfused and fused)
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
@@ -94,7 +95,12 @@ case $step in
     [ "$(left)" -gt 200 ] && jax_graph_try 60
     [ "$(left)" -gt 180 ] && timeout 70 python3 benchmarks/profile_generation.py --impls warp \
       --population 1000 --duration 5 --variants walk physics --out /root/res/prof 2>&1 | quiet 6
-    warm_generations fused+donate default ;;
+    warm_generations fused+donate default
+    # the kernels a tick launches on this GPU's compile, per part of the tick
+    for f in "" --fused; do
+      [ "$(left)" -gt 60 ] && timeout 50 python3 benchmarks/diag/tick_kernels.py $f \
+        --out "/root/res/prof/tick-kernels${f:+-fused}.json" 2>&1 | quiet 8
+    done ;;
   proto)
     if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
     else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi

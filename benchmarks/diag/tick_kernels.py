@@ -10,13 +10,14 @@ Off a GPU these are the CPU compiler's fusion decisions, an indication of the GP
 """
 import argparse
 import collections
+import datetime
 import json
 import re
 
 import jax
 import numpy as np
 
-from mjx_cpg import population, rollout, tables
+from mjx_cpg import population, provenance, rollout, tables
 
 KINDS = ("fusion", "dot", "custom-call")
 PARTS = ("observation", "metrics", "controller", "pushes", "physics")
@@ -84,8 +85,12 @@ def main() -> None:
             print(f"  {sum(kinds[k].values())} {k}: {parts}")
     if a.out:
         with open(a.out, "w") as f:
-            json.dump({"device": str(jax.devices()[0].device_kind), "fused_steps": a.fused,
-                       "jax": jax.__version__, "loops": counts}, f, indent=1)
+            json.dump({"device": str(jax.devices()[0].device_kind),
+                       "date": datetime.datetime.now().isoformat(timespec="seconds"),
+                       "command": "python benchmarks/diag/tick_kernels.py"
+                       + (" --fused" if a.fused else ""), "commit": provenance.commit(),
+                       "versions": provenance.versions(), "fused_steps": a.fused,
+                       "loops": counts}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -7,19 +7,28 @@ then rebuilds the rotation matrices in JAX. `fused=True` runs all n steps of a t
 call, one CUDA graph holding n `mujoco_warp.step`s: the same kernels on the same buffers in the
 same order, so the same numbers, with one call's fixed cost per tick instead of n.
 
-MJX's Warp bindings offer no n-step call, so `_fused_warp_step` builds one from MJX's own
+MJX's Warp bindings offer no n-step call, so `_warp_step` builds one from MJX's own
 `step` binding: the same FFI shim and the same buffer lists, with the shim's `mujoco_warp.step`
 run n times. It depends on how mujoco-mjx 4.1.0 writes that binding (a module-level
 `_step_shim`, wrapped by `ffi.format_args_for_warp`, called from `_step_jax_impl`);
 `fused_supported()` says whether the installed MJX still does.
+
+The same binding takes the model's single-valued static fields as arguments (`hoisted_fields`).
+MJX keeps many model fields as numpy arrays, constants of the compiled walk; XLA builds each
+single-valued one again before every Warp call inside the tick's loop. Made once before the
+loop (behind an optimization barrier, so that XLA cannot fold them back into constants) and
+passed in, they cost nothing per call; the binding reads them through `_ModelView`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import types
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 from mjx_cpg.robot import import_mjx
 
@@ -30,7 +39,7 @@ def _warp_forward():
 
 
 def fused_supported() -> bool:
-    """Whether the installed MJX-Warp binding has the shape `_fused_warp_step` rebuilds."""
+    """Whether the installed MJX-Warp binding has the shape `_warp_step` rebuilds."""
     try:
         fw = _warp_forward()
     except ImportError:
@@ -64,10 +73,40 @@ class _RepeatedStep:
             self._mjwarp.step(m, d)
 
 
+class _ModelView:
+    """An MJX model whose fields named in `fields` ("name" or "_impl.name") read from it."""
+
+    def __init__(self, m, fields: dict, prefix: str = ""):
+        self.__dict__["_view"] = (m, fields, prefix)
+
+    def __getattr__(self, name):
+        m, fields, prefix = self.__dict__["_view"]
+        if prefix + name in fields:
+            return fields[prefix + name]
+        if name == "_impl" and not prefix:
+            return _ModelView(m._impl, fields, "_impl.")
+        return getattr(m, name)
+
+
+def hoisted_fields(mx) -> dict:
+    """The static numpy fields of an MJX-Warp model that hold one value throughout (of mx and
+    mx._impl), as arrays behind an optimization barrier: call it before the tick's loop and
+    pass the result to every mjx_steps of the loop. {} for MJX-JAX."""
+    if not is_warp(mx):
+        return {}
+    fields = {}
+    for prefix, obj in (("", mx), ("_impl.", mx._impl)):
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if isinstance(v, np.ndarray) and v.size > 1 and (v == v.flat[0]).all():
+                fields[prefix + f.name] = jnp.asarray(v)
+    return jax.lax.optimization_barrier(fields)
+
+
 @functools.cache
-def _fused_warp_step(n: int):
-    """step(m, d) for MJX-Warp (vmappable like mjx.step) that advances n physics steps in one
-    Warp FFI call."""
+def _warp_step(n: int):
+    """step(m, d, fields) for MJX-Warp (vmappable like mjx.step) that advances n physics steps
+    in one Warp FFI call, reading the model's `fields` (hoisted_fields) from the argument."""
     fw = _warp_forward()
     from mujoco.mjx.warp import ffi  # noqa: PLC0415
     shim = ffi.format_args_for_warp(_clone(fw._step_shim.__wrapped__, f"_step{n}_shim",
@@ -76,13 +115,13 @@ def _fused_warp_step(n: int):
 
     @jax.custom_batching.custom_vmap
     @ffi.marshal_jax_warp_callable
-    def step(m, d):
-        return impl(m, d)
+    def step(m, d, fields):
+        return impl(_ModelView(m, fields), d)
 
     @step.def_vmap
     @ffi.marshal_custom_vmap
-    def step_vmap(unused_axis_size, is_batched, m, d):
-        return step(m, d), is_batched[1]
+    def step_vmap(unused_axis_size, is_batched, m, d, fields):
+        return step(m, d, fields), is_batched[1]
 
     return step
 
@@ -92,13 +131,20 @@ def is_warp(mx) -> bool:
     return getattr(mx, "impl", None) == import_mjx().Impl.WARP
 
 
-def mjx_steps(mx, d, n: int, fused: bool = False):
-    """d after n physics steps of model mx (one robot; vmap it). `fused` (MJX-Warp only): the n
-    steps in one Warp call; the same result (tests/test_physics_steps.py)."""
-    mjx = import_mjx()
-    if fused and is_warp(mx) and n > 1:
+def mjx_steps(mx, d, n: int, fused: bool = False, fields: dict | None = None):
+    """d after n physics steps of model mx (one robot; vmap it). MJX-Warp only: `fused`, the n
+    steps in one Warp call; `fields` (hoisted_fields, made before the loop), the model's
+    single-valued static fields passed in rather than built before each call. The same result
+    either way (tests/test_physics_steps.py)."""
+    if is_warp(mx) and (fields or (fused and n > 1)):
         from mujoco.mjx._src import support  # noqa: PLC0415
-        return support.sync_warp_xmat(_fused_warp_step(n)(mx, d))
+        fields = fields or {}
+        if fused:
+            return support.sync_warp_xmat(_warp_step(n)(mx, d, fields))
+        step = _warp_step(1)
+        return jax.lax.fori_loop(0, n, lambda _, d: support.sync_warp_xmat(step(mx, d, fields)),
+                                 d)
+    mjx = import_mjx()
     return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d)
 
 

@@ -205,6 +205,7 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
     round it differently)."""
     head = idx.head_body
     mx = mjx_model(mx, idx, ind, scenario)
+    fields = physics_steps.hoisted_fields(mx)
 
     def body(c: Carry, k):
         with jax.named_scope("observation"):
@@ -213,7 +214,7 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
         with jax.named_scope("physics"):
             xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
             d = physics_steps.mjx_steps(mx, c.data.replace(ctrl=ctrl, xfrc_applied=xfrc),
-                                        n_substeps, fused_steps)
+                                        n_substeps, fused_steps, fields)
         # Warp's overflow bits are only ever set (until a reset): one look per tick sees them all
         overflow = c.overflow | buffer_overflow(d)
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None

@@ -1,5 +1,6 @@
-"""A control tick's physics steps in one MJX-Warp call (physics_steps.py) are the same steps:
-on Warp's CPU device, bit for bit against one `mjx.step` call per step."""
+"""A control tick's physics steps in one MJX-Warp call, and the model's single-valued static
+fields passed in rather than built before each call (physics_steps.py), are the same steps: on
+Warp's CPU device, bit for bit against one `mjx.step` call per step."""
 
 import jax
 import jax.numpy as jnp
@@ -18,21 +19,29 @@ def test_fused_steps_equal_one_call_per_step_bit_for_bit():
     # three robots pushed apart by different controls, so each world's contacts differ
     ds = jax.vmap(lambda u: d0.replace(ctrl=d0.ctrl + u))(jnp.array([-0.2, 0.0, 0.3]))
 
-    def walk(fused):
-        tick = jax.jit(jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, 3, fused)))
-        d = ds
+    fields = physics_steps.hoisted_fields(ev._mx)
+    assert len(fields) > 10  # MJX keeps many single-valued model fields as numpy arrays
+
+    def walk(fused, hoisted):
+        def tick(d):
+            f = physics_steps.hoisted_fields(ev._mx) if hoisted else None
+            return jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, 3, fused, f))(d)
+        tick, d = jax.jit(tick), ds
         for _ in range(8):
             d = tick(d)
         return d
 
-    one, fused = walk(False), walk(True)
+    one = walk(False, False)  # one mjx.step call per step
     assert float(jnp.abs(one.qpos - ds.qpos).max()) > 1e-4  # the robots moved
-    np.testing.assert_array_equal(np.asarray(fused.time), np.asarray(one.time))
-    for name in ("qpos", "qvel", "sensordata", "xmat", "geom_xmat"):
-        np.testing.assert_array_equal(np.asarray(getattr(fused, name)),
-                                      np.asarray(getattr(one, name)), err_msg=name)
-    np.testing.assert_array_equal(np.asarray(fused._impl.overflow),
-                                  np.asarray(one._impl.overflow))
+    for fused, hoisted in ((True, False), (False, True), (True, True)):
+        other = walk(fused, hoisted)
+        np.testing.assert_array_equal(np.asarray(other.time), np.asarray(one.time))
+        for name in ("qpos", "qvel", "sensordata", "xmat", "geom_xmat"):
+            np.testing.assert_array_equal(np.asarray(getattr(other, name)),
+                                          np.asarray(getattr(one, name)),
+                                          err_msg=f"{name}, fused {fused}, hoisted {hoisted}")
+        np.testing.assert_array_equal(np.asarray(other._impl.overflow),
+                                      np.asarray(one._impl.overflow))
 
 
 def test_warp_options_reach_the_model_and_unknown_ones_are_refused():

@@ -91,8 +91,9 @@ class _ModelView:
 def hoisted_fields(mx) -> dict:
     """The static numpy fields of an MJX-Warp model that hold one value throughout (of mx and
     mx._impl), as arrays behind an optimization barrier: call it before the tick's loop and
-    pass the result to every mjx_steps of the loop. {} for MJX-JAX."""
-    if not is_warp(mx):
+    pass the result to every mjx_steps of the loop. {} for MJX-JAX, or where the installed
+    MJX's binding is not the one `_warp_step` rebuilds (its own step then runs)."""
+    if not (is_warp(mx) and fused_supported()):
         return {}
     fields = {}
     for prefix, obj in (("", mx), ("_impl.", mx._impl)):

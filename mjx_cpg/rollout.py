@@ -197,15 +197,16 @@ def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenari
 
 def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
                 scenario: Scenario, n_substeps: int, record: bool = False,
-                fused_steps: bool = False, unroll: int = 1):
+                fused_steps: bool = False, unroll: int = 1, hoist_fields: bool = True):
     """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
     Returns (Carry, Record or None): a walk cut into pieces is the same walk. `fused_steps`:
     on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py), the same walk;
     `unroll`: ticks per iteration of the scan's loop, the same computation (XLA may fuse and
-    round it differently)."""
+    round it differently); `hoist_fields`: MJX-Warp's single-valued static model fields made
+    once before the loop (physics_steps.hoisted_fields), the same walk."""
     head = idx.head_body
     mx = mjx_model(mx, idx, ind, scenario)
-    fields = physics_steps.hoisted_fields(mx)
+    fields = physics_steps.hoisted_fields(mx) if hoist_fields else None
 
     def body(c: Carry, k):
         with jax.named_scope("observation"):

@@ -92,12 +92,14 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     """MJX-Warp on Warp's CPU device: between segments a robot's state travels without the
     contact buffers its world shares with the others, and each bucket supplies its own. The
     compacted walk runs a tick's physics steps in one Warp call (physics_steps.py) and hands
-    each segment's carry buffers to the next (donate_carry), the whole walk one call per step:
-    the same walk either way."""
+    each segment's carry buffers to the next (donate_carry), the whole walk one call per step
+    with the model's static fields as MJX builds them (hoist_fields off): the same walk
+    either way."""
     pytest.importorskip("warp")
     g = genes(6)
     sc = rollout.Scenario(duration=3.0)
-    plain = population.PopulationEvaluator(sc, impl="warp", fused_steps=False).evaluate(g, SPEED)
+    plain = population.PopulationEvaluator(sc, impl="warp", fused_steps=False,
+                                           hoist_fields=False).evaluate(g, SPEED)
     ev = population.PopulationEvaluator(sc, impl="warp", fused_steps=True, donate_carry=True)
     assert ev.fused_steps
     comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))

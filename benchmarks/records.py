@@ -21,11 +21,16 @@ def record(device: str, **fields) -> dict:
     return {"device": device,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "commit": commit(),
-            "command": " ".join(["python", f"benchmarks/{pathlib.Path(sys.argv[0]).name}",
-                                 *sys.argv[1:]]),
+            "command": " ".join(["python", _script(), *sys.argv[1:]]),
             "versions": versions(),
             **({"environment": env} if env else {}),
             **fields}
+
+
+def _script() -> str:
+    """The running script's path from the project root (benchmarks/..., benchmarks/diag/...)."""
+    path, root = pathlib.Path(sys.argv[0]).resolve(), pathlib.Path(__file__).resolve().parents[1]
+    return str(path.relative_to(root)) if path.is_relative_to(root) else f"benchmarks/{path.name}"
 
 
 def stem(prefix: str, rec: dict) -> str:

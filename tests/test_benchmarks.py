@@ -26,6 +26,9 @@ def test_record_names_device_date_commit_and_command(tmp_path, monkeypatch):
     name = records.stem("throughput", rec)
     assert name.startswith("throughput-NVIDIA_H100_80GB_HBM3-2")
     assert " " not in name and ":" not in name
+    diag = pathlib.Path(records.__file__).parent / "diag" / "tick_kernels.py"
+    monkeypatch.setattr(sys, "argv", [str(diag), "--fused"])
+    assert records.record("cpu")["command"] == "python benchmarks/diag/tick_kernels.py --fused"
     path = records.write(tmp_path / "out", name, rec)
     assert path.read_text().startswith('{\n  "device": "NVIDIA H100 80GB HBM3"')
     assert "environment" not in rec or "XLA_FLAGS" in rec["environment"]

@@ -10,14 +10,18 @@ Off a GPU these are the CPU compiler's fusion decisions, an indication of the GP
 """
 import argparse
 import collections
-import datetime
 import json
+import pathlib
 import re
+import sys
 
 import jax
 import numpy as np
 
-from mjx_cpg import population, provenance, rollout, tables
+from mjx_cpg import cli, population, rollout, tables
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+import records  # noqa: E402 (benchmarks/, the folder above)
 
 KINDS = ("fusion", "dot", "custom-call")
 PARTS = ("observation", "metrics", "controller", "pushes", "physics")
@@ -65,11 +69,13 @@ def count(hlo: str) -> dict[str, dict[str, dict[str, int]]]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--fused", action="store_true", help="a tick's physics steps in one Warp call")
     p.add_argument("--out", help="also write the counts to this JSON file")
-    a = p.parse_args()
+    a = p.parse_args(argv)
+    if a.out:
+        cli.writable_file(a.out, (".json",))
     ev = population.PopulationEvaluator(rollout.Scenario(duration=1.0), impl="warp",
                                         fused_steps=a.fused)
     genes = np.tile(np.asarray(tables.paper_table().entry(5.0).genes, np.float32), (8, 1))
@@ -84,14 +90,10 @@ def main() -> None:
             parts = ", ".join(f"{v} {part}" for part, v in sorted(kinds[k].items()))
             print(f"  {sum(kinds[k].values())} {k}: {parts}")
     if a.out:
-        with open(a.out, "w") as f:
-            json.dump({"device": str(jax.devices()[0].device_kind),
-                       "date": datetime.datetime.now().isoformat(timespec="seconds"),
-                       "command": "python benchmarks/diag/tick_kernels.py"
-                       + (" --fused" if a.fused else ""), "commit": provenance.commit(),
-                       "versions": provenance.versions(), "fused_steps": a.fused,
-                       "loops": counts}, f, indent=1)
+        rec = records.record(population.device_name(), fused_steps=a.fused, loops=counts)
+        pathlib.Path(a.out).write_text(json.dumps(rec, indent=1) + "\n")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run(main))

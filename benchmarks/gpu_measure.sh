@@ -17,7 +17,7 @@
 #        variant in $SEG_VARIANTS (default: default, fused+donate, fused+graph_mode=WARP_STAGED:
 #        one Warp graph whatever the buffer addresses), with its segment log
 #   bash benchmarks/gpu_measure.sh quick BUDGET  for one short call: unfused and fused steps (and
-#        unfused with the static model fields unhoisted) at 1000 and 12000 robots, the JAX-graph
+#        unfused with the model's fields unpacked, as MJX passes them) at 1000 and 12000 robots, the JAX-graph
 #        try, the tick's cost beside the physics at 1000 robots (profile_generation walk vs
 #        physics), the segments step's two variants, then the kernels a tick launches
 #        (benchmarks/diag/tick_kernels.py, unfused and fused)
@@ -73,7 +73,7 @@ case $step in
     mkdir -p /root/res/steps
     timeout $(( BUDGET - 20 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
       --repeats 2 --populations 1000 12000 --warp-variants unfused fused fused+unroll=4 \
-      unfused+unhoisted \
+      unfused+unpacked \
       ${STEP_VARIANTS:-} --out /root/res/steps 2>&1 | quiet 14
     [ "$(left)" -gt 60 ] && jax_graph_try $(( $(left) - 15 ))
     # whether XLA's own graphs (command buffers) shorten the tick today: the same without them
@@ -92,7 +92,7 @@ case $step in
   quick)
     mkdir -p /root/res/steps /root/res/prof
     timeout $(( BUDGET / 3 )) python3 benchmarks/throughput.py --impls warp --duration 5 \
-      --repeats 2 --populations 1000 12000 --warp-variants unfused fused unfused+unhoisted \
+      --repeats 2 --populations 1000 12000 --warp-variants unfused fused unfused+unpacked \
       --out /root/res/steps 2>&1 | quiet 8
     [ "$(left)" -gt 200 ] && jax_graph_try 60
     [ "$(left)" -gt 180 ] && timeout 70 python3 benchmarks/profile_generation.py --impls warp \

@@ -72,8 +72,8 @@ def write(out: pathlib.Path, name: str, rec: dict) -> pathlib.Path:
 
 def evaluator_variant(text: str) -> dict:
     """How MJX-Warp runs the step, as PopulationEvaluator keywords: 'default' -> {}; items
-    joined by "+": fused / unfused (fused_steps), unroll=N, donate (donate_carry), hoisted /
-    unhoisted (hoist_fields), MJX-Warp options (parse_warp_opt), e.g.
+    joined by "+": fused / unfused (fused_steps), unroll=N, donate (donate_carry), packed /
+    unpacked (pack_model), MJX-Warp options (parse_warp_opt), e.g.
     'fused+unroll=4+deterministic=ALL'."""
     kw, opt = {}, []
     for item in filter(None, text.split("+")):
@@ -81,8 +81,8 @@ def evaluator_variant(text: str) -> dict:
             kw["fused_steps"] = item == "fused"
         elif item == "donate":
             kw["donate_carry"] = True
-        elif item in ("hoisted", "unhoisted"):
-            kw["hoist_fields"] = item == "hoisted"
+        elif item in ("packed", "unpacked"):
+            kw["pack_model"] = item == "packed"
         elif item.startswith("unroll="):
             n = item.partition("=")[2]
             if not n.isdigit() or int(n) < 1:

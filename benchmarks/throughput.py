@@ -17,8 +17,8 @@ MuJoCo for this work, since `mujoco` pays a jax controller and metrics call ever
 five feedback controllers, reading the IMU and FSRs every tick), the cost of the closed loop.
 `--warp-variants` times each MJX-Warp row once per way of running the physics step (issue 22,
 item 6): `fused` / `unfused` (a tick's physics steps in one Warp call or one call each,
-physics_steps.py), `unroll=N` (ticks per iteration of the walk's scan loop), `unhoisted` (the
-model's single-valued static fields built again before every Warp call, as MJX does) and MJX-Warp
+physics_steps.py), `unroll=N` (ticks per iteration of the walk's scan loop), `unpacked` (the
+model's fields an FFI buffer each in every Warp call, as MJX passes them) and MJX-Warp
 options (`graph_mode=WARP_STAGED`, `deterministic=ALL`), joined by "+"; each row reports how far
 its fitnesses are from the first variant's at that size.
 
@@ -252,8 +252,8 @@ def main() -> int:
                    help="time every MJX-Warp row once per variant: default (the package's), "
                         "fused or unfused (a tick's physics steps in one Warp call, or one "
                         "call per step), unroll=N (ticks per iteration of the walk's scan "
-                        "loop), unhoisted (the model's single-valued static fields built "
-                        "before every Warp call, as MJX does), MJX-Warp options such as "
+                        "loop), unpacked (the model's fields an FFI buffer each in every "
+                        "Warp call, as MJX passes them), MJX-Warp options such as "
                         "graph_mode=WARP_STAGED or "
                         "deterministic=ALL; join several with +, e.g. fused+deterministic=ALL")
     p.add_argument("--repeats", type=int, default=1, help="timed evaluations per row (best kept)")

@@ -13,17 +13,17 @@ run n times. It depends on how mujoco-mjx 4.1.0 writes that binding (a module-le
 `_step_shim`, wrapped by `ffi.format_args_for_warp`, called from `_step_jax_impl`);
 `fused_supported()` says whether the installed MJX still does.
 
-The same binding takes the model's single-valued static fields as arguments (`hoisted_fields`).
-MJX keeps many model fields as numpy arrays, constants of the compiled walk; XLA builds each
-single-valued one again before every Warp call inside the tick's loop. Made once before the
-loop (behind an optimization barrier, so that XLA cannot fold them back into constants) and
-passed in, they cost nothing per call; the binding reads them through `_ModelView`.
+The same binding can take the model's fields from one byte buffer (`packed_model`), made once
+before the tick's loop, instead of each field from an FFI buffer of its own: of the ~635
+buffer addresses Warp's handler reads on every call, ~435 are the model's. It also spares XLA
+building MJX's static numpy model fields again before every call inside the loop.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 import types
 
 import jax
@@ -73,56 +73,176 @@ class _RepeatedStep:
             self._mjwarp.step(m, d)
 
 
-class _ModelView:
-    """An MJX model whose fields named in `fields` ("name" or "_impl.name") read from it."""
+# Byte alignment of each field in a PackedModel: more than any Warp dtype needs, like cudaMalloc.
+PACK_ALIGN = 256
 
-    def __init__(self, m, fields: dict, prefix: str = ""):
-        self.__dict__["_view"] = (m, fields, prefix)
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PackedModel:
+    """The model's fields of MJX-Warp's step call as one byte buffer, made before the tick's
+    loop (packed_model). `layout`: (shim parameter name, byte offset, byte size) of each."""
+
+    data: jax.Array  # uint8[bytes]
+    layout: tuple = dataclasses.field(metadata=dict(static=True))
+
+
+def _model_field(m, name: str):
+    """The model field a parameter of MJX's step shim is named after ("opt__x" for m.opt.x;
+    MJX's `_impl` fields unprefixed), or None."""
+    objs, key = ((m.opt, m.opt._impl), name[5:]) if name.startswith("opt__") else ((m, m._impl), name)
+    for o in objs:
+        if key in _field_names(type(o)):
+            return getattr(o, key)
+    return None
+
+
+@functools.cache
+def _field_names(cls) -> frozenset:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+def _is_array(v) -> bool:
+    return isinstance(v, (np.ndarray, jax.Array))
+
+
+def _nbytes(v) -> int:
+    """Bytes of v as XLA holds it (numpy arrays enter a program in their canonical jax dtype)."""
+    return int(np.size(v)) * jax.dtypes.canonicalize_dtype(v.dtype).itemsize
+
+
+def _bytes(v) -> jax.Array:
+    v = jnp.asarray(v)
+    v = v.astype(jnp.uint8) if v.dtype == jnp.bool_ else v  # XLA's PRED is one byte, 0 or 1
+    return jax.lax.bitcast_convert_type(v, jnp.uint8).reshape(-1)
+
+
+@functools.cache
+def _shim_params() -> tuple:
+    """The parameters of MJX-Warp's step shim, in order."""
+    return tuple(inspect.signature(_warp_forward()._step_shim).parameters.values())
+
+
+@functools.cache
+def _shim_index() -> dict:
+    return {p.name: i for i, p in enumerate(_shim_params())}
+
+
+def packed_model(mx, per_robot: tuple[str, ...] = ()) -> PackedModel | None:
+    """The array fields of MJX-Warp model mx that its step call takes, in one byte buffer behind
+    an optimization barrier (so that XLA neither folds it into constants nor builds it again in
+    the loop): call it before the tick's loop and pass it to every mjx_steps of the loop. Leave
+    out `per_robot` fields ("opt.gravity", ...): a field that differs between robots would make
+    the whole buffer per robot. None for MJX-JAX, or where the installed MJX's binding is not
+    the one `_warp_step` rebuilds (its own step then runs)."""
+    if not (is_warp(mx) and fused_supported()):
+        return None
+    skip = {n.replace(".", "__") for n in per_robot}
+    chunks, layout, off = [], [], 0
+    for p in _shim_params():
+        v = None if p.name in skip else _model_field(mx, p.name)
+        if not _is_array(v):
+            continue
+        nbytes = _nbytes(v)
+        pad = -nbytes % PACK_ALIGN
+        chunks += [_bytes(v), jnp.zeros(pad, jnp.uint8)]
+        layout.append((p.name, off, nbytes))
+        off += nbytes + pad
+    return PackedModel(jax.lax.optimization_barrier(jnp.concatenate(chunks)), tuple(layout))
+
+
+def _ffi_view_type(annotation):
+    """The Warp array type Warp's FFI gives a parameter (MJX passes uint64 arrays as vec2ui)."""
+    import warp as wp  # noqa: PLC0415
+    if annotation.dtype == wp.uint64:
+        return wp.array(dtype=wp.vec2ui, ndim=annotation.ndim)
+    return annotation
+
+
+@functools.cache
+def _packed_shim(shim, views: tuple):
+    """shim with the parameters of `views` ((index, byte offset, warp shape), ...) read from one
+    byte buffer, its first parameter, instead of each from its own FFI buffer."""
+    import warp as wp  # noqa: PLC0415
+    params = _shim_params()
+    at = {i: (off, _ffi_view_type(params[i].annotation).dtype, shape) for i, off, shape in views}
+
+    def packed_shim(model_bytes, *rest):
+        rest, args = iter(rest), []
+        for i in range(len(params)):
+            if i in at:
+                off, dtype, shape = at[i]
+                args.append(wp.array(ptr=model_bytes.ptr + off, dtype=dtype, shape=shape,
+                                     device=model_bytes.device))
+            else:
+                args.append(next(rest))
+        return shim(*args)
+
+    first = inspect.Parameter("model_bytes", inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                              annotation=wp.array(dtype=wp.uint8))
+    packed_shim.__signature__ = inspect.Signature(
+        [first] + [p for i, p in enumerate(params) if i not in at])
+    packed_shim.__name__ = packed_shim.__qualname__ = f"{shim.__name__}_packed"
+    return packed_shim
+
+
+class _PackingFFI:
+    """Stands in for MJX's ffi module inside the cloned `_step_jax_impl`: the step call takes
+    the fields of `packed` from its one buffer. A field is taken from there only where the
+    call's argument is that very field of model m (the packed buffer was made from it)."""
+
+    def __init__(self, ffi, m, packed: PackedModel | None):
+        self._ffi, self._m, self._packed = ffi, m, packed
 
     def __getattr__(self, name):
-        m, fields, prefix = self.__dict__["_view"]
-        if prefix + name in fields:
-            return fields[prefix + name]
-        if name == "_impl" and not prefix:
-            return _ModelView(m._impl, fields, "_impl.")
-        return getattr(m, name)
+        return getattr(self._ffi, name)
 
+    def jax_callable_variadic_tuple(self, shim, **kw):
+        make = self._ffi.jax_callable_variadic_tuple
+        if self._packed is None:
+            return make(shim, **kw)
+        from warp._src.jax.ffi import collapse_batch_dims  # noqa: PLC0415
 
-def hoisted_fields(mx) -> dict:
-    """The static numpy fields of an MJX-Warp model that hold one value throughout (of mx and
-    mx._impl), as arrays behind an optimization barrier: call it before the tick's loop and
-    pass the result to every mjx_steps of the loop. {} for MJX-JAX, or where the installed
-    MJX's binding is not the one `_warp_step` rebuilds (its own step then runs)."""
-    if not (is_warp(mx) and fused_supported()):
-        return {}
-    fields = {}
-    for prefix, obj in (("", mx), ("_impl.", mx._impl)):
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name)
-            if isinstance(v, np.ndarray) and v.size > 1 and (v == v.flat[0]).all():
-                fields[prefix + f.name] = jnp.asarray(v)
-    return jax.lax.optimization_barrier(fields)
+        def call(*args):
+            params, views = _shim_params(), []
+            for (name, off, nbytes) in self._packed.layout:
+                i = _shim_index()[name]
+                a, t = args[i], _ffi_view_type(params[i].annotation)
+                if a is not _model_field(self._m, name) or _nbytes(a) != nbytes:
+                    continue
+                inner = len(getattr(t.dtype, "_shape_", ()))
+                views.append((i, off, tuple(collapse_batch_dims(a.shape[:a.ndim - inner],
+                                                                t.ndim))))
+            taken = {v[0] for v in views}
+            rest = [a for i, a in enumerate(args) if i not in taken]
+            return make(_packed_shim(shim, tuple(views)), **kw)(self._packed.data, *rest)
+
+        return call
 
 
 @functools.cache
 def _warp_step(n: int):
-    """step(m, d, fields) for MJX-Warp (vmappable like mjx.step) that advances n physics steps
-    in one Warp FFI call, reading the model's `fields` (hoisted_fields) from the argument."""
+    """step(m, d, packed) for MJX-Warp (vmappable like mjx.step) that advances n physics steps
+    in one Warp FFI call, taking the model's fields from `packed` (packed_model, or None)."""
     fw = _warp_forward()
     from mujoco.mjx.warp import ffi  # noqa: PLC0415
     shim = ffi.format_args_for_warp(_clone(fw._step_shim.__wrapped__, f"_step{n}_shim",
                                            mjwarp=_RepeatedStep(fw.mjwarp, n)))
-    impl = _clone(fw._step_jax_impl, f"_step{n}_jax_impl", _step_shim=shim)
 
     @jax.custom_batching.custom_vmap
     @ffi.marshal_jax_warp_callable
-    def step(m, d, fields):
-        return impl(_ModelView(m, fields), d)
+    def step(m, d, packed):
+        impl = _clone(fw._step_jax_impl, f"_step{n}_jax_impl", _step_shim=shim,
+                      ffi=_PackingFFI(ffi, m, packed))
+        return impl(m, d)
 
     @step.def_vmap
     @ffi.marshal_custom_vmap
-    def step_vmap(unused_axis_size, is_batched, m, d, fields):
-        return step(m, d, fields), is_batched[1]
+    def step_vmap(unused_axis_size, is_batched, m, d, packed):
+        if any(jax.tree.leaves(is_batched[2])):
+            raise ValueError("the packed model differs between robots: leave the fields a robot "
+                             "has of its own out of packed_model (per_robot)")
+        return step(m, d, packed), is_batched[1]
 
     return step
 
@@ -132,18 +252,17 @@ def is_warp(mx) -> bool:
     return getattr(mx, "impl", None) == import_mjx().Impl.WARP
 
 
-def mjx_steps(mx, d, n: int, fused: bool = False, fields: dict | None = None):
+def mjx_steps(mx, d, n: int, fused: bool = False, packed: PackedModel | None = None):
     """d after n physics steps of model mx (one robot; vmap it). MJX-Warp only: `fused`, the n
-    steps in one Warp call; `fields` (hoisted_fields, made before the loop), the model's
-    single-valued static fields passed in rather than built before each call. The same result
+    steps in one Warp call; `packed` (packed_model(mx), made before the loop), the model's
+    fields taken from its one buffer rather than from an FFI buffer each. The same result
     either way (tests/test_physics_steps.py)."""
-    if is_warp(mx) and (fields or (fused and n > 1)):
+    if is_warp(mx) and (packed is not None or (fused and n > 1)):
         from mujoco.mjx._src import support  # noqa: PLC0415
-        fields = fields or {}
         if fused:
-            return support.sync_warp_xmat(_warp_step(n)(mx, d, fields))
+            return support.sync_warp_xmat(_warp_step(n)(mx, d, packed))
         step = _warp_step(1)
-        return jax.lax.fori_loop(0, n, lambda _, d: support.sync_warp_xmat(step(mx, d, fields)),
+        return jax.lax.fori_loop(0, n, lambda _, d: support.sync_warp_xmat(step(mx, d, packed)),
                                  d)
     mjx = import_mjx()
     return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d)

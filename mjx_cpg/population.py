@@ -194,9 +194,9 @@ class PopulationEvaluator:
     tick's physics steps in one Warp call (physics_steps.py; default FUSED_STEPS). Other
     implementations ignore them. unroll: ticks per iteration of an MJX walk's scan loop;
     donate_carry: a compacted MJX walk's segments hand their carry's buffers to the next
-    segment (jit donation) instead of allocating new ones, the same walk; hoist_fields:
-    MJX-Warp's single-valued static model fields made once before the tick's loop rather than
-    before every Warp call (physics_steps.hoisted_fields), the same walk.
+    segment (jit donation) instead of allocating new ones, the same walk; pack_model: on
+    MJX-Warp, the model's fields in one buffer made once before the tick's loop rather than
+    an FFI buffer each in every Warp call (physics_steps.packed_model), the same walk.
     """
 
     def __init__(self, scenario: rollout.Scenario = rollout.Scenario(), impl: str | None = None,
@@ -204,7 +204,7 @@ class PopulationEvaluator:
                  timestep: float | None = None, devices=None, lean: bool = True,
                  block_dim: dict | None = None, fused_steps: bool | None = None,
                  warp_opt: dict | None = None, unroll: int = 1, donate_carry: bool = False,
-                 hoist_fields: bool = True):
+                 pack_model: bool = True):
         self.scenario = scenario
         self.impl = impl or default_impl()
         if self.impl not in IMPLS:
@@ -227,7 +227,7 @@ class PopulationEvaluator:
         self.n_substeps = scenario.n_substeps(self.model)
         self.fused_steps = (FUSED_STEPS if fused_steps is None else fused_steps) and \
             self.impl == "warp" and physics_steps.fused_supported()
-        self.unroll, self.donate_carry, self.hoist_fields = unroll, donate_carry, hoist_fields
+        self.unroll, self.donate_carry, self.pack_model = unroll, donate_carry, pack_model
         self.njmax = max_constraint_rows(self.model)
         self.compile_s = 0.0  # seconds the last walk spent compiling (0 when cached)
         # robot-ticks the last walk simulated / robots x ticks (on MJX the padding of a bucket
@@ -406,7 +406,7 @@ class PopulationEvaluator:
                      else _restore(c, d0, self.impl))
                 c, _ = rollout.mjx_advance(mx, self.idx, ind, c, k0, n, self.scenario,
                                            self.n_substeps, fused_steps=self.fused_steps,
-                                           unroll=self.unroll, hoist_fields=self.hoist_fields)
+                                           unroll=self.unroll, pack_model=self.pack_model)
                 fin = rollout.mjx_finish(self.idx, ind, c, self.scenario)
                 if carry is None:
                     return fin, c.overflow

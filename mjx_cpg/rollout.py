@@ -128,6 +128,7 @@ def open_loop_controls(ind: controller.Individual, idx: RobotIndex, scenario: Sc
 
 
 OWN_FIELDS = ("pair_margin", "pair_friction", "body_mass", "body_inertia")  # besides gravity
+PER_ROBOT_FIELDS = ("opt.gravity",) + OWN_FIELDS  # what robot_fields may set
 
 
 def robot_fields(ind: controller.Individual, model, idx: RobotIndex, scenario: Scenario,
@@ -197,16 +198,16 @@ def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenari
 
 def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
                 scenario: Scenario, n_substeps: int, record: bool = False,
-                fused_steps: bool = False, unroll: int = 1, hoist_fields: bool = True):
+                fused_steps: bool = False, unroll: int = 1, pack_model: bool = True):
     """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
     Returns (Carry, Record or None): a walk cut into pieces is the same walk. `fused_steps`:
     on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py), the same walk;
     `unroll`: ticks per iteration of the scan's loop, the same computation (XLA may fuse and
-    round it differently); `hoist_fields`: MJX-Warp's single-valued static model fields made
-    once before the loop (physics_steps.hoisted_fields), the same walk."""
+    round it differently); `pack_model`: on MJX-Warp, the model's fields in one buffer made
+    once before the loop (physics_steps.packed_model), the same walk."""
     head = idx.head_body
     mx = mjx_model(mx, idx, ind, scenario)
-    fields = physics_steps.hoisted_fields(mx) if hoist_fields else None
+    packed = physics_steps.packed_model(mx, PER_ROBOT_FIELDS) if pack_model else None
 
     def body(c: Carry, k):
         with jax.named_scope("observation"):
@@ -215,7 +216,7 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
         with jax.named_scope("physics"):
             xfrc = c.data.xfrc_applied.at[head, :3].set(force.astype(c.data.xfrc_applied.dtype))
             d = physics_steps.mjx_steps(mx, c.data.replace(ctrl=ctrl, xfrc_applied=xfrc),
-                                        n_substeps, fused_steps, fields)
+                                        n_substeps, fused_steps, packed)
         # Warp's overflow bits are only ever set (until a reset): one look per tick sees them all
         overflow = c.overflow | buffer_overflow(d)
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None

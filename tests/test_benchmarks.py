@@ -127,8 +127,8 @@ def test_evaluator_variant_items_and_a_bad_unroll():
     assert records.evaluator_variant("default") == {}
     assert records.evaluator_variant("fused+donate+unroll=4") == {
         "fused_steps": True, "donate_carry": True, "unroll": 4}
-    assert records.evaluator_variant("unfused+unhoisted") == {
-        "fused_steps": False, "hoist_fields": False}
+    assert records.evaluator_variant("unfused+unpacked") == {
+        "fused_steps": False, "pack_model": False}
     for bad in ("unroll=x", "unroll=0"):
         with pytest.raises(ValueError, match="unroll must be a whole number"):
             records.evaluator_variant(bad)

@@ -93,13 +93,13 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     contact buffers its world shares with the others, and each bucket supplies its own. The
     compacted walk runs a tick's physics steps in one Warp call (physics_steps.py) and hands
     each segment's carry buffers to the next (donate_carry), the whole walk one call per step
-    with the model's static fields as MJX builds them (hoist_fields off): the same walk
-    either way."""
+    with the model's fields an FFI buffer each as MJX passes them (pack_model off): the same
+    walk either way."""
     pytest.importorskip("warp")
     g = genes(6)
     sc = rollout.Scenario(duration=3.0)
     plain = population.PopulationEvaluator(sc, impl="warp", fused_steps=False,
-                                           hoist_fields=False).evaluate(g, SPEED)
+                                           pack_model=False).evaluate(g, SPEED)
     ev = population.PopulationEvaluator(sc, impl="warp", fused_steps=True, donate_carry=True)
     assert ev.fused_steps
     comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))

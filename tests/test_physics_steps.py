@@ -1,6 +1,6 @@
-"""A control tick's physics steps in one MJX-Warp call, and the model's single-valued static
-fields passed in rather than built before each call (physics_steps.py), are the same steps: on
-Warp's CPU device, bit for bit against one `mjx.step` call per step."""
+"""A control tick's physics steps in one MJX-Warp call, and the model's fields taken from one
+byte buffer made before the loop rather than from an FFI buffer each (physics_steps.py), are the
+same steps: on Warp's CPU device, bit for bit against one `mjx.step` call per step."""
 
 import jax
 import jax.numpy as jnp
@@ -12,20 +12,21 @@ from mjx_cpg import physics_steps, population, rollout
 pytest.importorskip("warp")
 
 
-def test_fused_steps_equal_one_call_per_step_bit_for_bit():
+def _evaluator_and_robots():
     ev = population.PopulationEvaluator(rollout.Scenario(duration=0.1), impl="warp")
-    assert physics_steps.fused_supported() and physics_steps.is_warp(ev._mx)
     d0 = ev.initial_data(3)
     # three robots pushed apart by different controls, so each world's contacts differ
-    ds = jax.vmap(lambda u: d0.replace(ctrl=d0.ctrl + u))(jnp.array([-0.2, 0.0, 0.3]))
+    return ev, jax.vmap(lambda u: d0.replace(ctrl=d0.ctrl + u))(jnp.array([-0.2, 0.0, 0.3]))
 
-    fields = physics_steps.hoisted_fields(ev._mx)
-    assert len(fields) > 10  # MJX keeps many single-valued model fields as numpy arrays
 
-    def walk(fused, hoisted):
+def test_fused_and_packed_steps_equal_one_call_per_step_bit_for_bit():
+    ev, ds = _evaluator_and_robots()
+    assert physics_steps.fused_supported() and physics_steps.is_warp(ev._mx)
+
+    def walk(fused, packed):
         def tick(d):
-            f = physics_steps.hoisted_fields(ev._mx) if hoisted else None
-            return jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, 3, fused, f))(d)
+            pm = physics_steps.packed_model(ev._mx, rollout.PER_ROBOT_FIELDS) if packed else None
+            return jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, 3, fused, pm))(d)
         tick, d = jax.jit(tick), ds
         for _ in range(8):
             d = tick(d)
@@ -33,15 +34,36 @@ def test_fused_steps_equal_one_call_per_step_bit_for_bit():
 
     one = walk(False, False)  # one mjx.step call per step
     assert float(jnp.abs(one.qpos - ds.qpos).max()) > 1e-4  # the robots moved
-    for fused, hoisted in ((True, False), (False, True), (True, True)):
-        other = walk(fused, hoisted)
+    for fused, packed in ((True, False), (False, True), (True, True)):
+        other = walk(fused, packed)
         np.testing.assert_array_equal(np.asarray(other.time), np.asarray(one.time))
         for name in ("qpos", "qvel", "sensordata", "xmat", "geom_xmat"):
             np.testing.assert_array_equal(np.asarray(getattr(other, name)),
                                           np.asarray(getattr(one, name)),
-                                          err_msg=f"{name}, fused {fused}, hoisted {hoisted}")
+                                          err_msg=f"{name}, fused {fused}, packed {packed}")
         np.testing.assert_array_equal(np.asarray(other._impl.overflow),
                                       np.asarray(one._impl.overflow))
+    # the packed calls read far fewer buffer addresses: the model's fields come in one
+    arrays = {fn.__name__: len(fc.array_input_indices)
+              for fn, fc in physics_steps.warp_callables().items()}
+    assert arrays["_step3_shim"] > 500 and arrays["_step3_shim_packed"] < 250, arrays
+    assert arrays["_step1_shim_packed"] == arrays["_step3_shim_packed"]
+
+
+def test_packed_model_leaves_out_per_robot_fields_and_refuses_a_batched_buffer():
+    ev, ds = _evaluator_and_robots()
+    packed = physics_steps.packed_model(ev._mx, rollout.PER_ROBOT_FIELDS)
+    names = {name for name, _, _ in packed.layout}
+    assert not names & {"opt__gravity", "body_mass", "pair_friction"}
+    assert {"body_pos", "geom_size", "dof_damping"} <= names
+    offsets = [off for _, off, _ in packed.layout]
+    assert all(off % physics_steps.PACK_ALIGN == 0 for off in offsets)
+    assert all(a + n <= b for (_, a, n), b in zip(packed.layout, offsets[1:]))
+    assert packed.data.shape[0] >= packed.layout[-1][1] + packed.layout[-1][2]
+    # a buffer made per robot (say, from a per-robot mass) cannot serve a batched call
+    batched = jax.tree.map(lambda x: jnp.stack([x] * 3), packed)
+    with pytest.raises(ValueError, match="per_robot"):
+        jax.vmap(lambda d, pm: physics_steps.mjx_steps(ev._mx, d, 1, False, pm))(ds, batched)
 
 
 def test_warp_options_reach_the_model_and_unknown_ones_are_refused():

@@ -10,7 +10,8 @@ Warp's CPU device, takes the array counts of the FFI callable MJX registered, an
 reading and hashing, exactly as the handler writes it, over a call frame of as many buffers laid
 out as XLA's (ctypes structs of warp's own `XLA_FFI_Buffer`). It is a floor of the handler's
 cost per call on this host's CPU, not a GPU timing: the GPU's step adds its graph launch. With
-`physics_steps` fused steps a control tick pays it once instead of once per physics step.
+`physics_steps` fused steps a control tick pays it once instead of once per physics step; with
+its packed model (the `_packed` shims) the model's fields are one buffer, not ~435.
 
 Writes benchmarks/results/warp-ffi-handler-<host>-<date>.json.
 """
@@ -35,13 +36,18 @@ RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 
 def step_callables(n_substeps: int = 2):
-    """The FFI callables MJX-Warp registered for one step and for a fused tick, by shim name."""
+    """The FFI callables MJX-Warp registered for one step and for a fused tick, each with the
+    model's fields in their own buffers (MJX's way) and packed in one, by shim name."""
     ev = population.PopulationEvaluator(rollout.Scenario(duration=0.1), impl="warp")
     d0 = ev.initial_data(2)
     ds = jax.vmap(lambda u: d0.replace(ctrl=d0.ctrl + u))(jnp.array([0.0, 0.1]))
     for fused in (False, True):
-        walk = jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, n_substeps, fused))
-        jax.block_until_ready(jax.jit(walk)(ds))
+        for packed in (False, True):
+            def walk(ds, fused=fused, packed=packed):
+                pm = physics_steps.packed_model(ev._mx, rollout.PER_ROBOT_FIELDS) if packed else None
+                return jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, n_substeps, fused,
+                                                                  pm))(ds)
+            jax.block_until_ready(jax.jit(walk)(ds))
     return {fn.__name__: fc for fn, fc in physics_steps.warp_callables().items()}
 
 

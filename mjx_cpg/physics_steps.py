@@ -5,7 +5,8 @@ into Warp, and a call costs a fixed time whatever the batch: Warp's FFI handler 
 reads each of the step's ~500 buffer addresses before it replays the step's CUDA graph, and MJX
 then rebuilds the rotation matrices in JAX. `fused=True` runs all n steps of a tick in ONE Warp
 call, one CUDA graph holding n `mujoco_warp.step`s: the same kernels on the same buffers in the
-same order, so the same numbers, with one call's fixed cost per tick instead of n.
+same order, so the same numbers, with one call's fixed cost per tick instead of n. Since Warp's
+step reads no rotation matrix, MJX's rebuild of them runs once a tick either way.
 
 MJX's Warp bindings offer no n-step call, so `_warp_step` builds one from MJX's own
 `step` binding: the same FFI shim and the same buffer lists, with the shim's `mujoco_warp.step`
@@ -260,10 +261,12 @@ def mjx_steps(mx, d, n: int, fused: bool = False, packed: PackedModel | None = N
     if is_warp(mx) and (packed is not None or (fused and n > 1)):
         from mujoco.mjx._src import support  # noqa: PLC0415
         if fused:
-            return support.sync_warp_xmat(_warp_step(n)(mx, d, packed))
-        step = _warp_step(1)
-        return jax.lax.fori_loop(0, n, lambda _, d: support.sync_warp_xmat(step(mx, d, packed)),
-                                 d)
+            d = _warp_step(n)(mx, d, packed)
+        else:
+            step = _warp_step(1)
+            d = jax.lax.fori_loop(0, n, lambda _, d: step(mx, d, packed), d)
+        # the rotation matrices from the quaternions, once: Warp's step reads none of them
+        return support.sync_warp_xmat(d)
     mjx = import_mjx()
     return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d)
 

@@ -22,7 +22,8 @@
 #        physics), the segments step's two variants, then the kernels a tick launches
 #        (benchmarks/diag/tick_kernels.py, unfused and fused)
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
-#        resumed on the warm machine by the next call
+#        resumed on the warm machine by the next call; its state comes back as proto-state.tgz:
+#        unpacked into runs/proto-gpu/ and carried, a later machine resumes it
 # The tree there has no .git: put the commit in the command, `MJX_CPG_COMMIT=<hash> bash ...`.
 step=$1; BUDGET=${2:-560}; N=${3:-2000}; POP=${4:-12000}
 T0=$(date +%s)
@@ -104,11 +105,18 @@ case $step in
         --out "/root/res/prof/tick-kernels${f:+-fused}.json" 2>&1 | quiet 8
     done ;;
   proto)
-    if [ -f /root/proto/config.json ]; then a="--resume /root/proto"
-    else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto"; fi
-    timeout --signal=KILL $(( BUDGET - 25 )) python3 -m mjx_cpg.evolve $a --quiet \
-      --video-seconds 0 2>&1 | quiet 40
-    mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/ ;;
+    # a campaign carried back from an earlier machine (runs/proto-gpu, unpacked from that call's
+    # proto-state.tgz) resumes where it stopped
+    [ ! -f /root/proto/config.json ] && [ -f runs/proto-gpu/config.json ] &&
+      mkdir -p /root/proto && cp -r runs/proto-gpu/. /root/proto/
+    if [ -f /root/proto/config.json ]; then a="--resume /root/proto"  # settings from the folder
+    else a="--speed 1 3 5 7 9 --repeats 4 --out /root/proto --video-seconds 0"; fi
+    timeout --signal=KILL $(( BUDGET - 35 )) python3 -m mjx_cpg.evolve $a --quiet 2>&1 | quiet 40
+    mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/
+    # the campaign's state to carry to the next machine: its files and each run's newest checkpoint
+    (cd /root/proto && for c in checkpoints/*/; do ls -d "$c"[0-9]* | sort -t/ -k3 -n | head -n -1; done \
+      > /tmp/old-checkpoints; tar -czf "$OUT/proto-state.tgz" --exclude-from=/tmp/old-checkpoints .)
+    ls -la "$OUT/proto-state.tgz" ;;
   *) echo "step: check, more, steps, checks, segments, quick or proto"; exit 2 ;;
 esac
 echo "== $(left) s of the budget left"

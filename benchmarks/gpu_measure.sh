@@ -114,8 +114,11 @@ case $step in
     timeout --signal=KILL $(( BUDGET - 35 )) python3 -m mjx_cpg.evolve $a --quiet 2>&1 | quiet 40
     mkdir -p /root/res/proto && cp /root/proto/*.json* /root/proto/*.csv /root/proto/*.png /root/res/proto/
     # the campaign's state to carry to the next machine: its files and each run's newest checkpoint
-    (cd /root/proto && for c in checkpoints/*/; do ls -d "$c"[0-9]* | sort -t/ -k3 -n | head -n -1; done \
-      > /tmp/old-checkpoints; tar -czf "$OUT/proto-state.tgz" --exclude-from=/tmp/old-checkpoints .)
+    # (only whole steps count: a save cut off by the timeout leaves N.orbax-checkpoint-tmp*)
+    (cd /root/proto && for c in checkpoints/*/; do ls -d "$c"[0-9]* | grep -E '/[0-9]+$' |
+      sort -t/ -k3 -n | head -n -1; done > /tmp/old-checkpoints
+      tar -czf "$OUT/proto-state.tgz" --exclude-from=/tmp/old-checkpoints \
+        --exclude='*.orbax-checkpoint-tmp*' .)
     ls -la "$OUT/proto-state.tgz" ;;
   *) echo "step: check, more, steps, checks, segments, quick or proto"; exit 2 ;;
 esac

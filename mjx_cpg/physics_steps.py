@@ -2,11 +2,11 @@
 
 MJX-JAX steps them one `mjx.step` at a time. On MJX-Warp every `mjx.step` is one call from XLA
 into Warp, and a call costs a fixed time whatever the batch: Warp's FFI handler is Python that
-reads each of the step's ~500 buffer addresses before it replays the step's CUDA graph, and MJX
+reads each of the step's ~650 buffer addresses before it replays the step's CUDA graph, and MJX
 then rebuilds the rotation matrices in JAX. `fused=True` runs all n steps of a tick in ONE Warp
 call, one CUDA graph holding n `mujoco_warp.step`s: the same kernels on the same buffers in the
 same order, so the same numbers, with one call's fixed cost per tick instead of n. Since Warp's
-step reads no rotation matrix, MJX's rebuild of them runs once a tick either way.
+step reads no rotation matrix, this binding rebuilds them once a tick, fused steps or not.
 
 MJX's Warp bindings offer no n-step call, so `_warp_step` builds one from MJX's own
 `step` binding: the same FFI shim and the same buffer lists, with the shim's `mujoco_warp.step`
@@ -15,9 +15,9 @@ run n times. It depends on how mujoco-mjx 4.1.0 writes that binding (a module-le
 `fused_supported()` says whether the installed MJX still does.
 
 The same binding can take the model's fields from one byte buffer (`packed_model`), made once
-before the tick's loop, instead of each field from an FFI buffer of its own: of the ~635
-buffer addresses Warp's handler reads on every call, ~435 are the model's. It also spares XLA
-building MJX's static numpy model fields again before every call inside the loop.
+before the tick's loop, instead of each field from an FFI buffer of its own: of the ~650
+buffer addresses Warp's handler reads on every call, ~450 are the model's. It also spares XLA
+building MJX's single-valued static numpy fields again before every call inside the loop.
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def packed_model(mx, per_robot: tuple[str, ...] = ()) -> PackedModel | None:
     chunks, layout, off = [], [], 0
     for p in _shim_params():
         v = None if p.name in skip else _model_field(mx, p.name)
-        if not _is_array(v):
+        if not (_is_array(v) and _view_fits(v, p.annotation)):
             continue
         nbytes = _nbytes(v)
         pad = -nbytes % PACK_ALIGN
@@ -158,6 +158,20 @@ def _ffi_view_type(annotation):
     if annotation.dtype == wp.uint64:
         return wp.array(dtype=wp.vec2ui, ndim=annotation.ndim)
     return annotation
+
+
+def _view_fits(v, annotation) -> bool:
+    """Whether field v can be viewed as the Warp array a shim parameter is annotated with: an
+    array annotation whose scalar type is v's dtype as XLA holds it, v having its inner dims."""
+    import warp as wp  # noqa: PLC0415
+    from warp._src.types import type_scalar_type  # noqa: PLC0415
+    if not (hasattr(annotation, "dtype") and hasattr(annotation, "ndim")):
+        return False
+    t = _ffi_view_type(annotation)
+    inner = tuple(getattr(t.dtype, "_shape_", ()))
+    return (np.dtype(wp.dtype_to_numpy(type_scalar_type(t.dtype)))
+            == jax.dtypes.canonicalize_dtype(v.dtype)
+            and np.ndim(v) >= len(inner) and tuple(np.shape(v)[np.ndim(v) - len(inner):]) == inner)
 
 
 @functools.cache
@@ -190,7 +204,9 @@ def _packed_shim(shim, views: tuple):
 class _PackingFFI:
     """Stands in for MJX's ffi module inside the cloned `_step_jax_impl`: the step call takes
     the fields of `packed` from its one buffer. A field is taken from there only where the
-    call's argument is that very field of model m (the packed buffer was made from it)."""
+    call's argument is that very field of model m, of the packed byte size (`packed` must be
+    packed_model(m)'s); MJX reshapes a few before the call (geom_dataid), and those keep
+    their own buffers."""
 
     def __init__(self, ffi, m, packed: PackedModel | None):
         self._ffi, self._m, self._packed = ffi, m, packed

@@ -60,6 +60,14 @@ def test_packed_model_leaves_out_per_robot_fields_and_refuses_a_batched_buffer()
     assert all(off % physics_steps.PACK_ALIGN == 0 for off in offsets)
     assert all(a + n <= b for (_, a, n), b in zip(packed.layout, offsets[1:]))
     assert packed.data.shape[0] >= packed.layout[-1][1] + packed.layout[-1][2]
+    # only fields that Warp's annotation of the parameter can view are packed
+    import warp as wp
+    fits = physics_steps._view_fits
+    assert fits(np.zeros((5, 3), np.float32), wp.array(dtype=wp.vec3))
+    assert not fits(np.zeros((5, 2), np.float32), wp.array(dtype=wp.vec3))
+    assert not fits(np.zeros(5, np.float32), wp.array(dtype=wp.int32))
+    assert fits(np.zeros(5, np.float64), wp.array(dtype=wp.float32))  # as XLA holds it
+    assert not fits(np.zeros(5, np.int32), int)
     # a buffer made per robot (say, from a per-robot mass) cannot serve a batched call
     batched = jax.tree.map(lambda x: jnp.stack([x] * 3), packed)
     with pytest.raises(ValueError, match="per_robot"):

@@ -7,14 +7,22 @@
 # .whl-warp-gpu/*/* /root/wst/`; call 2, back to back, carries .whl-warp-gpu/2 and .whl-min and
 # runs `source benchmarks/gpu_env.sh && ...`. Usage, from the project root:
 #   ../shared/gpu/wheels.sh && bash benchmarks/gpu_stage.sh
+# MUJOCO_VERSION=X.Y.Z stages that release of mujoco, mujoco-core and mujoco-mjx (downloaded for
+# the GPU image's Python 3.12) in place of wheels.sh's, e.g. the newest one `pip install` takes.
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 for d in /.whl-min/ /.whl-warp-gpu/; do
   grep -qx "$d" .git/info/exclude 2>/dev/null || echo "$d" >> .git/info/exclude
 done
 rm -rf .whl-min .whl-warp-gpu && mkdir -p .whl-min .whl-warp-gpu/1 .whl-warp-gpu/2
-cp .whl/mujoco-4*.whl .whl/mujoco_core-*.whl .whl/mujoco_mjx-*.whl .whl/trimesh-*.whl \
-  .whl/glfw-*.whl .whl/pyopengl-*.whl .whl-min/
+if [ -n "${MUJOCO_VERSION:-}" ]; then
+  python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+    --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 -d .whl-min \
+    "mujoco==$MUJOCO_VERSION" "mujoco-core==$MUJOCO_VERSION" "mujoco-mjx==$MUJOCO_VERSION"
+else
+  cp .whl/mujoco-4*.whl .whl/mujoco_core-*.whl .whl/mujoco_mjx-*.whl .whl-min/
+fi
+cp .whl/trimesh-*.whl .whl/glfw-*.whl .whl/pyopengl-*.whl .whl-min/
 tmp=$(mktemp -d)
 cat .whl-warp/1/part1 .whl-warp/2/part2 .whl-warp/3/part3 > "$tmp/warp.whl"
 echo "$(cat .whl-warp/1/MD5)  $tmp/warp.whl" | md5sum -c -

@@ -44,7 +44,8 @@ def step_callables(n_substeps: int = 2):
     for fused in (False, True):
         for packed in (False, True):
             def walk(ds, fused=fused, packed=packed):
-                pm = physics_steps.packed_model(ev._mx, rollout.PER_ROBOT_FIELDS) if packed else None
+                pm = (physics_steps.packed_model(ev._mx, rollout.PER_ROBOT_FIELDS) if packed
+                      else None)
                 return jax.vmap(lambda d: physics_steps.mjx_steps(ev._mx, d, n_substeps, fused,
                                                                   pm))(ds)
             jax.block_until_ready(jax.jit(walk)(ds))

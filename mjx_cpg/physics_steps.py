@@ -10,7 +10,7 @@ step reads no rotation matrix, this binding rebuilds them once a tick, fused ste
 
 MJX's Warp bindings offer no n-step call, so `_warp_step` builds one from MJX's own
 `step` binding: the same FFI shim and the same buffer lists, with the shim's `mujoco_warp.step`
-run n times. It depends on how mujoco-mjx 4.1.0 writes that binding (a module-level
+run n times. It depends on how mujoco-mjx (4.1.0, 4.2.0) writes that binding (a module-level
 `_step_shim`, wrapped by `ffi.format_args_for_warp`, called from `_step_jax_impl`);
 `fused_supported()` says whether the installed MJX still does.
 
@@ -91,7 +91,10 @@ class PackedModel:
 def _model_field(m, name: str):
     """The model field a parameter of MJX's step shim is named after ("opt__x" for m.opt.x;
     MJX's `_impl` fields unprefixed), or None."""
-    objs, key = ((m.opt, m.opt._impl), name[5:]) if name.startswith("opt__") else ((m, m._impl), name)
+    if name.startswith("opt__"):
+        objs, key = (m.opt, m.opt._impl), name[5:]
+    else:
+        objs, key = (m, m._impl), name
     for o in objs:
         if key in _field_names(type(o)):
             return getattr(o, key)

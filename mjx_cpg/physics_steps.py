@@ -40,9 +40,12 @@ def _warp_forward():
 
 
 def fused_supported() -> bool:
-    """Whether the installed MJX-Warp binding has the shape `_warp_step` rebuilds."""
+    """Whether the installed MJX-Warp binding has the shape `_warp_step` rebuilds (and Warp the
+    helpers its packed model uses)."""
     try:
         fw = _warp_forward()
+        from warp._src.jax.ffi import collapse_batch_dims  # noqa: F401, PLC0415
+        from warp._src.types import type_scalar_type  # noqa: F401, PLC0415
     except ImportError:
         return False
     return (callable(getattr(fw, "_step_jax_impl", None))

@@ -129,8 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--variant", default="default",
                    help="how MJX-Warp runs the step: default, or items joined by +: fused, "
                         "unfused, unroll=N, donate (segments hand their buffers on), "
-                        "unpacked (the model's fields an FFI buffer each, as MJX passes them), MJX-Warp "
-                        "options such as deterministic=ALL")
+                        "unpacked (the model's fields an FFI buffer each, as MJX passes them), "
+                        "MJX-Warp options such as deterministic=ALL")
     p.add_argument("--out", type=pathlib.Path, default=RESULTS,
                    help="folder for the JSON record and its .md table (default "
                         "benchmarks/results/)")

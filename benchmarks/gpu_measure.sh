@@ -17,8 +17,8 @@
 #        variant in $SEG_VARIANTS (default: default, fused+donate, fused+graph_mode=WARP_STAGED:
 #        one Warp graph whatever the buffer addresses), with its segment log
 #   bash benchmarks/gpu_measure.sh quick BUDGET  for one short call: unfused and fused steps (and
-#        unfused with the model's fields unpacked, as MJX passes them) at 1000 and 12000 robots, the JAX-graph
-#        try, the tick's cost beside the physics at 1000 robots (profile_generation walk vs
+#        unfused with the model's fields unpacked, as MJX passes them) at 1000 and 12000 robots,
+#        the JAX-graph try, the tick's cost beside the physics at 1000 robots (profile_generation walk vs
 #        physics), the segments step's two variants, then the kernels a tick launches
 #        (benchmarks/diag/tick_kernels.py, unfused and fused)
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),

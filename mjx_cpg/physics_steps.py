@@ -166,6 +166,11 @@ def _ffi_view_type(annotation):
     return annotation
 
 
+def _inner_shape(t) -> tuple:
+    """The shape of one element of Warp array type t (vec3: (3,); a scalar: ())."""
+    return tuple(getattr(t.dtype, "_shape_", ()))
+
+
 def _view_fits(v, annotation) -> bool:
     """Whether field v can be viewed as the Warp array a shim parameter is annotated with: an
     array annotation whose scalar type is v's dtype as XLA holds it, v having its inner dims."""
@@ -174,7 +179,7 @@ def _view_fits(v, annotation) -> bool:
     if not (hasattr(annotation, "dtype") and hasattr(annotation, "ndim")):
         return False
     t = _ffi_view_type(annotation)
-    inner = tuple(getattr(t.dtype, "_shape_", ()))
+    inner = _inner_shape(t)
     return (np.dtype(wp.dtype_to_numpy(type_scalar_type(t.dtype)))
             == jax.dtypes.canonicalize_dtype(v.dtype)
             and np.ndim(v) >= len(inner) and tuple(np.shape(v)[np.ndim(v) - len(inner):]) == inner)
@@ -233,7 +238,7 @@ class _PackingFFI:
                 a, t = args[i], _ffi_view_type(params[i].annotation)
                 if a is not _model_field(self._m, name) or _nbytes(a) != nbytes:
                     continue
-                inner = len(getattr(t.dtype, "_shape_", ()))
+                inner = len(_inner_shape(t))
                 views.append((i, off, tuple(collapse_batch_dims(a.shape[:a.ndim - inner],
                                                                 t.ndim))))
             taken = {v[0] for v in views}

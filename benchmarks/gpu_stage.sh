@@ -14,16 +14,21 @@ cd "$(git rev-parse --show-toplevel)"
 for d in /.whl-min/ /.whl-warp-gpu/; do
   grep -qx "$d" .git/info/exclude 2>/dev/null || echo "$d" >> .git/info/exclude
 done
-rm -rf .whl-min .whl-warp-gpu && mkdir -p .whl-min .whl-warp-gpu/1 .whl-warp-gpu/2
+tmp=$(mktemp -d) && mkdir "$tmp/mujoco"
+# the MuJoCo wheels first, so that a release pip cannot find leaves the last staging in place
 if [ -n "${MUJOCO_VERSION:-}" ]; then
-  python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
-    --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 -d .whl-min \
-    "mujoco==$MUJOCO_VERSION" "mujoco-core==$MUJOCO_VERSION" "mujoco-mjx==$MUJOCO_VERSION"
+  python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
+    --implementation cp --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 \
+    -d "$tmp/mujoco" "mujoco==$MUJOCO_VERSION" "mujoco-core==$MUJOCO_VERSION" \
+    "mujoco-mjx==$MUJOCO_VERSION" 2>/dev/null ||
+    { rm -rf "$tmp"; echo "gpu_stage.sh: no mujoco $MUJOCO_VERSION wheels for Python 3.12 on PyPI" >&2
+      exit 2; }
 else
-  cp .whl/mujoco-4*.whl .whl/mujoco_core-*.whl .whl/mujoco_mjx-*.whl .whl-min/
+  cp .whl/mujoco-4*.whl .whl/mujoco_core-*.whl .whl/mujoco_mjx-*.whl "$tmp/mujoco/"
 fi
+rm -rf .whl-min .whl-warp-gpu && mkdir -p .whl-min .whl-warp-gpu/1 .whl-warp-gpu/2
+mv "$tmp"/mujoco/*.whl .whl-min/
 cp .whl/trimesh-*.whl .whl/glfw-*.whl .whl/pyopengl-*.whl .whl-min/
-tmp=$(mktemp -d)
 cat .whl-warp/1/part1 .whl-warp/2/part2 .whl-warp/3/part3 > "$tmp/warp.whl"
 echo "$(cat .whl-warp/1/MD5)  $tmp/warp.whl" | md5sum -c -
 mkdir "$tmp/tree" && (cd "$tmp/tree" && python3 -m zipfile -e "$tmp/warp.whl" . &&

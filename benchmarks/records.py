@@ -88,8 +88,11 @@ def evaluator_variant(text: str) -> dict:
             if not n.isdigit() or int(n) < 1:
                 raise ValueError(f"unroll must be a whole number of ticks >= 1, not {n!r}")
             kw["unroll"] = int(n)
-        elif item != "default":
+        elif "=" in item:
             opt.append(item)
+        elif item != "default":
+            raise ValueError(f"{item!r} is not a variant item (default, fused, unfused, donate, "
+                             "packed, unpacked, unroll=N) nor an MJX-Warp option KEY=VALUE")
     if opt:
         kw["warp_opt"] = population.parse_warp_opt(",".join(opt))
     return kw

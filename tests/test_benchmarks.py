@@ -132,3 +132,5 @@ def test_evaluator_variant_items_and_a_bad_unroll():
     for bad in ("unroll=x", "unroll=0"):
         with pytest.raises(ValueError, match="unroll must be a whole number"):
             records.evaluator_variant(bad)
+    with pytest.raises(ValueError, match="'pakced' is not a variant item"):
+        records.evaluator_variant("fused+pakced")

@@ -21,6 +21,8 @@
 #        the JAX-graph try, the tick's cost beside the physics at 1000 robots (profile_generation walk vs
 #        physics), the segments step's two variants, then the kernels a tick launches
 #        (benchmarks/diag/tick_kernels.py, unfused and fused)
+#   bash benchmarks/gpu_measure.sh v7 BUDGET  the default `evolve --speed 7`; FUSED=1 in front: with
+#        a tick's steps in one Warp call (population.FUSED_STEPS)
 #   bash benchmarks/gpu_measure.sh proto BUDGET  the reduced protocol (speeds 1 3 5 7 9 x 4 runs),
 #        resumed on the warm machine by the next call; its state comes back as proto-state.tgz:
 #        unpacked into runs/proto-gpu/ and carried, a later machine resumes it
@@ -104,6 +106,15 @@ case $step in
       [ "$(left)" -gt 60 ] && timeout 50 python3 benchmarks/diag/tick_kernels.py $f \
         --out "/root/res/prof/tick-kernels${f:+-fused}.json" 2>&1 | quiet 8
     done ;;
+  v7)
+    # the default `evolve --speed 7` (issue 22's 4 s target) in /root/v7, a tick's steps in one
+    # Warp call where FUSED=1 (population.FUSED_STEPS set before the run)
+    rm -rf /root/v7
+    timeout $(( BUDGET - 20 )) python3 -c "import sys, mjx_cpg.population as p, mjx_cpg.evolve as e
+p.FUSED_STEPS = sys.argv[1] == '1'; sys.exit(e.main(sys.argv[2:]))" "${FUSED:-0}" --speed 7 \
+      --out /root/v7 --quiet --video-seconds 0 2>&1 | quiet 30
+    mkdir -p "/root/res/v7-fused${FUSED:-0}" &&
+      cp /root/v7/*.json* /root/v7/*.csv /root/v7/*.png "/root/res/v7-fused${FUSED:-0}/" ;;
   proto)
     # a campaign carried back from an earlier machine (runs/proto-gpu, unpacked from that call's
     # proto-state.tgz) resumes where it stopped
@@ -120,7 +131,7 @@ case $step in
       tar -czf "$OUT/proto-state.tgz" --exclude-from=/tmp/old-checkpoints \
         --exclude='*.orbax-checkpoint-tmp*' .)
     ls -la "$OUT/proto-state.tgz" ;;
-  *) echo "step: check, more, steps, checks, segments, quick or proto"; exit 2 ;;
+  *) echo "step: check, more, steps, checks, segments, quick, v7 or proto"; exit 2 ;;
 esac
 echo "== $(left) s of the budget left"
 tar -czf "$OUT/res-$step-$(date +%H%M%S).tgz" -C /root res

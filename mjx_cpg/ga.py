@@ -80,12 +80,15 @@ def from_unit(u, cfg: GAConfig = GAConfig()):
 
 
 def init(key: jax.Array, cfg: GAConfig) -> GAState:
-    """A population drawn uniformly from the config's box."""
+    """A population drawn uniformly from the config's box. Every leaf has the type `tell`
+    returns (no weakly typed float): a jitted ask or tell compiles once, not again in generation
+    2."""
     pop = from_unit(jax.random.uniform(key, (cfg.population, len(cfg.low))), cfg)
-    return GAState(population=pop, fitness=jnp.full(cfg.population, -jnp.inf),
-                   best_genes=pop[0], best_fitness=jnp.asarray(-jnp.inf),
+    f32 = jnp.float32
+    return GAState(population=pop, fitness=jnp.full(cfg.population, -jnp.inf, f32),
+                   best_genes=pop[0], best_fitness=jnp.asarray(-jnp.inf, f32),
                    generation=jnp.asarray(0, jnp.int32),
-                   history=jnp.full(cfg.generations, jnp.nan))
+                   history=jnp.full(cfg.generations, jnp.nan, f32))
 
 
 def tournament(key, fitness, size: int):

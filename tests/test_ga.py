@@ -30,6 +30,19 @@ def test_first_ask_returns_the_initial_population():
     np.testing.assert_array_equal(ask(jax.random.key(1), s, CFG), s.population)
 
 
+def test_a_jitted_ask_and_tell_compile_once_over_generations():
+    """init's state has tell's leaf types (a weakly typed float in it recompiled both in
+    generation 2: seconds on a GPU)."""
+    s = ga.init(jax.random.key(0), CFG)
+    nxt = ga.tell(s, s.population, jnp.zeros(64, jnp.float32), CFG)
+    assert [jax.typeof(a) for a in jax.tree.leaves(s)] == \
+        [jax.typeof(a) for a in jax.tree.leaves(nxt)]
+    a, t = jax.jit(ga.ask, static_argnames="cfg"), jax.jit(ga.tell, static_argnames="cfg")
+    for g in range(3):
+        s = t(s, a(jax.random.key(g), s, CFG), jnp.arange(64.0, dtype=jnp.float32), CFG)
+    assert a._cache_size() == 1 and t._cache_size() == 1
+
+
 def told(fit, key=0):
     s = ga.init(jax.random.key(key), CFG)
     return ga.tell(s, s.population, jnp.asarray(fit, jnp.float32), CFG)

@@ -335,8 +335,10 @@ class PopulationEvaluator:
         rows = np.arange(pop)  # population index of each row of the walking batch
         alive = rows  # rows (of the walking batch) that walk on
         self.chunk_used = None
-        # padded to whole shares: each device starts its own share (padding is never selected)
-        inds = self._on_mesh(_pad(inds, -(-pop // self.n_devices) * self.n_devices))
+        # padded to the ladder's top (whole shares): each device starts its own share, and a
+        # walk of fewer robots (GA runs that stopped) reuses the programs of the largest
+        # (padding is never selected)
+        inds = self._on_mesh(_pad(inds, buckets[0]))
         start = self._compiled(("start",), self._start, (inds,), 1)
         carry, k0 = start(inds), 0
         while k0 < n_ticks and len(alive):

@@ -102,10 +102,16 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
                                            pack_model=False).evaluate(g, SPEED)
     ev = population.PopulationEvaluator(sc, impl="warp", fused_steps=True, donate_carry=True)
     assert ev.fused_steps
-    comp = ev.evaluate(g, SPEED, compaction=population.Compaction(segment_s=1.0))
+    ladder = population.Compaction(segment_s=1.0, top=len(g))  # as a campaign's walks have
+    comp = ev.evaluate(g, SPEED, compaction=ladder)
     assert ev.simulated_fraction < 0.8  # the fallen were dropped
     walking = [s["walking"] for s in ev.segments]  # the segments' log: 1 s each, fewer walk on
     assert [s["ticks"] for s in ev.segments] == [100] * len(walking) and walking[0] == len(g)
     assert walking == sorted(walking, reverse=True) and walking[-1] < len(g)
     assert all(s["bucket"] >= s["walking"] and s["call_s"] > 0 for s in ev.segments)
     assert_same_scores(plain, comp)
+    # fewer robots on the same ladder (GA runs that stopped; the last robot falls in the first
+    # segment, so the buckets are the same): the same programs, the same scores
+    fewer = ev.evaluate(g[:-1], SPEED, compaction=ladder)
+    assert ev.compile_s == 0 and walking[1:] == [s["walking"] for s in ev.segments][1:]
+    np.testing.assert_array_equal(np.asarray(fewer.fitness), np.asarray(comp.fitness)[:-1])

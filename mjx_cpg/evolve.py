@@ -104,10 +104,12 @@ def parser() -> argparse.ArgumentParser:
                         "with --backend jax on the CPU; halved automatically if the GPU runs out "
                         "of memory); results do not depend on it")
     p.add_argument("--segment", type=float, metavar="S",
-                   help="survivor compaction: every S simulated seconds (default 1), robots "
-                        "whose score is already decided (fell, diverged, leaned too long) stop "
-                        "being simulated and the rest walk on in a smaller batch; 0: walk every "
-                        "robot for the whole --duration. Scores do not depend on it beyond "
+                   help="survivor compaction: every S simulated seconds (default 1; on MJX "
+                        "a segment after which the robots still fill the same batch is followed "
+                        "by one twice as long, up to 8 s), robots whose score is already decided "
+                        "(fell, diverged, leaned too long) stop being simulated and the rest "
+                        "walk on in a smaller batch; 0: walk every robot for the whole "
+                        "--duration. Scores do not depend on it beyond "
                         "float rounding (C MuJoCo, and MJX-Warp on the CPU: bit for bit; "
                         "benchmarks/generations.py --check measures it on a GPU)")
     p.add_argument("--batch-robots", type=int, metavar="N",

@@ -340,23 +340,30 @@ class PopulationEvaluator:
         # (padding is never selected)
         inds = self._on_mesh(_pad(inds, buckets[0]))
         start = self._compiled(("start",), self._start, (inds,), 1)
-        carry, k0 = start(inds), 0
+        carry, k0, n, size_was = start(inds), 0, seg, None
         while k0 < n_ticks and len(alive):
             t_top, compiled_s = time.perf_counter(), self.compile_s
-            n = min(seg, n_ticks - k0)
-            last = k0 + n == n_ticks
             size = next(b for b in reversed(buckets) if b >= len(alive))
+            n = compaction.next_ticks(n, size == size_was, self.scenario)
+            n, size_was = min(n, n_ticks - k0), size
+            last = k0 + n == n_ticks
             chunk, padded = self._chunking(size, cap)
             self.chunk_used = max(self.chunk_used or 0, chunk)
             sel = np.concatenate([alive, np.repeat(alive[-1:], padded - len(alive))])
-            args = self._on_mesh((inds, carry, jnp.asarray(sel, jnp.int32),
-                                  jnp.asarray(k0, jnp.int32), jnp.asarray(last)))
-            fn = self._compiled(("segment", chunk, padded, n, compaction.decided),
-                                functools.partial(self._segment, chunk=chunk, n=n,
+            # a gather program per pair of buckets, then one walk program per bucket whatever
+            # the segment's length (unless unrolled: a scan's length is static)
+            args = (inds, carry, self._on_mesh(jnp.asarray(sel, jnp.int32)))
+            inds, carry = self._compiled(("gather", chunk, padded), _gather, args, chunk,
+                                         model=False)(*args)
+            args = self._on_mesh((inds, carry, jnp.asarray(k0, jnp.int32),
+                                  jnp.asarray(n, jnp.int32), jnp.asarray(last)))
+            static = n if self.unroll > 1 else None
+            fn = self._compiled(("segment", chunk, padded, static, compaction.decided),
+                                functools.partial(self._segment, chunk=chunk, ticks=static,
                                                   decided=compaction.decided), args, chunk)
             self._in_flight = chunk
             t0 = time.perf_counter()
-            inds, carry, m, ovf, dec = fn(*args)
+            carry, m, ovf, dec = fn(*args)
             rows = rows[sel]
             real = np.arange(padded) < len(alive)
             done = real & (np.asarray(dec) | last)
@@ -389,24 +396,27 @@ class PopulationEvaluator:
 
         return self._each_device(local, split=1, whole=1)(inds, d0)
 
-    def _segment(self, inds, carry, sel, k0, last, d0, mx, *, chunk, n, decided):
-        """Jittable: gather rows `sel` of (inds, carry), walk them n ticks from tick k0.
-        Returns (inds, carry, Metrics, overflow, decided) of the rows walked; the Metrics are
-        the finished ones (the walk's last sample) where `last`, else the running ones."""
-        inds, carry = jax.tree.map(lambda a: a[sel], (inds, carry))
-        fin, run, overflow, carry = self._advance(inds, carry, d0, mx, k0, chunk, n)
+    def _segment(self, inds, carry, k0, n, last, d0, mx, *, chunk, ticks, decided):
+        """Jittable: walk (inds, carry) n ticks from tick k0 (`ticks`, static, where it is not
+        None). Returns (carry, Metrics, overflow, decided); the Metrics are the finished ones
+        (the walk's last sample) where `last`, else the running ones."""
+        fin, run, overflow, carry = self._advance(inds, carry, d0, mx, k0, chunk,
+                                                  n if ticks is None else ticks)
         m = jax.tree.map(lambda f, r: jnp.where(last, f, r), fin, run)
-        return inds, carry, m, overflow, jax.vmap(decided)(m)
+        return carry, m, overflow, jax.vmap(decided)(m)
 
-    def _advance(self, inds, carry, d0, mx, k0, chunk: int, n: int):
-        """Robots walked n ticks from k0, each device walking its share in chunks of `chunk`
-        (`lax.map`). From the start (carry None): (finished Metrics, overflow); from a carry:
-        (finished Metrics, running Metrics, overflow, carry)."""
-        def local(inds, carry, d0, k0, mx):  # the model an argument: see _each_device
+    def _advance(self, inds, carry, d0, mx, k0, chunk: int, n):
+        """Robots walked n ticks (static, or traced from a carry) from k0, each device walking
+        its share in chunks of `chunk` (`lax.map`). From the start (carry None): (finished
+        Metrics, overflow); from a carry: (finished Metrics, running Metrics, overflow, carry)."""
+        static = isinstance(n, int)
+
+        def local(inds, carry, d0, k0, n_traced, mx):  # the model an argument: see _each_device
             def one(ind, c):
                 c = (rollout.mjx_start(d0, self.idx, ind, self.scenario) if carry is None
                      else _restore(c, d0, self.impl))
-                c, _ = rollout.mjx_advance(mx, self.idx, ind, c, k0, n, self.scenario,
+                c, _ = rollout.mjx_advance(mx, self.idx, ind, c, k0,
+                                           n if static else n_traced, self.scenario,
                                            self.n_substeps, fused_steps=self.fused_steps,
                                            unroll=self.unroll, pack_model=self.pack_model)
                 fin = rollout.mjx_finish(self.idx, ind, c, self.scenario)
@@ -416,8 +426,8 @@ class PopulationEvaluator:
 
             return in_chunks(jax.vmap(one), _population(inds) // chunk, chunk)(inds, carry)
 
-        return self._each_device(local, split=2, whole=3)(inds, carry, d0,
-                                                          jnp.asarray(k0, jnp.int32), mx)
+        return self._each_device(local, split=2, whole=4)(
+            inds, carry, d0, jnp.asarray(k0, jnp.int32), jnp.asarray(0 if static else n), mx)
 
     def _each_device(self, local, split: int, whole: int):
         """`local` run by each device on its share of the first `split` arguments (and on the
@@ -461,15 +471,22 @@ class PopulationEvaluator:
         return jax.tree.map(lambda a: a if isinstance(a, jax.Array) and len(a.devices()) == n
                             else multihost.replicate(a, self._replicated), tree)
 
-    def _compiled(self, key, fn, args, chunk: int):
+    def _compiled(self, key, fn, args, chunk: int, model: bool = True):
         """fn(*args, d0, mx) jitted, compiled ahead of time once per key, argument shapes (and,
         on a mesh, shardings), with this chunk's initial data and the MJX model bound as
-        arguments; `compile_s` adds the compile time. (A model closed over would be constants,
-        which XLA sinks into the walk's loop and materializes again every tick.)"""
+        arguments (fn(*args) where not `model`: on a mesh its outputs split over the robots);
+        `compile_s` adds the compile time. (A model closed over would be constants, which XLA
+        sinks into the walk's loop and materializes again every tick.)"""
         shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(
             jnp.shape(a), jnp.result_type(a),
             sharding=a.sharding if self.mesh is not None else None), args)
         full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
+        if full not in self._cache and not model:
+            kw = {"out_shardings": NamedSharding(self.mesh, PartitionSpec("pop"))} \
+                if self.mesh is not None else {}
+            t0 = time.perf_counter()
+            self._cache[full] = jax.jit(fn, **kw).lower(*shapes).compile()
+            self.compile_s += time.perf_counter() - t0
         if full not in self._cache:
             d0, mx = self._initial(chunk), self._on_mesh(self._mx)
             call = lambda *a: fn(*a[:-2], d0=a[-2], mx=a[-1])  # noqa: E731
@@ -533,6 +550,11 @@ def _population(inds) -> int:
     return jax.tree.leaves(inds)[0].shape[0]
 
 
+def _gather(inds, carry, sel):
+    """Rows `sel` of (inds, carry): the robots that walk the next segment."""
+    return jax.tree.map(lambda a: a[sel], (inds, carry))
+
+
 def _pad(tree, rows: int):
     """Pad the leading axis to `rows` by repeating the last row (dropped after the walk)."""
     return jax.tree.map(lambda a: jnp.concatenate(
@@ -552,9 +574,20 @@ class Compaction:
     lean: bool = True
     smallest: float = 1 / 32
     top: int | None = None  # the ladder's largest bucket (default: the walk's robots)
+    # MJX: a segment after which the robots still fill the same bucket is followed by one twice
+    # as long, up to this (a boundary costs a call and a read-back; late in a walk few fall)
+    longest_s: float = 8.0
 
     def ticks(self, scenario: rollout.Scenario) -> int:
         return max(1, int(round(self.segment_s / scenario.control_dt)))
+
+    def next_ticks(self, ticks: int, same_bucket: bool, scenario: rollout.Scenario) -> int:
+        """The next segment's ticks after one of `ticks`: twice as many (at most longest_s)
+        where the bucket stays the same, else segment_s's."""
+        if not same_bucket:
+            return self.ticks(scenario)
+        return max(self.ticks(scenario),
+                   min(2 * ticks, int(round(self.longest_s / scenario.control_dt))))
 
     def decided(self, m: metrics.Metrics):
         return fitness.decided(m, self.lean)

@@ -199,8 +199,9 @@ def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenari
 def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
                 scenario: Scenario, n_substeps: int, record: bool = False,
                 fused_steps: bool = False, unroll: int = 1, pack_model: bool = True):
-    """Walk one robot ticks k0 .. k0 + n - 1 (k0 may be traced, n is static) from Carry c.
-    Returns (Carry, Record or None): a walk cut into pieces is the same walk. `fused_steps`:
+    """Walk one robot ticks k0 .. k0 + n - 1 from Carry c (k0 may be traced; so may n, without
+    a record: one program then walks any number of ticks). Returns (Carry, Record or None): a
+    walk cut into pieces is the same walk. `fused_steps`:
     on MJX-Warp, a tick's physics steps in one Warp call (physics_steps.py), the same walk;
     `unroll`: ticks per iteration of the scan's loop, the same computation (XLA may fuse and
     round it differently); `pack_model`: on MJX-Warp, the model's fields in one buffer made
@@ -222,7 +223,11 @@ def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n
         out = Record(qpos=d.qpos, trace=trace, push_force=force) if record else None
         return Carry(data=d, walk=st, overflow=overflow), out
 
-    return jax.lax.scan(body, c, k0 + jnp.arange(n), unroll=unroll)
+    if isinstance(n, int):
+        return jax.lax.scan(body, c, k0 + jnp.arange(n), unroll=unroll)
+    if record or unroll != 1:
+        raise ValueError("a walk of a traced number of ticks has no record and no unroll")
+    return jax.lax.fori_loop(0, n, lambda i, c: body(c, k0 + i)[0], c), None
 
 
 def mjx_finish(idx: RobotIndex, ind: controller.Individual, c: Carry,

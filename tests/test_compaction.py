@@ -94,7 +94,7 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     compacted walk runs a tick's physics steps in one Warp call (physics_steps.py) and hands
     each segment's carry buffers to the next (donate_carry), the whole walk one call per step
     with the model's fields an FFI buffer each as MJX passes them (pack_model off): the same
-    walk either way."""
+    walk either way, however the segments are cut."""
     pytest.importorskip("warp")
     g = genes(6)
     sc = rollout.Scenario(duration=3.0)
@@ -102,16 +102,23 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
                                            pack_model=False).evaluate(g, SPEED)
     ev = population.PopulationEvaluator(sc, impl="warp", fused_steps=True, donate_carry=True)
     assert ev.fused_steps
-    ladder = population.Compaction(segment_s=1.0, top=len(g))  # as a campaign's walks have
+    # segments of 0.25 s, twice as long (up to 1 s) after one that left the bucket as it was
+    ladder = population.Compaction(segment_s=0.25, longest_s=1.0, top=len(g))
     comp = ev.evaluate(g, SPEED, compaction=ladder)
     assert ev.simulated_fraction < 0.8  # the fallen were dropped
-    walking = [s["walking"] for s in ev.segments]  # the segments' log: 1 s each, fewer walk on
-    assert [s["ticks"] for s in ev.segments] == [100] * len(walking) and walking[0] == len(g)
-    assert walking == sorted(walking, reverse=True) and walking[-1] < len(g)
+    log = [(s["ticks"], s["walking"], s["bucket"]) for s in ev.segments]
+    walking = [w for _, w, _ in log]
+    assert walking[0] == len(g) and walking == sorted(walking, reverse=True) and walking[-1] < len(g)
     assert all(s["bucket"] >= s["walking"] and s["call_s"] > 0 for s in ev.segments)
+    assert sum(t for t, _, _ in log) == sc.n_ticks()
+    for (t0, _, b0), (t1, _, b1) in zip(log, log[1:-1]):  # the last one: what is left
+        assert t1 == (min(2 * t0, 100) if b1 == b0 else 25)
+    assert max(t for t, _, _ in log) > 25  # it grew
+    # one walk program a bucket, whatever the segments' lengths
+    assert sum(k[0] == "segment" for k in ev._cache) == len({b for _, _, b in log})
     assert_same_scores(plain, comp)
-    # fewer robots on the same ladder (GA runs that stopped; the last robot falls in the first
-    # segment, so the buckets are the same): the same programs, the same scores
+    # fewer robots on the same ladder (GA runs that stopped; the last robot falls before the
+    # bucket first shrinks, so the buckets are the same): the same programs, the same scores
     fewer = ev.evaluate(g[:-1], SPEED, compaction=ladder)
-    assert ev.compile_s == 0 and walking[1:] == [s["walking"] for s in ev.segments][1:]
+    assert ev.compile_s == 0 and [s["bucket"] for s in ev.segments] == [b for _, _, b in log]
     np.testing.assert_array_equal(np.asarray(fewer.fitness), np.asarray(comp.fitness)[:-1])

@@ -196,7 +196,7 @@ def mjx_start(d0, idx: RobotIndex, ind: controller.Individual, scenario: Scenari
     return Carry(d0, start(ind, observe_data(idx, d0), scenario), jnp.asarray(False))
 
 
-def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n: int,
+def mjx_advance(mx, idx: RobotIndex, ind: controller.Individual, c: Carry, k0, n,
                 scenario: Scenario, n_substeps: int, record: bool = False,
                 fused_steps: bool = False, unroll: int = 1, pack_model: bool = True):
     """Walk one robot ticks k0 .. k0 + n - 1 from Carry c (k0 may be traced; so may n, without

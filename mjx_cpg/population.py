@@ -350,6 +350,7 @@ class PopulationEvaluator:
             chunk, padded = self._chunking(size, cap)
             self.chunk_used = max(self.chunk_used or 0, chunk)
             sel = np.concatenate([alive, np.repeat(alive[-1:], padded - len(alive))])
+            self._in_flight = chunk
             # a gather program per pair of buckets, then one walk program per bucket whatever
             # the segment's length (unless unrolled: a scan's length is static)
             args = (inds, carry, self._on_mesh(jnp.asarray(sel, jnp.int32)))
@@ -361,7 +362,6 @@ class PopulationEvaluator:
             fn = self._compiled(("segment", chunk, padded, static, compaction.decided),
                                 functools.partial(self._segment, chunk=chunk, ticks=static,
                                                   decided=compaction.decided), args, chunk)
-            self._in_flight = chunk
             t0 = time.perf_counter()
             carry, m, ovf, dec = fn(*args)
             rows = rows[sel]

@@ -241,6 +241,7 @@ class PopulationEvaluator:
         self.n_devices = max(1, len(self.devices))
         self.mesh = Mesh(np.array(self.devices), ("pop",)) if self.n_devices > 1 else None
         self._replicated = self.mesh and NamedSharding(self.mesh, PartitionSpec())
+        self._split = self.mesh and NamedSharding(self.mesh, PartitionSpec("pop"))
         # model and initial data start on this process's own device (mjx's default is the first
         # device of all hosts); with a mesh they are then replicated over it
         self._local = ([d for d in self.devices if d.process_index == jax.process_index()]
@@ -337,8 +338,10 @@ class PopulationEvaluator:
         self.chunk_used = None
         # padded to the ladder's top (whole shares): each device starts its own share, and a
         # walk of fewer robots (GA runs that stopped) reuses the programs of the largest
-        # (padding is never selected)
-        inds = self._on_mesh(_pad(inds, buckets[0]))
+        # (padding is never selected); on a mesh split over it, as every gather leaves them
+        inds = _pad(inds, buckets[0])
+        if self.mesh is not None:
+            inds = jax.device_put(inds, self._split)
         start = self._compiled(("start",), self._start, (inds,), 1)
         carry, k0, n, size_was = start(inds), 0, seg, None
         while k0 < n_ticks and len(alive):
@@ -355,13 +358,14 @@ class PopulationEvaluator:
             # the segment's length (unless unrolled: a scan's length is static)
             args = (inds, carry, self._on_mesh(jnp.asarray(sel, jnp.int32)))
             inds, carry = self._compiled(("gather", chunk, padded), _gather, args, chunk,
-                                         model=False)(*args)
+                                         model=False, rows=_population(inds))(*args)
             args = self._on_mesh((inds, carry, jnp.asarray(k0, jnp.int32),
                                   jnp.asarray(n, jnp.int32), jnp.asarray(last)))
             static = n if self.unroll > 1 else None
             fn = self._compiled(("segment", chunk, padded, static, compaction.decided),
                                 functools.partial(self._segment, chunk=chunk, ticks=static,
-                                                  decided=compaction.decided), args, chunk)
+                                                  decided=compaction.decided), args, chunk,
+                                rows=padded)
             t0 = time.perf_counter()
             carry, m, ovf, dec = fn(*args)
             rows = rows[sel]
@@ -471,23 +475,35 @@ class PopulationEvaluator:
         return jax.tree.map(lambda a: a if isinstance(a, jax.Array) and len(a.devices()) == n
                             else multihost.replicate(a, self._replicated), tree)
 
-    def _compiled(self, key, fn, args, chunk: int, model: bool = True):
+    def _compiled(self, key, fn, args, chunk: int, model: bool = True, rows: int | None = None):
         """fn(*args, d0, mx) jitted, compiled ahead of time once per key, argument shapes (and,
         on a mesh, shardings), with this chunk's initial data and the MJX model bound as
         arguments (fn(*args) where not `model`: on a mesh its outputs split over the robots);
         `compile_s` adds the compile time. (A model closed over would be constants, which XLA
-        sinks into the walk's loop and materializes again every tick.)"""
-        shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(
-            jnp.shape(a), jnp.result_type(a),
-            sharding=a.sharding if self.mesh is not None else None), args)
-        full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
-        if full not in self._cache and not model:
-            kw = {"out_shardings": NamedSharding(self.mesh, PartitionSpec("pop"))} \
-                if self.mesh is not None else {}
+        sinks into the walk's loop and materializes again every tick.) `rows`: the arguments'
+        leading axis, where it and the key fix every argument's shape and sharding (a
+        segment's carry): the lookup then reads no argument (flattening a carry costs
+        milliseconds)."""
+        def shapes():
+            return jax.tree.map(lambda a: jax.ShapeDtypeStruct(
+                jnp.shape(a), jnp.result_type(a),
+                sharding=a.sharding if self.mesh is not None else None), args)
+
+        if rows is None:
+            shapes = shapes()
+            full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
+        else:
+            full = (key[0], chunk, key, rows)
+        if full in self._cache:
+            return self._cache[full]
+        if rows is not None:
+            shapes = shapes()
+        if not model:
+            kw = {"out_shardings": self._split} if self.mesh is not None else {}
             t0 = time.perf_counter()
             self._cache[full] = jax.jit(fn, **kw).lower(*shapes).compile()
             self.compile_s += time.perf_counter() - t0
-        if full not in self._cache:
+        else:
             d0, mx = self._initial(chunk), self._on_mesh(self._mx)
             call = lambda *a: fn(*a[:-2], d0=a[-2], mx=a[-1])  # noqa: E731
             kw = {}

@@ -484,20 +484,16 @@ class PopulationEvaluator:
         leading axis, where it and the key fix every argument's shape and sharding (a
         segment's carry): the lookup then reads no argument (flattening a carry costs
         milliseconds)."""
-        def shapes():
-            return jax.tree.map(lambda a: jax.ShapeDtypeStruct(
-                jnp.shape(a), jnp.result_type(a),
-                sharding=a.sharding if self.mesh is not None else None), args)
-
+        shapes = None
         if rows is None:
-            shapes = shapes()
+            shapes = self._shapes(args)
             full = (key[0], chunk, key, jax.tree.structure(shapes), tuple(jax.tree.leaves(shapes)))
         else:
             full = (key[0], chunk, key, rows)
         if full in self._cache:
             return self._cache[full]
-        if rows is not None:
-            shapes = shapes()
+        if shapes is None:
+            shapes = self._shapes(args)
         if not model:
             kw = {"out_shardings": self._split} if self.mesh is not None else {}
             t0 = time.perf_counter()
@@ -519,6 +515,12 @@ class PopulationEvaluator:
             self._cache[full] = functools.partial(lambda c, d, m, *a: c(*a, d, m), compiled,
                                                   d0, mx)
         return self._cache[full]
+
+    def _shapes(self, args):
+        """The arguments' shapes and types (and, on a mesh, shardings), to compile for."""
+        return jax.tree.map(lambda a: jax.ShapeDtypeStruct(
+            jnp.shape(a), jnp.result_type(a),
+            sharding=a.sharding if self.mesh is not None else None), args)
 
     def _initial(self, chunk: int):
         return self._on_mesh(self.initial_data(chunk))

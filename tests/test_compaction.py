@@ -108,7 +108,8 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     assert ev.simulated_fraction < 0.8  # the fallen were dropped
     log = [(s["ticks"], s["walking"], s["bucket"]) for s in ev.segments]
     walking = [w for _, w, _ in log]
-    assert walking[0] == len(g) and walking == sorted(walking, reverse=True) and walking[-1] < len(g)
+    assert walking[0] == len(g) and walking[-1] < len(g)
+    assert walking == sorted(walking, reverse=True)
     assert all(s["bucket"] >= s["walking"] and s["call_s"] > 0 for s in ev.segments)
     assert sum(t for t, _, _ in log) == sc.n_ticks()
     for (t0, _, b0), (t1, _, b1) in zip(log, log[1:-1]):  # the last one: what is left

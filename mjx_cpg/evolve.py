@@ -93,8 +93,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
                         "best possible 3.0; with --evolve feedback of 4.0)")
-    p.add_argument("--seed", type=int, help="random seed; same seed, device and library versions: "
-                                            "same table (default 0)")
+    p.add_argument("--seed", type=int, help="random seed; same seed and library versions on a CPU: "
+                                            "same table (on a GPU float rounding can differ "
+                                            "from run to run) (default 0)")
     p.add_argument("--backend", choices=("auto", "warp", "jax", "mujoco"),
                    help="physics: 'warp' (MJX-Warp, NVIDIA GPUs), 'jax' (MJX-JAX, any jax "
                         "device), 'mujoco' (C MuJoCo on every CPU core); 'auto' (default) picks "

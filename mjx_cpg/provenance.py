@@ -1,6 +1,7 @@
 """Where a result came from: the project's git commit and the versions of the libraries it ran
 with, recorded in every evolve run folder and benchmark record ("same seed, same table" holds
-only for the same commit, device and versions)."""
+only for the same commit, device and versions, and on a GPU not even then: MJX-Warp's float
+atomics)."""
 
 from __future__ import annotations
 

@@ -6,7 +6,8 @@ memory stays bounded), with survivor compaction; each run then scores and tells 
 A run keeps its own GA state, key, stop rule, checkpoints and log lines; a run that has
 stopped leaves the batch. A run's walks do not depend on which runs it is walked with (C
 MuJoCo: bit for bit; MJX: up to the float rounding that batch composition causes), so a
-resumed campaign ends with the table of an uninterrupted one.
+resumed campaign ends with the tables of an uninterrupted one: `table` (the paper's medians)
+and `best-table` (each speed's best run), TABLES.
 """
 
 from __future__ import annotations
@@ -22,6 +23,11 @@ import numpy as np
 
 from mjx_cpg import fitness, ga, multihost, objectives, tables
 from mjx_cpg.runfolder import Checkpoints, RunFolder
+
+
+# the run folder's tables, by file stem: does an entry take its speed's best run (else the median
+# of the passing runs, Table VII)? A component-wise median of different gaits need not walk
+TABLES = {"table": False, "best-table": True}
 
 
 def world_of(s: dict) -> tuple[str, float]:
@@ -82,7 +88,8 @@ class Campaign:
     def tasks(self):
         return [(v, r) for v in self.s["speed"] for r in range(self.s["repeats"])]
 
-    def run(self) -> tables.ParamTable:
+    def run(self) -> dict[str, tables.ParamTable]:
+        """Every GA run to its end; the TABLES, by name."""
         done = {(d["speed_cm_s"], d["repeat"]): d
                 for d in multihost.share(lambda: self.folder.read_lines("runs.jsonl"))}
         live = [self.start(v, r) for v, r in self.tasks() if (v, r) not in done]
@@ -98,7 +105,8 @@ class Campaign:
                 live = [r for r in live if r not in stopped]
                 if stopped:
                     self.plot()
-                    write_table(self.folder, self.table(done))
+                    for name, table in self.tables(done).items():
+                        write_table(self.folder, table, name)
                 if not live:
                     break
                 t0 = time.perf_counter()
@@ -108,7 +116,7 @@ class Campaign:
                 left = max(self.cfg.generations - int(r.state.generation) for r in live)
                 bar.set_description(f"{len(live)} GA runs, ETA <= "
                                     f"{_hms(left * float(np.median(rounds)))}")
-        return self.table(done)
+        return self.tables(done)
 
     def start(self, speed: float, repeat: int) -> GARun:
         """A GA run, from its last checkpoint if it has one."""
@@ -210,18 +218,22 @@ class Campaign:
 
     # -- outputs ----------------------------------------------------------------------------
 
-    def table(self, done: dict) -> tables.ParamTable:
-        """The evolved entries; a feedback search: the whole input table, the searched entries
-        given their gains."""
+    def tables(self, done: dict) -> dict[str, tables.ParamTable]:
+        return {name: self.table(done, best) for name, best in TABLES.items()}
+
+    def table(self, done: dict, best: bool = False) -> tables.ParamTable:
+        """The evolved entries (`best`: table_entry's); a feedback search: the whole input
+        table, the searched entries given their gains."""
         entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
                    if self.obj.name == "feedback" else {})
         for v in self.s["speed"]:
             runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
             if len(runs) < self.s["repeats"]:
                 continue
-            entries[v] = table_entry(v, runs, self.s, self.obj)
+            entries[v] = table_entry(v, runs, self.s, self.obj, best)
         return tables.ParamTable(tuple(sorted(entries.values(), key=lambda e: e.speed_cm_s)),
-                                 source=f"mjx_cpg.evolve {self.folder.path}")
+                                 source=f"mjx_cpg.evolve {self.folder.path}"
+                                 + (" (each speed's best run)" if best else ""))
 
     def plot(self) -> None:
         if not self.folder.writer:
@@ -232,15 +244,20 @@ class Campaign:
                            self.folder.path / "fitness.png")
 
 
-def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEntry:
+def table_entry(speed: float, runs: list[dict], s: dict, obj, best: bool = False
+                ) -> tables.TableEntry:
     """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
-    did, the best run's parameters, marked as not passed. Gait runs give the genes; feedback
-    runs the table's entry with those gains as its `feedback` block, in place of any gains the
-    entry had for single worlds (`feedback_worlds`)."""
+    did, or with `best`, the parameters of the run with the highest best fitness (`passed`:
+    whether any run passed). Gait runs give the genes; feedback runs the table's entry with
+    those gains as its `feedback` block, in place of any gains the entry had for single worlds
+    (`feedback_worlds`)."""
     passed = [r for r in runs if r["passed"]]
-    chosen = passed or [max(runs, key=lambda r: r["best_fitness"])]
+    top = max(runs, key=lambda r: r["best_fitness"])
+    chosen = [top] if best or not passed else passed
     genes = np.median([[r["best_genes"][g] for g in obj.gene_names] for r in chosen], axis=0)
     extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
+             "gait": f"the best run's (repeat {top['repeat']})" if len(chosen) == 1
+             else f"the median of {len(chosen)} passing runs'",
              "best_fitness": max(r["best_fitness"] for r in runs),
              "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
                                           if passed else None)}
@@ -255,9 +272,9 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj) -> tables.TableEnt
     return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
 
 
-def write_table(folder: RunFolder, table: tables.ParamTable) -> None:
-    folder.write_json("table.json", tables.to_json(table))
-    folder.write_file("table.csv", lambda path: tables.write_csv(table, path))
+def write_table(folder: RunFolder, table: tables.ParamTable, name: str = "table") -> None:
+    folder.write_json(f"{name}.json", tables.to_json(table))
+    folder.write_file(f"{name}.csv", lambda path: tables.write_csv(table, path))
 
 
 _EVALUATORS: dict = {}

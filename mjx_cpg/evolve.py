@@ -6,7 +6,9 @@ paper's stop rule. Every generation, the populations of all live runs (every spe
 are walked in one batched rollout (campaign.py), and robots whose score is decided stop being
 simulated (survivor compaction, `--segment`). `--paper` is the paper's whole protocol. Then
 the runs whose best fitness passes `--threshold` give the table entry as the median of their
-parameters (the paper's Table VII procedure). If no run passes, the best run's parameters are written with `"passed": false`.
+parameters (the paper's Table VII procedure), and best-table holds each speed's best run's
+(a median of different gaits need not walk). If no run passes, the best run's parameters are
+written with `"passed": false`.
 `--evolve feedback` searches a table gait's feedback gains instead, each gain set scored over the
 scenario set `--worlds` in the same batched walk (objectives.py); the table written is the input
 table with the searched entries' `feedback` blocks.
@@ -14,8 +16,9 @@ table with the searched entries' `feedback` blocks.
 Everything goes into a run folder, written as it happens so a killed run loses at most the
 generation in flight (runfolder.py): config.json, log.jsonl (one line per generation of each GA
 run), checkpoints/ (orbax, after every generation), runs.jsonl (one line per finished GA run),
-table.json and table.csv (whenever a GA run finishes), fitness.png, and walk_v<speed>.mp4 of each
-table gait when offscreen rendering works. `--resume RUN_DIR` continues a killed run from its
+table.json, table.csv, best-table.json and best-table.csv (whenever a GA run finishes),
+fitness.png, and walk_v<speed>.mp4 (best-walk_v<speed>.mp4) of each table's gait when offscreen
+rendering works. `--resume RUN_DIR` continues a killed run from its
 last checkpoints, with its own settings; the table is that of an uninterrupted run on the same
 device (C MuJoCo: bit for bit; MJX: up to the rounding of another batch composition).
 
@@ -30,6 +33,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import json
 import math
 import os
 import pathlib
@@ -38,7 +42,7 @@ import sys
 import jax
 
 from mjx_cpg import cli, fitness, multihost, provenance, tables
-from mjx_cpg.campaign import Campaign, ga_config, objective_of, world_of, write_table
+from mjx_cpg.campaign import TABLES, Campaign, ga_config, objective_of, world_of, write_table
 from mjx_cpg.runfolder import SCHEMA, RunFolder
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
@@ -285,10 +289,13 @@ def resolve_backend(name: str) -> str:
 # Main
 
 
-def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> tables.ParamTable:
+def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict, name: str = "table",
+                     done: dict | None = None) -> tables.ParamTable:
     """Walk each evolved entry once in C MuJoCo for the evaluation duration (what `evaluate`
     measures; a feedback search's entries in closed loop with their gains, on flat ground),
-    record the result in the table, and render the first `video_seconds` of it."""
+    record the result in the table, and render the first `video_seconds` of it (`name`'s walk
+    of a speed in `walk_v<speed>.mp4`, `best-table`'s in `best-walk_v<speed>.mp4`). `done`
+    holds the checks already made, by entry: a gait in two tables is walked once."""
     from mjx_cpg import controller, feedback, metrics, robot, rollout, video
 
     terrain, slope = world_of(s)
@@ -297,10 +304,16 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
     m = robot.load_model(terrain=terrain, imu=switches.needs_imu)
     idx = robot.RobotIndex.resolve(m)
     scenario = rollout.Scenario(duration=s["duration"], terrain=terrain, feedback=switches)
-    entries = []
+    entries, done = [], {} if done is None else done
+    prefix = "" if name == "table" else name.removesuffix("table")
     for e in table.entries:
         if e.speed_cm_s not in s["speed"]:
             entries.append(e)
+            continue
+        key = json.dumps([e.speed_cm_s, e.K_f, e.xi, e.genes, e.extra.get("feedback")],
+                         sort_keys=True)
+        if key in done:
+            entries.append(dataclasses.replace(e, extra={**e.extra, **done[key]}))
             continue
         ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope,
                                           gains=feedback.entry_gains(e))
@@ -313,33 +326,50 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict) -> ta
                  "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
                  "check_fell_c_mujoco": q["fell"]}
         if s["video_seconds"] > 0:
-            name = f"walk_v{e.speed_cm_s:g}.mp4"
+            mp4 = f"{prefix}walk_v{e.speed_cm_s:g}.mp4"
             n = int(round(min(s["video_seconds"], s["duration"]) / scenario.control_dt))
             try:
-                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / name,
+                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / mp4,
                                   slope_deg=slope)
-                check["video"] = name
+                check["video"] = mp4
             except cli.UserError as err:  # no OpenGL here: the table is what matters
                 print(f"note: no video ({err})", file=sys.stderr)
+        done[key] = check
         entries.append(dataclasses.replace(e, extra={**e.extra, **check}))
     return dataclasses.replace(table, entries=tuple(entries))
 
 
-def summary_text(table: tables.ParamTable, folder: RunFolder, s: dict) -> str:
-    threshold = s["threshold"]
+def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: dict) -> str:
+    """The run's result: per speed, the runs and the C MuJoCo check of each table's gait."""
+    def check(e):
+        x = e.extra
+        return (f"{x['check_velocity_cm_s_c_mujoco']:5.2f}, {x['check_fitness_c_mujoco']:6.3f} "
+                f"({x['check_reason_c_mujoco']})")
+
     lines = [f"run folder: {folder.path}",
-             "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check: cm/s, fitness"]
-    evolved = [e for e in table.entries if e.speed_cm_s in s["speed"]]
-    for e in evolved:
+             "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check (cm/s, "
+             "fitness): table | best-table"]
+    median, best = checked["table"], checked["best-table"]
+    evolved = [v for v in median.speeds if v in s["speed"]]
+    failing = []
+    for v in evolved:
+        e = median.entry(v)
         x = {**e.extra, **e.extra.get("feedback_search", {})}
-        lines.append(f"{e.speed_cm_s:12g} | {x['best_fitness']:12.3f} | "
-                     f"{'yes' if x['passed'] else 'NO':6} | {x['runs_passed']:>4}/{x['runs']:<6} | "
-                     f"{x['check_velocity_cm_s_c_mujoco']:.2f}, {x['check_fitness_c_mujoco']:.3f} "
-                     f"({x['check_reason_c_mujoco']})")
-    if not all({**e.extra, **e.extra.get("feedback_search", {})}["passed"] for e in evolved):
-        lines.append(f"note: no GA run reached the threshold {threshold:g} for the speeds marked "
-                     "NO; their entries are the best run's parameters")
-    lines.append(f"table: {folder.path / 'table.json'} and table.csv")
+        lines.append(f"{v:12g} | {x['best_fitness']:12.3f} | {'yes' if x['passed'] else 'NO':6} "
+                     f"| {x['runs_passed']:>4}/{x['runs']:<6} | {check(e):27} | "
+                     f"{check(best.entry(v))}")
+        if e.extra["check_reason_c_mujoco"] != "ok" and x["runs_passed"] > 1:
+            failing.append(f"{v:g}")
+    if not all({**e.extra, **e.extra.get("feedback_search", {})}["passed"]
+               for e in map(median.entry, evolved)):
+        lines.append(f"note: no GA run reached the threshold {s['threshold']:g} for the speeds "
+                     "marked NO; their entries are the best run's parameters")
+    if failing:
+        lines.append(f"note: the median gait of {', '.join(failing)} cm/s fails its check: the "
+                     "median of different runs' gaits need not walk; best-table holds gaits a "
+                     "run walked")
+    lines.append(f"tables: {folder.path / 'table.json'} (the paper's Table VII: medians of the "
+                 "passing runs) and best-table.json (each speed's best run), with .csv")
     return "\n".join(lines)
 
 
@@ -401,13 +431,15 @@ def main(argv: list[str] | None = None) -> int:
                  else f"MJX-{config['backend']} on {args.devices or jax.device_count()} x "
                       f"{population.device_name()}, {jax.process_count()} process(es)")
         print(f"run folder: {folder.path} ({where})", file=sys.stderr)
-    table = Campaign(folder, config, quiet=args.quiet or not folder.writer,
-                     devices=args.devices).run()
+    made = Campaign(folder, config, quiet=args.quiet or not folder.writer,
+                    devices=args.devices).run()
     if not folder.writer:
         return 0
-    table = check_and_render(folder, table, config["settings"])
-    write_table(folder, table)
-    print(summary_text(table, folder, config["settings"]))
+    checked, done = {}, {}
+    for name in TABLES:
+        checked[name] = check_and_render(folder, made[name], config["settings"], name, done)
+        write_table(folder, checked[name], name)
+    print(summary_text(checked, folder, config["settings"]))
     return 0
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mjx_cpg import campaign, cli, evolve, gait, objectives, population, tables
+from mjx_cpg.runfolder import RunFolder
 
 # Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second:
 # four GA runs (two speeds, two repeats) walked together in each generation.
@@ -77,6 +78,19 @@ def test_run_folder_holds_config_log_checkpoints_table_and_plot(uninterrupted):
     assert tables.load_table(str(d / "table.csv")).entry(3.0).genes == pytest.approx(e.genes,
                                                                                      abs=1e-5)
     assert (d / "fitness.png").stat().st_size > 1000
+    # best-table: each speed's best run's genes, checked in C MuJoCo on its own
+    best = tables.load_table(str(d / "best-table.json"))
+    done = lines(d, "runs.jsonl")
+    for v in (3.0, 5.0):
+        top = max((r for r in done if r["speed_cm_s"] == v), key=lambda r: r["best_fitness"])
+        b = best.entry(v)
+        assert b.genes == pytest.approx([top["best_genes"][g] for g in gait.GENES])
+        assert b.extra["gait"] == f"the best run's (repeat {top['repeat']})"
+        assert b.extra["best_fitness"] == pytest.approx(top["best_fitness"])
+        # the same walk as the GA's last generation scored it (C MuJoCo is deterministic)
+        assert b.extra["check_fitness_c_mujoco"] == pytest.approx(top["best_fitness"], abs=1e-4)
+    assert tables.load_table(str(d / "best-table.csv")).entry(5.0).genes == pytest.approx(
+        best.entry(5.0).genes, abs=1e-5)
 
 
 def test_compaction_changes_no_score(uninterrupted, tmp_path):
@@ -117,12 +131,19 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     assert code == 2 and "checkpoint" in err and "damaged" in err and "Traceback" not in err
     assert snapshot(damaged) == before
 
-    code, _, _ = run(["--resume", str(out)], capsys)
+    code, summary, _ = run(["--resume", str(out)], capsys)
     assert code == 0
-    a = json.loads((out / "table.json").read_text())["speeds"][0]
-    b = json.loads((uninterrupted / "table.json").read_text())["speeds"][0]
-    assert [a[g] for g in gait.GENES] == [b[g] for g in gait.GENES]
-    assert a["best_fitness"] == b["best_fitness"]
+    for name in campaign.TABLES:
+        a = json.loads((out / f"{name}.json").read_text())["speeds"][0]
+        b = json.loads((uninterrupted / f"{name}.json").read_text())["speeds"][0]
+        assert [a[g] for g in gait.GENES] == [b[g] for g in gait.GENES]
+        assert a["best_fitness"] == b["best_fitness"]
+    # one line a speed with both checks, as the tables hold them
+    best = tables.load_table(str(out / "best-table.json")).entry(5.0).extra
+    row = next(x for x in summary.splitlines() if x.split("|")[0].strip() == "5")
+    assert row.count("(") == 2 and row.rstrip().endswith(
+        f"{best['check_fitness_c_mujoco']:6.3f} ({best['check_reason_c_mujoco']})")
+    assert "best-table.json" in summary
     key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
     assert sorted(map(key, lines(out))) == sorted(map(key, lines(uninterrupted)))
 
@@ -185,20 +206,44 @@ def test_help_explains_every_option():
         assert opt in text
 
 
-def test_table_entry_is_the_median_of_passing_runs():
+def test_table_entry_is_the_median_of_passing_runs_or_the_best_run():
     s = {"extrapolate": False}
 
-    def run_(fit, value):
-        return {"best_fitness": fit, "passed": fit >= 2.4,
+    def run_(fit, value, repeat):
+        return {"best_fitness": fit, "passed": fit >= 2.4, "repeat": repeat,
                 "best_genes": {g: value for g in gait.GENES}}
 
     obj = objectives.Gait(s, "flat", 0.0)
-    e = campaign.table_entry(5.0, [run_(2.5, 1.0), run_(1.0, 9.0), run_(2.6, 2.0),
-                                 run_(2.45, 4.0)], s, obj)
-    assert e.genes == pytest.approx([2.0] * 10)  # median of 1, 2, 4; the failed run ignored
+    runs = [run_(2.5, 1.0, 0), run_(1.0, 9.0, 1), run_(2.6, 2.5, 2), run_(2.45, 4.0, 3)]
+    e = campaign.table_entry(5.0, runs, s, obj)
+    assert e.genes == pytest.approx([2.5] * 10)  # median of 1, 2.5, 4; the failed run ignored
     assert e.extra["passed"] and e.extra["runs_passed"] == 3 and e.extra["runs"] == 4
-    none = campaign.table_entry(5.0, [run_(1.0, 1.0), run_(2.0, 3.0)], s, obj)
+    assert e.extra["gait"] == "the median of 3 passing runs'"
+    runs[2]["best_genes"]["a"] = 3.0  # the best run's genes, not the median's
+    best = campaign.table_entry(5.0, runs, s, obj, best=True)
+    assert best.genes == pytest.approx([3.0] + [2.5] * 9)
+    assert best.extra["gait"] == "the best run's (repeat 2)" and best.extra["runs_passed"] == 3
+    none = campaign.table_entry(5.0, [run_(1.0, 1.0, 0), run_(2.0, 3.0, 1)], s, obj)
     assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
+
+
+def test_summary_names_the_speeds_whose_median_gait_fails_its_check(tmp_path):
+    def entry(v, reason, runs_passed):
+        check = {"check_velocity_cm_s_c_mujoco": v, "check_fitness_c_mujoco":
+                 2.9 if reason == "ok" else -2.0, "check_reason_c_mujoco": reason}
+        return tables.TableEntry(v, 1.0, 1.0, (0.5,) * 10, {
+            "passed": True, "runs": 4, "runs_passed": runs_passed, "best_fitness": 2.9, **check})
+
+    s = {"speed": [1.0, 3.0, 5.0], "threshold": 2.4}
+    checked = {"table": tables.ParamTable((entry(1.0, "swing_foot", 4), entry(3.0, "ok", 4),
+                                           entry(5.0, "fell", 1))),
+               "best-table": tables.ParamTable((entry(1.0, "ok", 4), entry(3.0, "ok", 4),
+                                                entry(5.0, "fell", 1)))}
+    text = evolve.summary_text(checked, RunFolder(tmp_path), s)
+    rows = [x for x in text.splitlines() if x.split("|")[0].strip() in ("1", "3", "5")]
+    assert "(swing_foot)" in rows[0] and rows[0].rstrip().endswith("(ok)")
+    # 5 cm/s: one passing run, so its median is that run's gait: no note for it
+    assert "note: the median gait of 1 cm/s fails its check" in text
 
 
 def config_handed_to_campaign(monkeypatch, backend: str, argv: list[str]) -> dict:

@@ -350,18 +350,17 @@ def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: di
              "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check (cm/s, "
              "fitness): table | best-table"]
     median, best = checked["table"], checked["best-table"]
-    evolved = [v for v in median.speeds if v in s["speed"]]
-    failing = []
-    for v in evolved:
+    failing, unpassed = [], False
+    for v in (v for v in median.speeds if v in s["speed"]):
         e = median.entry(v)
         x = {**e.extra, **e.extra.get("feedback_search", {})}
         lines.append(f"{v:12g} | {x['best_fitness']:12.3f} | {'yes' if x['passed'] else 'NO':6} "
                      f"| {x['runs_passed']:>4}/{x['runs']:<6} | {check(e):27} | "
                      f"{check(best.entry(v))}")
+        unpassed |= not x["passed"]
         if e.extra["check_reason_c_mujoco"] != "ok" and x["runs_passed"] > 1:
             failing.append(f"{v:g}")
-    if not all({**e.extra, **e.extra.get("feedback_search", {})}["passed"]
-               for e in map(median.entry, evolved)):
+    if unpassed:
         lines.append(f"note: no GA run reached the threshold {s['threshold']:g} for the speeds "
                      "marked NO; their entries are the best run's parameters")
     if failing:

@@ -42,7 +42,7 @@ import sys
 import jax
 
 from mjx_cpg import cli, fitness, multihost, provenance, tables
-from mjx_cpg.campaign import TABLES, Campaign, ga_config, objective_of, world_of, write_table
+from mjx_cpg.campaign import Campaign, ga_config, objective_of, world_of, write_table
 from mjx_cpg.runfolder import SCHEMA, RunFolder
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
@@ -289,13 +289,13 @@ def resolve_backend(name: str) -> str:
 # Main
 
 
-def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict, name: str = "table",
-                     done: dict | None = None) -> tables.ParamTable:
-    """Walk each evolved entry once in C MuJoCo for the evaluation duration (what `evaluate`
-    measures; a feedback search's entries in closed loop with their gains, on flat ground),
-    record the result in the table, and render the first `video_seconds` of it (`name`'s walk
-    of a speed in `walk_v<speed>.mp4`, `best-table`'s in `best-walk_v<speed>.mp4`). `done`
-    holds the checks already made, by entry: a gait in two tables is walked once."""
+def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: dict
+                     ) -> dict[str, tables.ParamTable]:
+    """Walk each evolved entry of each table (campaign.TABLES, by name) once in C MuJoCo for
+    the evaluation duration (what `evaluate` measures; a feedback search's entries in closed
+    loop with their gains, on flat ground), record the result in the table, and render the
+    first `video_seconds` of it (`table`'s walk of a speed in `walk_v<speed>.mp4`,
+    `best-table`'s in `best-walk_v<speed>.mp4`). A gait in both tables is walked once."""
     from mjx_cpg import controller, feedback, metrics, robot, rollout, video
 
     terrain, slope = world_of(s)
@@ -304,39 +304,37 @@ def check_and_render(folder: RunFolder, table: tables.ParamTable, s: dict, name:
     m = robot.load_model(terrain=terrain, imu=switches.needs_imu)
     idx = robot.RobotIndex.resolve(m)
     scenario = rollout.Scenario(duration=s["duration"], terrain=terrain, feedback=switches)
-    entries, done = [], {} if done is None else done
-    prefix = "" if name == "table" else name.removesuffix("table")
-    for e in table.entries:
-        if e.speed_cm_s not in s["speed"]:
-            entries.append(e)
-            continue
+    done = {}  # the checks made, by gait
+
+    def check(e: tables.TableEntry, prefix: str) -> dict:
         key = json.dumps([e.speed_cm_s, e.K_f, e.xi, e.genes, e.extra.get("feedback")],
                          sort_keys=True)
         if key in done:
-            entries.append(dataclasses.replace(e, extra={**e.extra, **done[key]}))
-            continue
+            return done[key]
         ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope,
                                           gains=feedback.entry_gains(e))
         acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
-        qpos = rec.qpos
         fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
         q = metrics.summary(acc, s["duration"])
-        check = {"check_fitness_c_mujoco": float(fit),
-                 "check_reason_c_mujoco": fitness.REASONS[int(code)],
-                 "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
-                 "check_fell_c_mujoco": q["fell"]}
+        out = done[key] = {"check_fitness_c_mujoco": float(fit),
+                           "check_reason_c_mujoco": fitness.REASONS[int(code)],
+                           "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
+                           "check_fell_c_mujoco": q["fell"]}
         if s["video_seconds"] > 0:
             mp4 = f"{prefix}walk_v{e.speed_cm_s:g}.mp4"
             n = int(round(min(s["video_seconds"], s["duration"]) / scenario.control_dt))
             try:
-                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / mp4,
+                video.write_video(m, rec.qpos[:n], scenario.control_dt, folder.path / mp4,
                                   slope_deg=slope)
-                check["video"] = mp4
+                out["video"] = mp4
             except cli.UserError as err:  # no OpenGL here: the table is what matters
                 print(f"note: no video ({err})", file=sys.stderr)
-        done[key] = check
-        entries.append(dataclasses.replace(e, extra={**e.extra, **check}))
-    return dataclasses.replace(table, entries=tuple(entries))
+        return out
+
+    return {name: dataclasses.replace(table, entries=tuple(
+                dataclasses.replace(e, extra={**e.extra, **check(e, name.removesuffix("table"))})
+                if e.speed_cm_s in s["speed"] else e for e in table.entries))
+            for name, table in made.items()}
 
 
 def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: dict) -> str:
@@ -434,10 +432,9 @@ def main(argv: list[str] | None = None) -> int:
                     devices=args.devices).run()
     if not folder.writer:
         return 0
-    checked, done = {}, {}
-    for name in TABLES:
-        checked[name] = check_and_render(folder, made[name], config["settings"], name, done)
-        write_table(folder, checked[name], name)
+    checked = check_and_render(folder, made, config["settings"])
+    for name, table in checked.items():
+        write_table(folder, table, name)
     print(summary_text(checked, folder, config["settings"]))
     return 0
 

@@ -221,7 +221,7 @@ class Campaign:
     def tables(self, done: dict) -> dict[str, tables.ParamTable]:
         return {name: self.table(done, best) for name, best in TABLES.items()}
 
-    def table(self, done: dict, best: bool = False) -> tables.ParamTable:
+    def table(self, done: dict, best: bool) -> tables.ParamTable:
         """The evolved entries (`best`: table_entry's); a feedback search: the whole input
         table, the searched entries given their gains."""
         entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
@@ -272,7 +272,8 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj, best: bool = False
     return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
 
 
-def write_table(folder: RunFolder, table: tables.ParamTable, name: str = "table") -> None:
+def write_table(folder: RunFolder, table: tables.ParamTable, name: str) -> None:
+    """`name`.json and `name`.csv (a TABLES name), each replaced at once."""
     folder.write_json(f"{name}.json", tables.to_json(table))
     folder.write_file(f"{name}.csv", lambda path: tables.write_csv(table, path))
 

@@ -362,9 +362,9 @@ def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: di
         lines.append(f"note: no GA run reached the threshold {s['threshold']:g} for the speeds "
                      "marked NO; their entries are the best run's parameters")
     if failing:
-        lines.append(f"note: the median gait of {', '.join(failing)} cm/s fails its check: the "
-                     "median of different runs' gaits need not walk; best-table holds gaits a "
-                     "run walked")
+        lines.append(f"note: the median gait of {', '.join(failing)} cm/s fails its check (a "
+                     "median of different runs' gaits need not walk); best-table's check is "
+                     "beside it")
     lines.append(f"tables: {folder.path / 'table.json'} (the paper's Table VII: medians of the "
                  "passing runs) and best-table.json (each speed's best run), with .csv")
     return "\n".join(lines)

@@ -73,6 +73,10 @@ class Campaign:
         self.obj = objective_of(self.s)
         self.cfg = ga_config(self.s, self.obj)
         self.ev = _evaluator(self.obj.scenario(), self.impl, self.s["chunk"], devices)
+        # a closed-loop search measures each genome's lean first (objectives.ClosedLoop)
+        self.calibrator = (_evaluator(objectives.calibration_scenario(), self.impl,
+                                      self.s["chunk"], devices)
+                           if hasattr(self.obj, "calibration") else None)
         self.ask, self.tell = objectives.steps(self.obj, self.cfg)
         self.quiet = quiet
         self.root = jax.random.key(self.s["seed"])
@@ -141,10 +145,14 @@ class Campaign:
         t0 = time.perf_counter()
         asked = [self.ask(jax.random.fold_in(r.key, int(r.state.generation) + 1), r.state,
                           r.template) for r in group]
+        leans, compile_s = [None] * len(group), 0.0
+        if self.calibrator is not None:
+            asked, leans = self.calibrate(group, asked)
+            compile_s = self.calibrator.compile_s
         inds = jax.tree.map(lambda *a: jnp.concatenate(a), *[a[1] for a in asked])
         acc, overflow = self.ev.walk(inds, self.compaction)
-        walk = {"seconds": None, "compile_s": self.ev.compile_s, "runs_together": len(group),
-                "simulated_fraction": self.ev.simulated_fraction}
+        walk = {"seconds": None, "compile_s": compile_s + self.ev.compile_s,
+                "runs_together": len(group), "simulated_fraction": self.ev.simulated_fraction}
         told = []
         for i, (run, (genes, _)) in enumerate(zip(group, asked)):
             part = slice(i * self.robots, (i + 1) * self.robots)
@@ -153,14 +161,26 @@ class Campaign:
             told.append(scores)
         jax.block_until_ready([r.state for r in group])
         walk["seconds"] = time.perf_counter() - t0
-        for run, scores in zip(group, told):
-            record = self.log_record(run, scores, walk)
+        for run, scores, lean in zip(group, told, leans):
+            record = self.log_record(run, scores, walk, lean)
             self.folder.append_line("log.jsonl", record)
             run.checkpoints.save(run.state)
             bar.set_postfix_str(f"best {record['best_so_far']:.3f} ({run.speed:g} cm/s), "
                                 f"{walk['seconds']:.1f} s/generation of {len(group)} run(s)",
                                 refresh=False)
             bar.update(1)
+
+    def calibrate(self, group: list[GARun], asked: list) -> tuple[list, list]:
+        """Each genome's gait walked open loop on flat ground, all runs of the group in one
+        call; its lean becomes its robots' posture reference. Returns (asked, leans (P,) per
+        run)."""
+        cal = [self.obj.calibration(r.template, genes) for r, (genes, _) in zip(group, asked)]
+        acc, _ = self.calibrator.walk(jax.tree.map(lambda *a: jnp.concatenate(a), *cal))
+        lean = np.asarray(objectives.gait_lean(acc))
+        p = self.cfg.population
+        leans = [lean[i * p:(i + 1) * p] for i in range(len(group))]
+        return [(genes, self.obj.with_reference(inds, x)) for (genes, inds), x
+                in zip(asked, leans)], leans
 
     def finish(self, run: GARun, bar) -> dict:
         """The runs.jsonl line of a run that stopped."""
@@ -175,7 +195,7 @@ class Campaign:
         self.folder.append_line("runs.jsonl", out)
         return out
 
-    def log_record(self, run: GARun, scores, walk: dict) -> dict:
+    def log_record(self, run: GARun, scores, walk: dict, lean=None) -> dict:
         from mjx_cpg import metrics
 
         f = np.asarray(scores.fitness)
@@ -198,6 +218,7 @@ class Campaign:
             "genes_of_best": dict(zip(self.obj.gene_names,
                                       map(float, np.asarray(state.population)[i]))),
             "reasons": {name: int(n) for name, n in zip(fitness.REASONS, reasons)},
+            **({} if lean is None else {"theta_ref_of_best": float(lean[i])}),
             **walk,
             "robot_seconds_per_second": (walk["runs_together"] * self.robots
                                          * self.s["duration"] / walked),
@@ -261,6 +282,14 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj, best: bool = False
              "best_fitness": max(r["best_fitness"] for r in runs),
              "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
                                           if passed else None)}
+    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
+    if obj.name == "closed-loop":
+        gait_genes = tuple(map(float, genes[:len(tables.GENES)]))
+        lean = objectives.measured_lean(gait_genes, xi, k_f)
+        search = {"worlds": list(s["worlds"]), "cases": obj.cases,
+                  "controllers": list(obj.switches.names()), "seeded_from": s["table"]}
+        return tables.TableEntry(speed, k_f, xi, gait_genes, {
+            **extra, "feedback": obj.gains_json(genes, lean), "closed_loop_search": search})
     if obj.name == "feedback":
         e = obj.table.entry(speed)
         search = {"worlds": list(s["worlds"]), "cases": obj.cases, "controllers":
@@ -268,7 +297,6 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj, best: bool = False
         kept = {k: v for k, v in e.extra.items() if k != "feedback_worlds"}
         return dataclasses.replace(e, extra={**kept, "feedback": obj.gains_json(genes),
                                              "feedback_search": search})
-    k_f, xi = tables.kf_xi_for_speed(speed, bool(s["extrapolate"]))
     return tables.TableEntry(speed, k_f, xi, tuple(map(float, genes)), extra)
 
 

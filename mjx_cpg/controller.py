@@ -103,11 +103,16 @@ def tick(ind: Individual, st: State, s: Sensors, t, idx: RobotIndex, sw: feedbac
          dt: float, ramp_s: float):
     """One control tick: (new State, controls in actuator order, Trace)."""
     p = ind.gait
-    fb, fx = feedback.update(sw, st.feedback, s, ind.gains, p.bias1, p.xi, t, dt)
+    ramp = jnp.clip(t / ramp_s, 0.0, 1.0)
+    fb, fx = feedback.update(sw, st.feedback, s, ind.gains, p.bias1, p.xi,
+                             cpg.phase_deg(st.cpg), t, ramp, jnp.where(t < ramp_s, 1 / ramp_s, 0.0),
+                             dt)
     c = feedback.apply_reset(st.cpg, fx)
     p = dataclasses.replace(p, bias1=fx.bias1, xi=fx.xi, k5=p.k5 if sw.turn else 0.0)
-    stand = jnp.asarray(idx.stand_ctrl, jnp.result_type(p.a))
-    ramp = jnp.clip(t / ramp_s, 0.0, 1.0)
+    # the stand pose carries the posture loop's correction of the hip pitch, as bias1 does
+    # the gait's (eq. (3)): it acts from the first tick, and the ramp blends like with like
+    stand = jnp.asarray(idx.stand_ctrl, jnp.result_type(p.a)) + fx.stand_hip_pitch * jnp.asarray(
+        idx.hip_pitch_mask, jnp.result_type(p.a))
     tgt = idx.ctrl_from_targets(gait.targets(p, c.y))
     ctrl = stand + ramp * (tgt - stand)
     accel = s.accel if s.accel is not None else jnp.zeros(3, s.fsr.dtype)

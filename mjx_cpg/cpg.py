@@ -75,6 +75,19 @@ def state_at_phase(phase_deg) -> CPGState:
     return CPGState(u=s[:4], v=s[4:])
 
 
+def _angle_deg(u) -> jax.Array:
+    return jnp.rad2deg(jnp.arctan2(u[..., 1] - u[..., 3], u[..., 0] - u[..., 2]))
+
+
+def phase_deg(state: CPGState) -> jax.Array:
+    """The CPG's phase (degrees after the peak of y1, as state_at_phase's) read off its state:
+    the angle of (u1 - u3, u2 - u4), which turns once a cycle, monotonically on the limit
+    cycle, zero at the cycle's start. Off the cycle (feedback inputs, a reset) it still turns
+    once a cycle: what the push detector's template needs (feedback.py)."""
+    start = _angle_deg(jnp.asarray(LIMIT_CYCLE_START[:4]))
+    return jnp.mod(_angle_deg(state.u) - start, 360.0)
+
+
 def derivative(state: CPGState, k_f, f) -> CPGState:
     """Right-hand side of eq. (1)-(2); f is the feedback input (4,) (zero in open loop)."""
     y = state.y

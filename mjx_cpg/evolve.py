@@ -11,7 +11,10 @@ parameters (the paper's Table VII procedure), and best-table holds each speed's 
 written with `"passed": false`.
 `--evolve feedback` searches a table gait's feedback gains instead, each gain set scored over the
 scenario set `--worlds` in the same batched walk (objectives.py); the table written is the input
-table with the searched entries' `feedback` blocks.
+table with the searched entries' `feedback` blocks. `--evolve closed-loop` (or `--closed-loop`)
+evolves gait and gains together, each genome walked with its feedback in every world of
+`--worlds` (default the closed-loop set: flat, slopes, the workspace, pushes, bodies): the table
+holds each speed's gait with its `feedback` block, one set of gains for every world.
 
 Everything goes into a run folder, written as it happens so a killed run loses at most the
 generation in flight (runfolder.py): config.json, log.jsonl (one line per generation of each GA
@@ -59,6 +62,10 @@ OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", 
               "segment": 0.0}  # what a run folder from before these options walked with
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
+CLOSED_LOOP_POPULATION = 400  # genomes per generation of --evolve closed-loop: x 28 cases (the
+#                               default set) 11,200 walks
+CLOSED_LOOP_THRESHOLD = 4.2  # of 5.0: 2.4 on flat ground and 90 % survival and progress elsewhere
+SEARCHES = ("feedback", "closed-loop")  # --evolve kinds that walk a world set with feedback
 
 
 def parser() -> argparse.ArgumentParser:
@@ -72,13 +79,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, nargs="+", metavar="V",
                    help="walking speed(s) in cm/s, within Table IV's 1..9 (e.g. --speed 1 3 5 7 9 "
                         "for the whole table). Required unless --resume")
-    p.add_argument("--evolve", choices=("gait", "feedback"),
+    p.add_argument("--evolve", choices=("gait", *SEARCHES),
                    help="what the GA searches: 'gait' (default: the ten gait genes, the paper's "
-                        "optimisation) or 'feedback' (the feedback gains of a table's gait for "
-                        "--speed, each scored over the scenario set --worlds)")
+                        "optimisation), 'feedback' (the feedback gains of a table's gait for "
+                        "--speed, each scored over the scenario set --worlds) or 'closed-loop' "
+                        "(gait genes and feedback gains in one genome, each genome walked with "
+                        "its feedback in every world of --worlds)")
+    p.add_argument("--closed-loop", action="store_true", default=None,
+                   help="the same as --evolve closed-loop")
     p.add_argument("--population", type=int,
-                   help=f"individuals per generation (default 12000 gaits, or "
-                        f"{FEEDBACK_POPULATION} gain sets with --evolve feedback; >= 4)")
+                   help=f"individuals per generation (default 12000 gaits, "
+                        f"{FEEDBACK_POPULATION} gain sets with --evolve feedback, "
+                        f"{CLOSED_LOOP_POPULATION} genomes with --evolve closed-loop; >= 4)")
     p.add_argument("--generations", type=int,
                    help="generation limit per GA run (default 8, the paper's)")
     p.add_argument("--patience", type=int,
@@ -96,7 +108,9 @@ def parser() -> argparse.ArgumentParser:
                         "--generations, --threshold and --evolve")
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
-                        "best possible 3.0; with --evolve feedback of 4.0)")
+                        "best possible 3.0; with --evolve feedback of 4.0; with --evolve "
+                        f"closed-loop {CLOSED_LOOP_THRESHOLD:g} of 5.0: eq. (3) on flat ground "
+                        "plus survival and progress elsewhere)")
     p.add_argument("--seed", type=int, help="random seed; same seed and library versions on a CPU: "
                                             "same table (on a GPU float rounding can differ "
                                             "from run to run) (default 0)")
@@ -124,16 +138,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--world", metavar="WORLD",
                    help="evolve on this world: flat (default), slope:DEG (a uniform slope, + = "
                         "ascent, within +/-30 degrees) or workspace (the paper's Fig. 3)")
-    f = p.add_argument_group("--evolve feedback")
+    f = p.add_argument_group("--evolve feedback and --evolve closed-loop")
     f.add_argument("--table", metavar="TABLE",
-                   help="the gaits whose gains are searched: a .json/.csv table, a run folder's "
+                   help="the gaits whose gains are searched (closed-loop: whose gait and gains "
+                        "seed the first population): a .json/.csv table, a run folder's "
                         "table.json, or 'paper' (default)")
     f.add_argument("--worlds", nargs="*", metavar="W",
-                   help="the scenario set each gain set is scored on, walked in one batched "
+                   help="the scenario set each individual is scored on, walked in one batched "
                         "call: any of flat, slope:DEG, workspace, push:F,D,AZ,WHEN (a head push; "
                         "push:paper), body:N (N bodies with link masses +/-10 %% and sole "
-                        "friction 0.6-1.2), search (default: 34 cases of all of these) or quick "
-                        "(6 cases, CPU-sized)")
+                        "friction 0.6-1.2), search (the feedback search's default: 34 cases of "
+                        "all of these), closed-loop (the closed-loop search's default: 28 "
+                        "cases; it needs flat) or quick (6 cases, CPU-sized)")
     f.add_argument("--feedback", metavar="LIST",
                    help="controllers that run: 'all' (default) or a comma-separated list of "
                         "posture, stepping, stride, turn, reset")
@@ -174,12 +190,18 @@ def settings_from_args(args) -> dict:
     if args.resume:
         if args.paper:
             given["paper"] = True
+        if args.closed_loop:
+            given["closed_loop"] = True
         if given:
             names = ", ".join("--" + k.replace("_", "-") for k in given)
             raise cli.UserError(f"--resume takes its settings from the run folder; drop {names}")
         if args.out:
             raise cli.UserError("--resume continues RUN_DIR itself; drop --out")
         return {}
+    if args.closed_loop:
+        if given.get("evolve", "closed-loop") != "closed-loop":
+            raise cli.UserError("--closed-loop is --evolve closed-loop; drop one of them")
+        given["evolve"] = "closed-loop"
     if args.paper:
         clash = [k for k in ("speed", "repeats", "population", "duration", "generations",
                              "threshold", "evolve") if k in given]
@@ -193,9 +215,16 @@ def settings_from_args(args) -> dict:
     unused = [k for k in ("table", "worlds", "feedback") if k in given]
     if s["evolve"] == "gait" and unused:
         names = ", ".join("--" + k for k in unused)
-        raise cli.UserError(f"{names}: for --evolve feedback only")
-    if s["evolve"] == "feedback":
+        raise cli.UserError(f"{names}: for --evolve feedback or closed-loop only")
+    if s["evolve"] == "closed-loop":
         if "population" not in given:
+            s["population"] = CLOSED_LOOP_POPULATION
+        if "worlds" not in given:
+            s["worlds"] = ["closed-loop"]
+        if "threshold" not in given:
+            s["threshold"] = CLOSED_LOOP_THRESHOLD
+    if s["evolve"] in SEARCHES:
+        if s["evolve"] == "feedback" and "population" not in given:
             s["population"] = FEEDBACK_POPULATION
         if s["table"] not in ("paper", "fitted"):  # a resume elsewhere finds the same table
             s["table"] = str(pathlib.Path(s["table"]).resolve())
@@ -204,7 +233,7 @@ def settings_from_args(args) -> dict:
 
 
 def check_settings(s: dict) -> None:
-    if s["evolve"] == "feedback":
+    if s["evolve"] in SEARCHES:
         check_feedback_settings(s)
     else:
         for v in s["speed"]:
@@ -270,7 +299,12 @@ def check_feedback_settings(s: dict) -> None:
                                     f"world '{case.name}' can be over ({end:.2f} s for the "
                                     f"{v:g} cm/s gait)")
     if s["world"] != "flat":
-        raise cli.UserError("--evolve feedback walks the --worlds set; drop --world")
+        raise cli.UserError(f"--evolve {s['evolve']} walks the --worlds set; drop --world")
+    if s["evolve"] == "closed-loop":
+        try:
+            objective_of(s)
+        except ValueError as e:
+            raise cli.UserError(f"--worlds: {e}") from None
 
 
 def resolve_backend(name: str) -> str:
@@ -299,7 +333,7 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     from mjx_cpg import controller, feedback, metrics, robot, rollout, video
 
     terrain, slope = world_of(s)
-    switches = (feedback.Switches.parse(s["feedback"]) if s["evolve"] == "feedback"
+    switches = (feedback.Switches.parse(s["feedback"]) if s["evolve"] in SEARCHES
                 else feedback.Switches())
     m = robot.load_model(terrain=terrain, imu=switches.needs_imu)
     idx = robot.RobotIndex.resolve(m)
@@ -416,7 +450,7 @@ def main(argv: list[str] | None = None) -> int:
                       .isoformat(timespec="seconds"),
                       "commit": provenance.commit(), "versions": provenance.versions()}
             obj = objective_of(settings)
-            if obj.name == "feedback":  # the cases as walked, checked again on --resume
+            if obj.name in SEARCHES:  # the cases as walked, checked again on --resume
                 config["cases"] = list(obj.set.names)
             folder.write_json("config.json", config)
         return str(folder.path), config

@@ -13,6 +13,21 @@ Attitude estimate (theta_hat, roll_hat): a complementary filter. The gyro's Eule
 integrated each tick and blended with the accelerometer's tilt (the direction of the measured
 specific force) with time constant ATTITUDE_TAU_S: the gyro carries the fast motion, the
 accelerometer removes drift; walking accelerations (about 1 m/s^2) average out over the second.
+While the robot still stands (t < ATTITUDE_TAU_S) the time constant is t itself (at least
+ATTITUDE_START_TAU_S): the accelerometer of a standing robot is its tilt, so a robot set down
+on a slope knows it within a few ticks, not a few seconds.
+
+Centred on the gait (docs/design.md, "Closed loop"): on flat ground without disturbance every
+controller leaves the open-loop walk as it is.
+* Posture: theta_ref is the gait's own lean (a table entry's gains carry the one measured from
+  its open-loop walk on flat ground, `metrics` "mean_lean"); the reference blends from the
+  stand pose's lean (the t = 0 reading, on flat ground: rollout.FIRST_READING) into theta_ref
+  over the gait's ramp, as the joints do, and the correction acts from the first tick on the
+  stand pose's hip pitch too, so a robot standing on a slope leans into it before it walks.
+* Push detection: the levelled horizontal acceleration is compared with what the gait did at the
+  same CPG phase, a template over PUSH_TEMPLATE_BINS phase bins learnt online (least squares,
+  rate PUSH_TEMPLATE_RATE a tick), so the walk's own rhythm, a slope or a ramp read near zero
+  and a push stands out. The template stops learning from a detection until the cooldown ends.
 """
 
 from __future__ import annotations
@@ -31,8 +46,11 @@ from mjx_cpg.world import world_name
 
 CONTROLLERS = ("posture", "stepping", "stride", "turn", "reset")
 ATTITUDE_TAU_S = 1.0  # complementary filter: accelerometer weight dt / (tau + dt) per tick
-BASELINE_TAU_S = 0.5  # the accelerometer's walking baseline for push detection (moving average)
-RESET_ARMED_AFTER_S = 2.0  # no push is detected before this (the gait and baseline settle)
+ATTITUDE_START_TAU_S = 0.03  # its time constant at the first ticks (module docstring)
+PUSH_TEMPLATE_BINS = 32  # phase bins of the walking acceleration template (11.25 degrees each)
+PUSH_TEMPLATE_RATE = 0.2  # its learning rate per tick
+RESET_ARMED_AFTER_S = 4.0  # no push is detected before this (the gait ramps in over 1 s and
+#                            the template learns over two cycles or more)
 PUSH_DIRECTIONS = ("front", "left", "back", "right")  # sectors of the estimated push azimuth
 BIAS1_RANGE = (-1.7, 0.5)
 GRAVITY = 9.81  # Table VI: the posture loop keeps bias1 inside the GA's box
@@ -79,12 +97,12 @@ class Gains:
 
     k1: jax.Array  # posture, proportional: rad of bias1 per rad of pitch error
     k2: jax.Array  # posture, derivative: rad of bias1 per rad/s
-    theta_ref: jax.Array  # posture: reference trunk pitch, rad (0 = upright)
+    theta_ref: jax.Array  # posture: reference trunk pitch, rad (0 = upright): the gait's lean
     k3: jax.Array  # stepping: neuron input per N of load difference
     k4: jax.Array  # stride: xi per cm of sagittal margin
     kappa_cm: jax.Array  # stride: margin below which the stride shrinks (paper: 3 cm)
     reset_delay_s: jax.Array  # phase resetting: detection -> reset (paper: 40 ms)
-    reset_threshold: jax.Array  # m/s^2 of horizontal acceleration above the walking baseline
+    reset_threshold: jax.Array  # m/s^2 of horizontal acceleration off the gait's at that phase
     reset_cooldown_s: jax.Array  # no new detection for this long after one
     reset_phase_deg: jax.Array  # (4,) target phase for a push from the front, left, back, right
 
@@ -211,6 +229,16 @@ GAIN_GENES = (
     *((f"reset_phase_{d}", 0.0, 360.0) for d in PUSH_DIRECTIONS),
 )
 GAIN_GENE_NAMES = tuple(name for name, _, _ in GAIN_GENES)
+# The gains of the closed-loop search (`evolve --evolve closed-loop`, gait and gains in one
+# genome): theta_ref is not searched but measured, the gait's own lean (module docstring); k2
+# may take either sign (the derivative acts through the hip servos' lag); the detection
+# threshold's box spans the phase-locked signal's range (walking 2-4 m/s^2, the paper's push 5-8
+# within 50 ms, docs/design.md).
+CLOSED_LOOP_GAIN_GENES = (
+    ("k1", -1.5, 0.0), ("k2", -0.1, 0.05), ("k3", 0.0, 0.002), ("k4", 0.0, 1.5),
+    ("kappa_cm", -1.0, 5.0), ("reset_delay_s", 0.0, 0.1), ("reset_threshold", 3.0, 15.0),
+    *((f"reset_phase_{d}", 0.0, 360.0) for d in PUSH_DIRECTIONS),
+)
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
 # negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
 NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}
@@ -226,10 +254,10 @@ def neutral_where_off(g: Gains, sw: Switches) -> Gains:
     return dataclasses.replace(g, **{k: jnp.full_like(getattr(g, k), v) for k, v in off.items()})
 
 
-def gains_from_genes(genes: jax.Array) -> Gains:
-    """Gains (batch shape of genes[..., 0]) from genes (..., len(GAIN_GENES)); fields not
-    searched at their defaults."""
-    col = {name: genes[..., i] for i, name in enumerate(GAIN_GENE_NAMES)}
+def gains_from_genes(genes: jax.Array, names: tuple[str, ...] = GAIN_GENE_NAMES) -> Gains:
+    """Gains (batch shape of genes[..., 0]) from genes (..., len(names)), gene i being gain
+    names[i] (default: the gains search's, GAIN_GENES); fields not searched at their defaults."""
+    col = {name: genes[..., i] for i, name in enumerate(names)}
     phases = jnp.stack([col.pop(f"reset_phase_{d}") for d in PUSH_DIRECTIONS], -1)
     batch = genes.shape[:-1]
     fixed = gains()
@@ -238,12 +266,13 @@ def gains_from_genes(genes: jax.Array) -> Gains:
     return Gains(**values, reset_phase_deg=phases)
 
 
-def genes_from_gains(g: Gains) -> jax.Array:
-    """The search's genes (len(GAIN_GENES),) of one set of gains (clipped into the box)."""
+def genes_from_gains(g: Gains, genes: tuple = GAIN_GENES) -> jax.Array:
+    """A search's genes (len(genes),) of one set of gains, clipped into its box (`genes`: (name,
+    low, high) of each, default GAIN_GENES)."""
     phase = dict(zip(PUSH_DIRECTIONS, jnp.asarray(g.reset_phase_deg) % 360.0))
     values = [phase[n.removeprefix("reset_phase_")] if n.startswith("reset_phase_")
-              else getattr(g, n) for n in GAIN_GENE_NAMES]
-    low, high = zip(*((lo, hi) for _, lo, hi in GAIN_GENES))
+              else getattr(g, n) for n, _, _ in genes]
+    low, high = zip(*((lo, hi) for _, lo, hi in genes))
     return jnp.clip(jnp.stack([jnp.asarray(v, jnp.float32) for v in values]),
                     jnp.asarray(low), jnp.asarray(high))
 
@@ -255,11 +284,13 @@ class State:
 
     pitch: jax.Array  # theta_hat, rad
     roll: jax.Array  # rad
-    pitch_error: jax.Array  # theta_ref - theta_hat at the last tick (for the derivative)
-    accel_base: jax.Array  # (3,) moving average of the levelled linear acceleration
+    stand_pitch: jax.Array  # theta_hat at t = 0: the stand pose's lean on flat ground
+    accel_template: jax.Array  # (PUSH_TEMPLATE_BINS, 2) the gait's horizontal acceleration
+    #                            by CPG phase (levelled, m/s^2)
     reset_at: jax.Array  # time a pending reset is due (s), +inf if none
     reset_target: jax.Array  # its target phase (deg)
     quiet_until: jax.Array  # no detection before this time (s)
+    learn_from: jax.Array  # the template learns from this time on (s)
     resets: jax.Array  # resets done (int)
 
 
@@ -274,28 +305,37 @@ def init(s: Sensors, g: Gains) -> State:
     dtype = s.fsr.dtype
     if s.accel is None:
         pitch = roll = jnp.zeros((), dtype)
-        base = jnp.zeros(3, dtype)
     else:
         pitch, roll = tilt_from_accel(s.accel)
-        base = linear_acceleration(s.accel, pitch, roll)
-    inf = jnp.asarray(jnp.inf, dtype)
-    return State(pitch=pitch, roll=roll, pitch_error=g.theta_ref - pitch, accel_base=base,
-                 reset_at=inf, reset_target=jnp.zeros((), dtype),
-                 quiet_until=jnp.asarray(RESET_ARMED_AFTER_S, dtype),
-                 resets=jnp.zeros((), jnp.int32))
+    inf, zero = jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype)
+    return State(pitch=pitch, roll=roll, stand_pitch=pitch,
+                 accel_template=jnp.zeros((PUSH_TEMPLATE_BINS, 2), dtype), reset_at=inf,
+                 reset_target=zero, quiet_until=jnp.asarray(RESET_ARMED_AFTER_S, dtype),
+                 learn_from=zero, resets=jnp.zeros((), jnp.int32))
 
 
-def estimate_attitude(st: State, s: Sensors, dt: float) -> tuple[jax.Array, jax.Array]:
-    """Complementary filter: gyro Euler rates integrated, pulled towards the accelerometer tilt."""
+def estimate_attitude(st: State, s: Sensors, t, dt: float
+                      ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Complementary filter: gyro Euler rates integrated, pulled towards the accelerometer tilt
+    (faster while the robot stands: module docstring). Returns (pitch, roll, the gyro's pitch
+    rate)."""
     wx, wy, wz = s.gyro[0], s.gyro[1], s.gyro[2]
     sr, cr = jnp.sin(st.roll), jnp.cos(st.roll)
     roll_rate = wx + (wy * sr + wz * cr) * jnp.tan(st.pitch)
     pitch_rate = wy * cr - wz * sr
     pitch_a, roll_a = tilt_from_accel(s.accel)
-    w = dt / (ATTITUDE_TAU_S + dt)
+    w = dt / (jnp.clip(t, ATTITUDE_START_TAU_S, ATTITUDE_TAU_S) + dt)
     pitch = (1 - w) * (st.pitch + dt * pitch_rate) + w * pitch_a
     roll = (1 - w) * (st.roll + dt * roll_rate) + w * roll_a
-    return pitch, roll
+    return pitch, roll, pitch_rate
+
+
+def posture_reference(st: State, g: Gains, ramp, ramp_rate):
+    """The posture loop's reference theta and its rate at a point `ramp` (0..1) of the gait's
+    ramp, which moves at `ramp_rate` (1/s): the stand pose's lean blended into the gait's
+    (theta_ref), as the joints blend (module docstring)."""
+    return st.stand_pitch + ramp * (g.theta_ref - st.stand_pitch), ramp_rate * (
+        g.theta_ref - st.stand_pitch)
 
 
 def posture_bias1(bias1_0, g: Gains, error, error_rate):
@@ -335,8 +375,8 @@ def stride_xi(xi_0, g: Gains, mu_x_cm):
 
 
 def push_direction(deviation: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(azimuth deg in the torso's floor plane, sector index into PUSH_DIRECTIONS) of an
-    acceleration deviation (3,): 0 = forward, 90 = left."""
+    """(azimuth deg in the torso's floor plane, sector index into PUSH_DIRECTIONS) of a
+    horizontal acceleration deviation (2,): 0 = forward, 90 = left."""
     az = jnp.rad2deg(jnp.arctan2(deviation[1], deviation[0]))
     sector = jnp.mod(jnp.round(az / 90.0), 4).astype(jnp.int32)
     return az, sector
@@ -349,10 +389,28 @@ def linear_acceleration(accel: jax.Array, pitch, roll) -> jax.Array:
     return levelled(accel[None], pitch, roll)[0] - jnp.asarray([0.0, 0.0, GRAVITY], accel.dtype)
 
 
-def detect_push(st: State, lin_acc: jax.Array, g: Gains, t):
-    """II.E: a push is a rise of the horizontal acceleration above its walking baseline by more
-    than reset_threshold. Returns (detected, rise (m/s^2), deviation (3,))."""
-    dev = lin_acc - st.accel_base
+def template_weights(phase_deg) -> tuple[jax.Array, jax.Array]:
+    """(bin indices (2,), weights (2,)): linear interpolation between the two template bins
+    around a CPG phase (bin k sits at k * 360 / PUSH_TEMPLATE_BINS degrees)."""
+    x = jnp.mod(phase_deg, 360.0) / 360.0 * PUSH_TEMPLATE_BINS
+    i = jnp.floor(x).astype(jnp.int32) % PUSH_TEMPLATE_BINS
+    w = x - jnp.floor(x)
+    return jnp.stack([i, (i + 1) % PUSH_TEMPLATE_BINS]), jnp.stack([1 - w, w])
+
+
+def learn_template(template: jax.Array, phase_deg, horizontal: jax.Array) -> jax.Array:
+    """One least-mean-squares step of the template towards this tick's horizontal acceleration
+    (2,) at this phase."""
+    bins, w = template_weights(phase_deg)
+    error = horizontal - w @ template[bins]
+    return template.at[bins].add(PUSH_TEMPLATE_RATE * w[:, None] * error[None, :])
+
+
+def detect_push(st: State, lin_acc: jax.Array, phase_deg, g: Gains, t):
+    """II.E: a push is a horizontal acceleration off the gait's own at this CPG phase (the
+    template) by more than reset_threshold. Returns (detected, rise (m/s^2), deviation (2,))."""
+    bins, w = template_weights(phase_deg)
+    dev = lin_acc[:2] - w @ st.accel_template[bins]
     rise = jnp.sqrt(dev[0] ** 2 + dev[1] ** 2)
     armed = (t >= st.quiet_until) & jnp.isinf(st.reset_at)
     return (rise > g.reset_threshold) & armed, rise, dev
@@ -364,51 +422,58 @@ class Effect:
     """What the controllers do to the gait at one tick (and the signals behind it, for traces)."""
 
     bias1: jax.Array
+    stand_hip_pitch: jax.Array  # the posture correction of the stand pose's hip pitch, rad
     xi: jax.Array
     f: jax.Array  # (4,) neuron inputs
     reset_to: jax.Array | None  # CPG phase to jump to now (deg), or None when no reset is built
     reset_now: jax.Array  # bool
     detected: jax.Array  # bool: a push was detected at this tick
-    push_signal: jax.Array  # the horizontal acceleration's rise above its baseline, m/s^2
+    push_signal: jax.Array  # the horizontal acceleration off the gait's at this phase, m/s^2
     mu_x_cm: jax.Array
     f_left: jax.Array
     f_right: jax.Array
 
 
-def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, t, dt: float):
-    """One tick of every enabled controller: (new State, Effect). Disabled controllers leave
-    bias1, xi and f as the open loop has them and cost nothing."""
+def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_deg, t,
+           ramp, ramp_rate, dt: float):
+    """One tick of every enabled controller at CPG phase `phase_deg` and point `ramp` (0..1,
+    moving at `ramp_rate` 1/s) of the gait's ramp: (new State, Effect). Disabled controllers
+    leave bias1, xi and f as the open loop has them and cost nothing. The posture loop's
+    derivative is the reference's rate less the gyro's pitch rate (differencing the estimate
+    would kick while the filter settles on a slope)."""
     f_left, f_right = stability.foot_loads(s.fsr)
-    pitch, roll = (estimate_attitude(st, s, dt) if s.accel is not None
-                   else (st.pitch, st.roll))
-    error = g.theta_ref - pitch
-    bias1 = posture_bias1(bias1_0, g, error, (error - st.pitch_error) / dt) if sw.posture \
-        else bias1_0
+    zero = jnp.zeros((), s.fsr.dtype)
+    pitch, roll, pitch_rate = (estimate_attitude(st, s, t, dt) if s.accel is not None
+                               else (st.pitch, st.roll, zero))
+    ref, ref_rate = posture_reference(st, g, ramp, ramp_rate)
+    error, rate = ref - pitch, ref_rate - pitch_rate
+    bias1 = posture_bias1(bias1_0, g, error, rate) if sw.posture else bias1_0
     mu_x = sagittal_margin_cm(s, pitch, roll)
     xi = stride_xi(xi_0, g, mu_x) if sw.stride else xi_0
     f = stepping_input(g, f_left, f_right) if sw.stepping else jnp.zeros(4, s.fsr.dtype)
-    new = dataclasses.replace(st, pitch=pitch, roll=roll, pitch_error=error)
+    new = dataclasses.replace(st, pitch=pitch, roll=roll)
     detected = reset_now = jnp.asarray(False)
-    reset_to, signal = None, jnp.zeros((), s.fsr.dtype)
+    reset_to, signal = None, zero
     if sw.reset:
         reset_now = t >= st.reset_at - 1e-6  # due at this tick (within float rounding)
         reset_to = st.reset_target
         lin = linear_acceleration(s.accel, pitch, roll)
-        detected, signal, dev = detect_push(st, lin, g, t)
+        detected, signal, dev = detect_push(st, lin, phase_deg, g, t)
         _, sector = push_direction(dev)
-        w = dt / (BASELINE_TAU_S + dt)
+        learning = ~detected & (t >= st.learn_from)
         new = dataclasses.replace(
             new,
-            accel_base=jnp.where(detected | jnp.isfinite(st.reset_at), st.accel_base,
-                                 (1 - w) * st.accel_base + w * lin),
+            accel_template=jnp.where(learning, learn_template(st.accel_template, phase_deg,
+                                                              lin[:2]), st.accel_template),
+            learn_from=jnp.where(detected, t + g.reset_cooldown_s, st.learn_from),
             reset_at=jnp.where(detected, t + g.reset_delay_s,
                                jnp.where(reset_now, jnp.inf, st.reset_at)),
             reset_target=jnp.where(detected, g.reset_phase_deg[sector], st.reset_target),
             quiet_until=jnp.where(detected, t + g.reset_cooldown_s, st.quiet_until),
             resets=st.resets + reset_now.astype(jnp.int32))
-    return new, Effect(bias1=bias1, xi=xi, f=f, reset_to=reset_to, reset_now=reset_now,
-                       detected=detected, push_signal=signal, mu_x_cm=mu_x, f_left=f_left,
-                       f_right=f_right)
+    return new, Effect(bias1=bias1, stand_hip_pitch=bias1 - bias1_0, xi=xi, f=f,
+                       reset_to=reset_to, reset_now=reset_now, detected=detected,
+                       push_signal=signal, mu_x_cm=mu_x, f_left=f_left, f_right=f_right)
 
 
 def apply_reset(state: cpg.CPGState, effect: Effect) -> cpg.CPGState:

@@ -120,3 +120,31 @@ def robust_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float, n
     terms = {"scenario_fitness": scenario_fitness_term(fit),
              "survival": survival_term(standing.reshape(-1, n_cases), duration_s)}
     return terms["scenario_fitness"] + terms["survival"], terms, fit, code
+
+
+# ---------------------------------------------------------------------------------------------
+# Gait and gains evolved together over a world set (`evolve --evolve closed-loop`):
+# docs/design.md, "Closed-loop search".
+
+def progress_term(velocity_cm_s, speed_cm_s):
+    """Mean over scenarios (last axis) of the forward velocity as a fraction of the request,
+    within 0..1: walking on at the asked speed (a fall ends the distance walked)."""
+    return jnp.mean(jnp.clip(velocity_cm_s / speed_cm_s, 0.0, 1.0), axis=-1)
+
+
+def closed_loop_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float,
+                      n_cases: int, flat: int):
+    """(fitness (P,), {term: (P,)}, per-walk reason (P, S)) of P genomes each walked in n_cases
+    worlds (individual-major), case `flat` being flat ground: the paper's fitness there, eq. (3)
+    with both restrictions (the gait the paper asks for), plus survival and progress over the
+    other worlds, where only a fall counts against a walk (the restrictions are the flat walk's,
+    as in the paper's search). At best 5.0."""
+    fit, code, _ = score(m, speed_cm_s, duration_s)
+    fit, code = fit.reshape(-1, n_cases), code.reshape(-1, n_cases)
+    q = metrics_lib.derived(m, duration_s)
+    others = jnp.asarray([s for s in range(n_cases) if s != flat], jnp.int32)
+    standing = jnp.where(m.diverged, 0.0, m.fall_time).reshape(-1, n_cases)[:, others]
+    velocity = jnp.where(m.diverged, 0.0, q["velocity_cm_s"]).reshape(-1, n_cases)[:, others]
+    terms = {"flat_fitness": fit[:, flat], "survival": survival_term(standing, duration_s),
+             "progress": progress_term(jnp.nan_to_num(velocity), speed_cm_s)}
+    return sum(terms.values()), terms, code

@@ -19,6 +19,9 @@ Definitions (the paper leaves them open; fitness.py explains how they are scored
   the circle fitted to the torso's floor path by least squares (Kasa's algebraic fit, from
   running sums), which on less than a turn is poorly conditioned (0.5 m for a 1 m walk that
   drifted 20 degrees).
+* lean: the torso's pitch against gravity (forward positive, as feedback.py's theta_hat), its
+  mean over the ticks from LEAN_FROM_S on while the robot stands: a gait's own lean, the
+  posture loop's reference (measured on an open-loop walk on flat ground).
 * torso inclination: the angle of the torso's z axis from vertical. `max_tilt` is its largest
   instantaneous value; `max_posture_tilt` is the largest value of its exponential moving average
   (time constant POSTURE_TAU_S), the sustained lean that the paper's 16-degree restriction is about.
@@ -50,6 +53,7 @@ SWING_PARALLEL_DEG = 10.0
 POSTURE_TAU_S = 0.5
 MIN_TURN_DEG_FOR_RADIUS = 10.0
 ARC_LIMIT_DEG = 300.0  # path radius: from the chord up to this turn, from Kasa's fit past it
+LEAN_FROM_S = 2.0  # the mean lean counts from here: the gait's 1 s ramp and a second to settle
 PATH_TAU_S = 1.0  # smoothing of the path whose length is measured: removes the sideways sway
 
 
@@ -81,11 +85,20 @@ class Metrics:
     path_length: jax.Array  # length of that smoothed path (m): the distance along the path
     push_onset: jax.Array  # (K,) each push's onset (s), +inf if it never came
     push_impulse: jax.Array  # (K,) N s each push applied
+    sum_lean: jax.Array  # sum of the torso pitch (rad) over the samples the mean lean counts
+    n_lean: jax.Array  # those samples
 
 
 def torso_tilt(obs: Observation, gv: world.GroundView) -> jax.Array:
     """Angle between the torso's z axis and the vertical, against gravity (rad)."""
     return jnp.arccos(jnp.clip(obs.truth.torso_mat[:, 2] @ gv.up, -1.0, 1.0))
+
+
+def torso_pitch(obs: Observation, gv: world.GroundView) -> jax.Array:
+    """The torso's pitch against gravity, forward positive (rad): the tilt an accelerometer at
+    rest would read (feedback.tilt_from_accel)."""
+    up = obs.truth.torso_mat.T @ gv.up  # the vertical in the torso's frame
+    return jnp.arctan2(-up[0], jnp.sqrt(up[1] ** 2 + up[2] ** 2))
 
 
 def heading(obs: Observation) -> jax.Array:
@@ -127,7 +140,7 @@ def init(obs: Observation, gv: world.GroundView, pushes: world.PushState) -> Met
                    n_swing=count, n_swing_good=count, yaw=heading(obs), heading_change=zero,
                    path_sums=jnp.zeros(9, z.dtype), max_x=pos[0], smooth_xy=pos[:2],
                    path_length=zero, push_onset=pushes.onset,
-                   push_impulse=pushes.impulse)
+                   push_impulse=pushes.impulse, sum_lean=zero, n_lean=count)
 
 
 def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.PushState, t,
@@ -144,6 +157,7 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
     smooth = m.smooth_xy + (dt / PATH_TAU_S) * (tr.torso_pos[:2] - m.smooth_xy)
     n_swing, n_good = swing_samples(obs, gv)
     posture = m.posture_tilt + (dt / POSTURE_TAU_S) * (tilt - m.posture_tilt)
+    leaning = finite & (t >= LEAN_FROM_S - 1e-6) & jnp.isinf(m.fall_time) & ~fell_now
 
     def keep(new, old):  # a non-finite sample leaves every running value as it was
         return jnp.where(finite, new, old)
@@ -175,6 +189,8 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
         path_length=keep(m.path_length + jnp.linalg.norm(smooth - m.smooth_xy), m.path_length),
         push_onset=pushes.onset,
         push_impulse=pushes.impulse,
+        sum_lean=jnp.where(leaning, m.sum_lean + torso_pitch(obs, gv), m.sum_lean),
+        n_lean=m.n_lean + leaning,
     )
 
 
@@ -222,6 +238,7 @@ def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
         "path_radius_m": path_radius(m),
         "farthest_x_m": m.max_x,
         "path_length_m": m.path_length,
+        "mean_lean_rad": m.sum_lean / jnp.maximum(m.n_lean, 1),
     }
 
 

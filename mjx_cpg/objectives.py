@@ -10,6 +10,16 @@
   as individual 0 and gains that leave the gait alone (feedback.NEUTRAL_GAINS) as individual 1,
   so the elite keeps the better of them unless something better still is found.
 
+* `ClosedLoop` (`--evolve closed-loop`): the ten gait genes and the feedback gains
+  (feedback.CLOSED_LOOP_GAIN_GENES) in one genome, K_f and xi from Table IV, each genome walked
+  with every controller of `--feedback` in every case of a world set (default
+  scenarios.CLOSED_LOOP_ITEMS) and scored by `fitness.closed_loop_score`: eq. (3) with both
+  restrictions on flat ground, survival and progress elsewhere. The posture loop's reference
+  theta_ref is not searched: before each generation's walk every genome's gait walks
+  CALIBRATION_S open loop on flat ground and its mean lean becomes its theta_ref (the gait's
+  own lean: feedback.py). The first population holds a table's gait (`--table`, default the
+  paper's) with its gains and with neutral gains, as individuals 0 and 1.
+
 `steps(objective, cfg)` gives a generation's two jitted halves, ask and score -> tell; the walk
 between them is PopulationEvaluator.walk, with survivor compaction (`Gait.compaction`).
 """
@@ -17,6 +27,7 @@ between them is PopulationEvaluator.walk, with survivor compaction (`Gait.compac
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -129,9 +140,107 @@ class Feedback(Gait):
         return feedback.gains_to_json(feedback.neutral_where_off(g, self.switches))
 
 
+CALIBRATION_S = 8.0  # an open-loop flat walk whose lean from metrics.LEAN_FROM_S on is the
+#                      gait's own: three whole periods or more at every Table IV speed
+
+
+def calibration_scenario() -> rollout.Scenario:
+    return rollout.Scenario(duration=CALIBRATION_S)
+
+
+def gait_lean(m: metrics.Metrics) -> jax.Array:
+    """The posture reference of the gaits of calibration walks' Metrics: their mean lean."""
+    return metrics.derived(m, CALIBRATION_S)["mean_lean_rad"]
+
+
+@functools.lru_cache(maxsize=256)
+def measured_lean(genes: tuple[float, ...], xi: float, k_f: float) -> float:
+    """A gait's own lean (rad), measured as the search measures it, in C MuJoCo: what a table
+    entry's theta_ref holds."""
+    from mjx_cpg import robot
+
+    m = robot.load_model(lean=True)
+    acc, _ = rollout.rollout_mujoco(m, robot.RobotIndex.resolve(m), controller.Individual.build(
+        genes, xi, k_f), calibration_scenario())
+    return float(gait_lean(acc))
+
+
+class ClosedLoop(Feedback):
+    name = "closed-loop"
+    gain_genes = feedback.CLOSED_LOOP_GAIN_GENES
+    gene_names = gait.GENES + tuple(name for name, _, _ in gain_genes)
+
+    def __init__(self, settings: dict, nbody: int):
+        super().__init__(settings, nbody)
+        flat = [i for i, c in enumerate(self.set.cases) if c.group == "flat"]
+        if not flat or len(self.set) < 2:
+            raise ValueError("a closed-loop world set needs the flat world and at least one "
+                             "other")
+        self.flat = flat[0]
+
+    def box(self):
+        _, low, high = zip(*self.gain_genes)
+        return (*map(float, tables.GENE_LOW), *low), (*map(float, tables.GENE_HIGH), *high)
+
+    def gains(self, genes) -> feedback.Gains:
+        return feedback.gains_from_genes(genes[..., len(gait.GENES):],
+                                         tuple(n for n, _, _ in self.gain_genes))
+
+    def template(self, ev, state: ga.GAState, speed: float) -> controller.Individual:
+        k_f, xi = self.kf_xi(speed)
+        genes = state.population
+        return self.set.individuals(genes[:, :len(gait.GENES)], xi, k_f, self.nbody,
+                                    gains=self.gains(genes))
+
+    def first(self, state: ga.GAState, speed: float) -> ga.GAState:
+        """Individuals 0 and 1 of the first population: the table's gait for the speed with
+        its gains, and with gains that leave the gait alone."""
+        if int(state.generation):
+            return state
+        e = self.table.entry(speed)
+        gait_genes = jnp.asarray(e.genes, jnp.float32)
+        start = jnp.stack([jnp.concatenate([gait_genes, feedback.genes_from_gains(g, self.gain_genes)])
+                           for g in (feedback.entry_gains(e), feedback.gains(**feedback.NEUTRAL_GAINS))])
+        low, high = map(jnp.asarray, self.box())
+        n = min(2, state.population.shape[0])
+        return dataclasses.replace(state, population=state.population.at[:n].set(
+            jnp.clip(start[:n], low, high)))
+
+    def individuals(self, template: controller.Individual, genes) -> controller.Individual:
+        rep = lambda a: jnp.repeat(a, self.cases, 0)  # noqa: E731
+        walked = template.with_genes(rep(genes[:, :len(gait.GENES)]))
+        return walked.with_gains(jax.tree.map(rep, self.gains(genes)))
+
+    def calibration(self, template: controller.Individual, genes) -> controller.Individual:
+        """The open-loop flat walks (one a genome) whose leans are the genomes' theta_ref."""
+        one = jax.tree.map(lambda a: a[::self.cases], template)
+        return controller.Individual.build(genes[:, :len(gait.GENES)], one.gait.xi,
+                                           one.gait.k_f)
+
+    def with_reference(self, inds: controller.Individual, lean) -> controller.Individual:
+        """`inds` (P x S robots) with each genome's posture reference: its gait's lean (P,)."""
+        ref = jnp.repeat(jnp.asarray(lean, jnp.float32), self.cases, 0)
+        return inds.with_gains(dataclasses.replace(inds.gains, theta_ref=ref))
+
+    def score(self, m: metrics.Metrics, speed, duration: float, overflow) -> Scores:
+        f, terms, code = fitness.closed_loop_score(m, speed, duration, self.cases, self.flat)
+        per = jax.tree.map(lambda a: a.reshape((-1, self.cases) + a.shape[1:]), m)
+        return Scores(fitness=f, terms=terms, reason=code, metrics=per, overflow=overflow)
+
+    def gains_json(self, genes, lean: float) -> dict:
+        """The table entry's `feedback` block: the genome's gains, theta_ref its gait's lean."""
+        g = self.gains(jnp.asarray(genes, jnp.float32))
+        g = dataclasses.replace(feedback.neutral_where_off(g, self.switches),
+                                theta_ref=jnp.asarray(lean, jnp.float32))
+        return feedback.gains_to_json(g)
+
+
 def make(settings: dict, terrain: str, slope: float, nbody: int) -> Gait:
-    if settings.get("evolve", "gait") == "feedback":
+    kind = settings.get("evolve", "gait")
+    if kind == "feedback":
         return Feedback(settings, nbody)
+    if kind == "closed-loop":
+        return ClosedLoop(settings, nbody)
     return Gait(settings, terrain, slope)
 
 
@@ -143,7 +252,8 @@ def steps(obj: Gait, cfg: ga.GAConfig):
     ask(rng, state, template) -> (genes, individuals to walk); tell(state, genes, metrics,
     overflow, speed) -> (state, Scores). A generation is ask -> PopulationEvaluator.walk ->
     tell, on every backend; several GA runs walk their individuals in one call between."""
-    key = (obj.name, obj.cases, obj.s["duration"], cfg)  # all the steps read of obj
+    key = (obj.name, obj.cases, getattr(obj, "flat", None), obj.s["duration"], cfg)  # all
+    #                                                           the steps read of obj
     if key not in _STEPS:
         def ask(rng, state, template):
             genes = ga.ask(rng, state, cfg)

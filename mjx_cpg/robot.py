@@ -150,6 +150,7 @@ class RobotIndex:
     stand_key: int
     stand_ctrl: tuple[float, ...]  # the stand keyframe's controls (actuator order)
     hip_yaw_pitch_range: tuple[float, float]  # rad, of the joint the HipYawPitch motor drives
+    hip_pitch_mask: tuple[float, ...]  # 1.0 at the L/R HipPitch actuators, else 0 (bias1's)
     terrain_pairs: tuple[int, ...]  # contact pairs of the workspace's geoms (none when flat)
 
     @classmethod
@@ -177,6 +178,7 @@ class RobotIndex:
             gyro_adr=_sensor_adr(m, "gyro"),
             stand_key=int(m.key("stand").id),
             stand_ctrl=tuple(float(x) for x in m.key("stand").ctrl),
+            hip_pitch_mask=tuple(float(n in ("LHipPitch", "RHipPitch")) for n in names),
             hip_yaw_pitch_range=tuple(
                 float(x) for x in m.jnt_range[m.actuator_trnid[m.actuator("HipYawPitch").id, 0]]),
             terrain_pairs=tuple(k for k in range(m.npair) if m.geom(

@@ -16,7 +16,12 @@ Items (the command line's `--worlds`; `parse`):
                             inertia by a factor in 1 +/- MASS_SPREAD, the sole friction in
                             FRICTION_RANGE (drawn from a fixed seed, the same every run)
     search                  the gains search's default set (SEARCH_ITEMS)
+    closed-loop             the closed-loop search's default set (CLOSED_LOOP_ITEMS)
     quick                   a CPU-sized set (QUICK_ITEMS)
+
+The closed-loop search walks slopes of 4, 8 and 12 degrees and pushes at the paper's event and two
+other phases; `robustness` holds out the slopes between them, pushes at other onsets, azimuths
+and forces, other bodies and a slope with a push (robustness.HELD_OUT).
 """
 
 from __future__ import annotations
@@ -35,22 +40,26 @@ BODY_SEED = 20261216
 PUSH_TIME_S = 10.0  # pushes at fixed times come after the gait has settled, like the paper's
 
 
-def _phase_pushes() -> tuple[str, ...]:
-    """Pushes from each azimuth at three instants a quarter of a 5 cm/s gait period apart after
-    10 s (the event itself is the fourth phase; the gait's phase at a fixed time differs by gait
-    and feedback: together they cover the cycle)."""
+def _phase_pushes(quarters=(1, 2, 3)) -> tuple[str, ...]:
+    """Pushes from each azimuth at instants `quarters` of a 5 cm/s gait period after 10 s (the
+    event itself is the fourth phase; the gait's phase at a fixed time differs by gait and
+    feedback: together they cover the cycle)."""
     from mjx_cpg.standalone import PERIOD_KF1
     from mjx_cpg.tables import kf_xi_for_speed
 
     quarter = PERIOD_KF1 * kf_xi_for_speed(5.0)[0] / 4
     return tuple(f"push:25,0.1,{az},{PUSH_TIME_S + k * quarter:.3f}"
-                 for az in (0, 90, 180, 270) for k in range(1, 4))
+                 for az in (0, 90, 180, 270) for k in quarters)
 
 
 SEARCH_ITEMS = ("flat", *(f"slope:{d}" for d in (-15, -10, -5, 5, 10, 15)), "workspace",
                 *(f"push:{f},0.1,{az},support" for f in (20, 35) for az in (0, 90, 180, 270)),
                 *_phase_pushes(), "body:6")
+CLOSED_LOOP_ITEMS = ("flat", *(f"slope:{d}" for d in (-12, -8, -4, 4, 8, 12)), "workspace",
+                     *(f"push:{f},0.1,{az},support" for f in (25, 35) for az in (0, 90, 180, 270)),
+                     *_phase_pushes((1, 3)), "body:4")
 QUICK_ITEMS = ("flat", "slope:10", "slope:-10", "workspace", "push:paper", "body:1")
+SETS = {"search": SEARCH_ITEMS, "closed-loop": CLOSED_LOOP_ITEMS, "quick": QUICK_ITEMS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,10 +131,8 @@ def parse(items, nbody: int) -> ScenarioSet:
     no_push = world.push()
     for raw in items:
         item = raw.strip().lower()
-        if item == "search":
-            cases += parse(SEARCH_ITEMS, nbody).cases
-        elif item == "quick":
-            cases += parse(QUICK_ITEMS, nbody).cases
+        if item in SETS:
+            cases += parse(SETS[item], nbody).cases
         elif item in ("flat", "workspace") or item.startswith("slope:"):
             terrain, slope = world.parse_world(item)
             group = "slope" if slope else terrain
@@ -148,7 +155,7 @@ def parse(items, nbody: int) -> ScenarioSet:
                                   world.ground(friction=mu, terrain_on=0.0), no_push, mass))
         else:
             raise ValueError(f"unknown world {raw!r} (use flat, slope:DEG, workspace, "
-                             "push:F,D,AZ,WHEN, body:N, search or quick)")
+                             f"push:F,D,AZ,WHEN, body:N or {', '.join(SETS)})")
     if not cases:
         raise ValueError("the scenario set is empty: give at least one world")
     return ScenarioSet(tuple(cases))

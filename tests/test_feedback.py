@@ -56,11 +56,13 @@ def test_attitude_from_the_accelerometer_and_the_filter_converges():
     st = feedback.init(sensors(), feedback.gains())
     s = sensors(accel=tilted_gravity(0.2))
     for _ in range(int(5 * feedback.ATTITUDE_TAU_S / DT)):
-        p, r = feedback.estimate_attitude(st, s, DT)
+        p, r, _ = feedback.estimate_attitude(st, s, 10.0, DT)  # walking: the slow filter
         st = feedback.State(**{**st.__dict__, "pitch": p, "roll": r})
     assert float(st.pitch) == pytest.approx(0.2, abs=0.2 * np.exp(-4.5))
     # the gyro carries fast motion: one tick of 1 rad/s pitch rate moves the estimate ~0.01 rad
-    p, _ = feedback.estimate_attitude(st, sensors(accel=tilted_gravity(0.2), gyro=(0, 1.0, 0)), DT)
+    p, _, rate = feedback.estimate_attitude(st, sensors(accel=tilted_gravity(0.2),
+                                                        gyro=(0, 1.0, 0)), 10.0, DT)
+    assert float(rate) == pytest.approx(1.0, rel=1e-3)
     assert float(p - st.pitch) == pytest.approx(DT / (1 + DT / feedback.ATTITUDE_TAU_S), rel=0.02)
 
 
@@ -110,8 +112,9 @@ def test_stride_keeps_xi_above_kappa_and_scales_it_below():
 
 
 def test_phase_reset_lands_on_its_target_after_the_delay_and_not_before():
-    """A spike of 10 m/s^2 forward at tick 300: detected there; the CPG jumps to the front
-    target phase at the first tick at least reset_delay_s later (tick 304), not before."""
+    """A spike of 10 m/s^2 forward at tick 450 (armed from 4 s): detected there; the CPG jumps to
+    the front target phase at the first tick at least reset_delay_s later (tick 454), not
+    before."""
     e = tables.paper_table().entry(5.0)
     g = feedback.gains(reset_phase_deg=(123.0, 0.0, 0.0, 0.0))
     ind = controller.Individual.build(e.genes, e.xi, e.K_f, gains=g)
@@ -122,13 +125,13 @@ def test_phase_reset_lands_on_its_target_after_the_delay_and_not_before():
     st = controller.init(ind, quiet)
     target = np.asarray(cpg.state_at_phase(123.0).y)
     traces = []
-    for k in range(310):
-        st, _, tr = step(st, push if k == 300 else quiet, k * DT)
+    for k in range(460):
+        st, _, tr = step(st, push if k == 450 else quiet, k * DT)
         traces.append(tr)
-    assert [k for k, tr in enumerate(traces) if tr.detected] == [300]
-    assert [k for k, tr in enumerate(traces) if tr.reset] == [304]
-    np.testing.assert_allclose(traces[304].y, target, atol=1e-6)
-    assert np.abs(np.asarray(traces[303].y) - target).max() > 0.01
+    assert [k for k, tr in enumerate(traces) if tr.detected] == [450]
+    assert [k for k, tr in enumerate(traces) if tr.reset] == [454]
+    np.testing.assert_allclose(traces[454].y, target, atol=1e-6)
+    assert np.abs(np.asarray(traces[453].y) - target).max() > 0.01
     assert int(st.feedback.resets) == 1
 
 

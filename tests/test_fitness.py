@@ -26,7 +26,8 @@ def walk(v_cm_s=5.0, drift_m=0.0, margin_ok=1.0, fell=False, lean_deg=10.0, swin
         n_swing=jnp.array(n_swing), n_swing_good=jnp.array(int(swing_good * n_swing)),
         yaw=jnp.array(0.0), heading_change=jnp.array(0.0), path_sums=jnp.zeros(9),
         max_x=last[0], smooth_xy=last[:2], path_length=jnp.array(v_cm_s / 100 * T),
-        push_onset=jnp.full(1, jnp.inf), push_impulse=jnp.zeros(1))
+        push_onset=jnp.full(1, jnp.inf), push_impulse=jnp.zeros(1),
+        sum_lean=jnp.array(0.1 * n), n_lean=jnp.array(n))
 
 
 def score(**kw):

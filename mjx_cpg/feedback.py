@@ -13,9 +13,9 @@ Attitude estimate (theta_hat, roll_hat): a complementary filter. The gyro's Eule
 integrated each tick and blended with the accelerometer's tilt (the direction of the measured
 specific force) with time constant ATTITUDE_TAU_S: the gyro carries the fast motion, the
 accelerometer removes drift; walking accelerations (about 1 m/s^2) average out over the second.
-While the robot still stands (t < ATTITUDE_TAU_S) the time constant is t itself (at least
-ATTITUDE_START_TAU_S): the accelerometer of a standing robot is its tilt, so a robot set down
-on a slope knows it within a few ticks, not a few seconds.
+For the first ATTITUDE_SETTLE_S the time constant is ATTITUDE_START_TAU_S, then it grows with
+time to ATTITUDE_TAU_S: the accelerometer of a standing robot is its tilt, so a robot set down
+on a slope knows it within 0.2 s, not a few seconds, and the filter slows as the gait ramps in.
 
 Centred on the gait (docs/design.md, "Closed loop"): on flat ground without disturbance every
 controller leaves the open-loop walk as it is.
@@ -46,7 +46,8 @@ from mjx_cpg.world import world_name
 
 CONTROLLERS = ("posture", "stepping", "stride", "turn", "reset")
 ATTITUDE_TAU_S = 1.0  # complementary filter: accelerometer weight dt / (tau + dt) per tick
-ATTITUDE_START_TAU_S = 0.03  # its time constant at the first ticks (module docstring)
+ATTITUDE_START_TAU_S = 0.03  # its time constant at the first ticks (module docstring) ...
+ATTITUDE_SETTLE_S = 0.2  # ... until this time
 PUSH_TEMPLATE_BINS = 32  # phase bins of the walking acceleration template (11.25 degrees each)
 PUSH_TEMPLATE_RATE = 0.2  # its learning rate per tick
 RESET_ARMED_AFTER_S = 4.0  # no push is detected before this (the gait ramps in over 1 s and
@@ -110,13 +111,15 @@ class Gains:
 # Hand-set on the paper's 5 cm/s gait, C MuJoCo, 20 s on flat ground, one controller at a time
 # (docs/design.md, "Closed loop"): k1 -0.4 lowers the largest sustained lean from 11.4 degrees
 # to the stand pose's 10.3 (+0.2 raises it to 14.2: the sign check); k3 5e-4 cuts the lateral
-# drift from 0.14 to 0.01 m;
-# the stride loop with kappa 3 cm leaves the flat walk as it is. The detection threshold sits above
-# the walking's own peaks (5.6 m/s^2 at 1..9 cm/s); the target phases are the choice of the sweep
-# in docs/data/phase-sweep-paper-v5/ (`python -m mjx_cpg.phase_sweep`).
+# drift from 0.14 to 0.01 m; the stride loop with kappa 3 cm leaves the flat walk as it is. The
+# detection threshold sits between the phase-locked signal of walking (with the posture loop: at
+# most 2.1 m/s^2 on flat ground, 1.7 on a -5 degree slope, 4.3 on the workspace) and the paper's
+# push from any azimuth within 50 ms of its onset (6.6 to 7.5); the target phases are the choice of the sweep in docs/data/phase-sweep-paper-v5/
+# (`python -m mjx_cpg.phase_sweep`). theta_ref 0 is upright: a table entry's gains carry its
+# gait's own lean.
 DEFAULT_GAINS = {
     "k1": -0.4, "k2": -0.02, "theta_ref": 0.0, "k3": 0.0005, "k4": 0.5, "kappa_cm": 3.0,
-    "reset_delay_s": 0.04, "reset_threshold": 6.0, "reset_cooldown_s": 3.0,
+    "reset_delay_s": 0.04, "reset_threshold": 5.0, "reset_cooldown_s": 3.0,
     "reset_phase_deg": (15.0, 180.0, 315.0, 180.0),
 }
 FIELDS = tuple(f.name for f in dataclasses.fields(Gains))
@@ -324,7 +327,7 @@ def estimate_attitude(st: State, s: Sensors, t, dt: float
     roll_rate = wx + (wy * sr + wz * cr) * jnp.tan(st.pitch)
     pitch_rate = wy * cr - wz * sr
     pitch_a, roll_a = tilt_from_accel(s.accel)
-    w = dt / (jnp.clip(t, ATTITUDE_START_TAU_S, ATTITUDE_TAU_S) + dt)
+    w = dt / (jnp.clip(t - ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S, ATTITUDE_TAU_S) + dt)
     pitch = (1 - w) * (st.pitch + dt * pitch_rate) + w * pitch_a
     roll = (1 - w) * (st.roll + dt * roll_rate) + w * roll_a
     return pitch, roll, pitch_rate
@@ -352,14 +355,12 @@ def stepping_input(g: Gains, f_left, f_right) -> jax.Array:
 
 def levelled(points_body: jax.Array, pitch, roll) -> jax.Array:
     """Body-frame points (n, 3) turned by the estimated roll and pitch into a frame whose z is
-    vertical and whose x is the robot's heading: R_y(pitch) R_x(roll) p."""
+    vertical and whose x is the robot's heading: R_y(pitch) R_x(roll) p, written out term by
+    term (a matrix product may round differently with the batch size)."""
     cp, sp, cr, sr = jnp.cos(pitch), jnp.sin(pitch), jnp.cos(roll), jnp.sin(roll)
-    one, zero = jnp.ones_like(cp), jnp.zeros_like(cp)
-    ry = jnp.stack([jnp.stack([cp, zero, sp]), jnp.stack([zero, one, zero]),
-                    jnp.stack([-sp, zero, cp])])
-    rx = jnp.stack([jnp.stack([one, zero, zero]), jnp.stack([zero, cr, -sr]),
-                    jnp.stack([zero, sr, cr])])
-    return points_body @ (ry @ rx).T
+    x, y, z = points_body[..., 0], points_body[..., 1], points_body[..., 2]
+    return jnp.stack([cp * x + sp * sr * y + sp * cr * z, cr * y - sr * z,
+                      -sp * x + cp * sr * y + cp * cr * z], -1)
 
 
 def sagittal_margin_cm(s: Sensors, pitch, roll) -> jax.Array:
@@ -398,19 +399,25 @@ def template_weights(phase_deg) -> tuple[jax.Array, jax.Array]:
     return jnp.stack([i, (i + 1) % PUSH_TEMPLATE_BINS]), jnp.stack([1 - w, w])
 
 
+def template_at(template: jax.Array, phase_deg) -> jax.Array:
+    """The template's horizontal acceleration (2,) at a phase (elementwise, not a dot: a batch
+    of any size rounds it alike)."""
+    bins, w = template_weights(phase_deg)
+    return w[0] * template[bins[0]] + w[1] * template[bins[1]]
+
+
 def learn_template(template: jax.Array, phase_deg, horizontal: jax.Array) -> jax.Array:
     """One least-mean-squares step of the template towards this tick's horizontal acceleration
     (2,) at this phase."""
     bins, w = template_weights(phase_deg)
-    error = horizontal - w @ template[bins]
+    error = horizontal - template_at(template, phase_deg)
     return template.at[bins].add(PUSH_TEMPLATE_RATE * w[:, None] * error[None, :])
 
 
 def detect_push(st: State, lin_acc: jax.Array, phase_deg, g: Gains, t):
     """II.E: a push is a horizontal acceleration off the gait's own at this CPG phase (the
     template) by more than reset_threshold. Returns (detected, rise (m/s^2), deviation (2,))."""
-    bins, w = template_weights(phase_deg)
-    dev = lin_acc[:2] - w @ st.accel_template[bins]
+    dev = lin_acc[:2] - template_at(st.accel_template, phase_deg)
     rise = jnp.sqrt(dev[0] ** 2 + dev[1] ** 2)
     armed = (t >= st.quiet_until) & jnp.isinf(st.reset_at)
     return (rise > g.reset_threshold) & armed, rise, dev

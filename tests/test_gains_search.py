@@ -17,9 +17,10 @@ ITEMS = ["slope:8", "push:30,0.1,90,0.5", "body:1", "workspace"]
 
 def test_a_scenario_batch_equals_the_same_walks_one_by_one():
     """One batched C MuJoCo walk of four cases (slope, push, perturbed body, each with the
-    workspace off, and the workspace on) gives every case's walk alone, bit for bit: each
-    robot's own model fields are its own in the batch. The cases differ from each other.
-    (MJX against C MuJoCo with these fields: tests/test_world.py.)"""
+    workspace off, and the workspace on) gives every case's walk alone, up to float rounding
+    (XLA vectorises the controller of a batch of four otherwise than one: 1e-8 m after 1 s):
+    each robot's own model fields are its own in the batch. The cases differ from each other
+    by centimetres. (MJX against C MuJoCo with these fields: tests/test_world.py.)"""
     m = robot.load_model(terrain="workspace", imu=True)
     idx = robot.RobotIndex.resolve(m)
     cases = scenarios.parse(ITEMS, m.nbody)
@@ -32,7 +33,7 @@ def test_a_scenario_batch_equals_the_same_walks_one_by_one():
     for k in range(len(cases)):
         alone, _ = rollout.rollout_mujoco(m, idx, jax.tree.map(lambda a: a[k], inds), sc)
         for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(batch)):
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[k])
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b)[k], rtol=1e-5, atol=1e-6)
     x = np.asarray(batch.max_x)
     assert len(set(np.round(x[:3], 6))) == 3  # slope, push, body all walk differently
 

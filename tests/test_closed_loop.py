@@ -1,0 +1,167 @@
+"""The closed loop centred on the gait (feedback.py) and gait and gains evolved together
+(`evolve --evolve closed-loop`, objectives.ClosedLoop): the genome, the lean reference, the
+phase-locked push detector, the search and its bad input."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_cpg import (cli, controller, evolve, feedback, gait, metrics, objectives, robot,
+                     rollout, scenarios, tables)
+
+SMALL_SET = ["flat", "slope:6", "push:20,0.1,90,1.5"]
+
+
+def settings(**kw) -> dict:
+    return {**evolve.DEFAULTS, "evolve": "closed-loop", "worlds": SMALL_SET, "duration": 3.0,
+            "speed": [5.0], **kw}
+
+
+def test_the_genome_decodes_into_the_gait_and_gains_it_encodes():
+    """Robot i * S + s walks genome i's ten gait genes with its gains in case s; theta_ref is
+    the genome's measured lean, not a gene; the table's gains block carries them all."""
+    nbody = robot.load_model().nbody
+    obj = objectives.ClosedLoop(settings(), nbody)
+    assert obj.gene_names[:10] == gait.GENES and "theta_ref" not in obj.gene_names
+    low, high = map(np.asarray, obj.box())
+    genes = jnp.asarray(low + (high - low) * np.random.default_rng(0).uniform(size=(3, len(low))),
+                        jnp.float32)
+    state = objectives.ga.GAState(population=genes, fitness=jnp.zeros(3),
+                                  best_genes=genes[0], best_fitness=jnp.asarray(-2.0),
+                                  history=jnp.zeros(8), generation=jnp.asarray(1))
+    inds = obj.individuals(obj.template(None, state, 5.0), genes)
+    inds = obj.with_reference(inds, jnp.asarray([0.1, 0.2, 0.3]))
+    s = len(SMALL_SET)
+    names = [n for n, _, _ in feedback.CLOSED_LOOP_GAIN_GENES]
+    for i in range(3):
+        for c in range(s):
+            r = i * s + c
+            np.testing.assert_array_equal(np.asarray(inds.gait.genes())[r], genes[i, :10])
+            for j, name in enumerate(names):
+                got = (np.asarray(inds.gains.reset_phase_deg)[r][
+                    feedback.PUSH_DIRECTIONS.index(name.removeprefix("reset_phase_"))]
+                       if name.startswith("reset_phase_") else np.asarray(getattr(inds.gains,
+                                                                                  name))[r])
+                assert got == pytest.approx(float(genes[i, 10 + j]))
+            assert float(inds.gains.theta_ref[r]) == pytest.approx(0.1 * (i + 1))
+        np.testing.assert_allclose(np.asarray(inds.ground.slope_deg)[i * s:(i + 1) * s],
+                                   [0, 6, 0])
+    back = feedback.gains_from_json(obj.gains_json(np.asarray(genes[1]), 0.25))
+    assert float(back.theta_ref) == pytest.approx(0.25)
+    assert float(back.k1) == pytest.approx(float(genes[1, 10]))
+    assert float(back.kappa_cm) == pytest.approx(float(genes[1, 14]))
+
+
+def test_the_fitness_is_eq_3_on_flat_ground_plus_survival_and_progress_elsewhere():
+    """Two genomes x three worlds: the flat walk's paper fitness (its restrictions apply there
+    only), the mean standing fraction and the mean progress (velocity / request, in 0..1) of
+    the other worlds, each genome's cases kept apart (individual-major)."""
+    from tests.test_fitness import walk
+
+    walks = [walk(), walk(v_cm_s=2.5, lean_deg=25), walk(fell=True),  # genome 0
+             walk(lean_deg=25), walk(v_cm_s=7.0), walk(v_cm_s=5.0)]  # genome 1
+    m = jax.tree.map(lambda *a: jnp.stack(a), *walks)
+    f, terms, code = objectives.fitness.closed_loop_score(m, 5.0, 30.0, 3, 0)
+    assert terms["flat_fitness"][0] == pytest.approx(3.0, abs=1e-5)
+    assert terms["flat_fitness"][1] == objectives.fitness.FLOOR  # leaning on flat ground
+    assert terms["survival"][0] == pytest.approx((1.0 + 12.0 / 30.0) / 2)  # fell at 12 s
+    assert terms["survival"][1] == pytest.approx(1.0)
+    assert terms["progress"][0] == pytest.approx((0.5 + 1.0) / 2, abs=1e-5)  # leaning counts
+    assert terms["progress"][1] == pytest.approx(1.0, abs=1e-5)  # 7 cm/s: at most the request
+    np.testing.assert_allclose(f, [sum(float(t[0]) for t in terms.values()),
+                                   sum(float(t[1]) for t in terms.values())], rtol=1e-6)
+    assert [objectives.fitness.REASONS[c] for c in np.asarray(code)[0]] == [
+        "ok", "torso_inclination", "fell"]
+
+
+def test_posture_acts_from_the_first_tick_on_the_stand_pose():
+    """A robot that read the stand pose on flat ground and then finds itself tipped back (an
+    ascent) moves its stand pose's hip pitch at once by the posture loop's correction, in the
+    direction that leans the torso forward (smaller HipPitch); on flat ground it does nothing."""
+    m = robot.load_model(imu=True)
+    idx = robot.RobotIndex.resolve(m)
+    e = tables.paper_table().entry(5.0)
+    g = feedback.gains(theta_ref=0.2, k1=-0.8, k2=0.0)
+    ind = controller.Individual.build(e.genes, e.xi, e.K_f, gains=g)
+    sw = feedback.Switches(posture=True)
+    from tests.test_feedback import sensors, tilted_gravity
+
+    flat_reading = sensors(accel=tilted_gravity(0.18))
+    hips = np.flatnonzero(np.asarray(idx.hip_pitch_mask))
+    uphill = sensors(accel=tilted_gravity(0.18 - np.deg2rad(10)))
+
+    def walk(switches, later):
+        st = controller.init(ind, flat_reading)
+        out = []
+        for k in range(21):  # the standing robot's filter settles within 0.2 s
+            st, ctrl, tr = controller.tick(ind, st, later if k else flat_reading, k * 0.01, idx,
+                                           switches, 0.01, 1.0)
+            out.append((np.asarray(ctrl), tr))
+        return out
+
+    on_flat, open_loop = walk(sw, flat_reading), walk(feedback.Switches(), uphill)
+    np.testing.assert_allclose(on_flat[0][0], np.asarray(idx.stand_ctrl), atol=1e-6)
+    for (a, _), (b, _) in zip(on_flat, walk(feedback.Switches(), flat_reading)):
+        np.testing.assert_allclose(a, b, atol=5e-3)  # flat: the reference moves off 0.18 only
+    ctrl, tr = walk(sw, uphill)[-1]
+    assert float(tr.theta_hat) == pytest.approx(0.18 - np.deg2rad(10), abs=0.005)
+    ref = 0.18 + 0.2 * (0.2 - 0.18)  # the reference 0.2 s into the 1 s ramp
+    delta = ctrl - open_loop[-1][0]  # the same CPG, the same blend: only the correction
+    np.testing.assert_allclose(delta[hips], -0.8 * (ref - float(tr.theta_hat)), atol=1e-5)
+    assert np.all(delta[hips] < -0.1)
+    np.testing.assert_array_equal(np.delete(delta, hips), 0.0)
+
+
+@pytest.fixture(scope="module")
+def walks():
+    """The paper's 5 cm/s gait, posture and phase resetting on with the default gains and its
+    own lean as theta_ref, in C MuJoCo: 60 s on flat ground and on the workspace, 30 s on
+    slopes it walks open loop, and the paper's push from each azimuth; and its open-loop
+    calibration walk."""
+    e = tables.paper_table().entry(5.0)
+    lean = objectives.measured_lean(tuple(e.genes), e.xi, e.K_f)
+    m = robot.load_model(terrain="workspace", imu=True)
+    idx = robot.RobotIndex.resolve(m)
+    items = ["flat", "workspace", "slope:8", "slope:-5",
+             *(f"push:25,0.1,{az},support" for az in (0, 90, 180, 270))]
+    cases = scenarios.parse(items, m.nbody)
+    inds = cases.individuals(e.genes, e.xi, e.K_f, m.nbody, gains=feedback.gains(theta_ref=lean))
+    sc = rollout.Scenario(duration=60.0, feedback=feedback.Switches.parse("posture,reset"),
+                          terrain="workspace")
+    acc, rec = rollout.walk_mujoco(m, idx, inds, sc, record=True)
+    return {"entry": e, "lean": lean, "names": cases.names, "metrics": acc,
+            "trace": jax.tree.map(np.asarray, rec.trace)}
+
+
+def test_the_lean_reference_is_the_walks_own_and_the_posture_loop_keeps_it(walks):
+    """The measured lean is what the attitude estimate reads of the open-loop walk (within
+    0.6 degrees), and with it as theta_ref the posture loop's correction of bias1 averages zero
+    over 60 s of flat walking: the loop leaves a good walk alone."""
+    tr = jax.tree.map(lambda a: a[0], walks["trace"])
+    after = slice(200, None)
+    assert float(np.mean(tr.theta_hat[after])) == pytest.approx(walks["lean"], abs=0.01)
+    correction = tr.bias1[after] - walks["entry"].genes[6]
+    assert abs(float(np.mean(correction))) < 0.005
+    assert float(np.std(correction)) > 1e-3  # the loop does act
+
+
+def test_no_push_is_detected_while_walking_and_the_papers_push_within_50_ms(walks):
+    """The phase-locked detector stays below the default threshold for 60 s of flat walking,
+    60 s on the workspace and 30 s on the slopes (walked standing), and catches the paper's push
+    (25 N, 0.1 s, at its event) from each azimuth within 50 ms, in its sector."""
+    acc, tr = walks["metrics"], walks["trace"]
+    thr = float(feedback.gains().reset_threshold)
+    for k, name in enumerate(walks["names"]):
+        if name.startswith("push"):
+            onset = float(acc.push_onset[k][0])
+            first = np.flatnonzero(tr.detected[k])[0] * 0.01
+            assert onset <= first <= onset + 0.05 + 1e-6, name
+        else:
+            seconds = 30.0 if name.startswith("slope") else 60.0
+            assert float(acc.fall_time[k]) > seconds, name
+            ticks = int(seconds * 100)
+            assert not tr.detected[k][:ticks].any(), name
+            assert float(tr.push_signal[k][400:ticks].max()) < thr - 0.3, name

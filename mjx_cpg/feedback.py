@@ -44,17 +44,18 @@ from mjx_cpg import cpg, stability
 from mjx_cpg.robot import Sensors
 from mjx_cpg.world import world_name
 
-CONTROLLERS = ("posture", "stepping", "stride", "turn", "reset")
-ATTITUDE_TAU_S = 1.0  # complementary filter: accelerometer weight dt / (tau + dt) per tick
-ATTITUDE_START_TAU_S = 0.03  # its time constant at the first ticks (module docstring) ...
-ATTITUDE_SETTLE_S = 0.2  # ... until this time
-PUSH_TEMPLATE_BINS = 32  # phase bins of the walking acceleration template (11.25 degrees each)
-PUSH_TEMPLATE_RATE = 0.2  # its learning rate per tick
-RESET_ARMED_AFTER_S = 4.0  # no push is detected before this (the gait ramps in over 1 s and
-#                            the template learns over two cycles or more)
-PUSH_DIRECTIONS = ("front", "left", "back", "right")  # sectors of the estimated push azimuth
-BIAS1_RANGE = (-1.7, 0.5)
-GRAVITY = 9.81  # Table VI: the posture loop keeps bias1 inside the GA's box
+# The constants, one copy shared with the numpy closed loop (standalone.ClosedLoop):
+# CONTROLLERS; the complementary filter's ATTITUDE_TAU_S, and ATTITUDE_START_TAU_S until
+# ATTITUDE_SETTLE_S (module docstring); the push detector's PUSH_TEMPLATE_BINS phase bins (11.25
+# degrees each) learnt at PUSH_TEMPLATE_RATE a tick, no detection before RESET_ARMED_AFTER_S (the
+# gait ramps in over 1 s and the template learns over two cycles or more), the sectors
+# PUSH_DIRECTIONS of the estimated azimuth; BIAS1_RANGE, Table VI's, inside which the posture
+# loop keeps bias1.
+from mjx_cpg.standalone import (ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S,
+                                ATTITUDE_TAU_S, BIAS1_RANGE, CONTROLLERS, GRAVITY,
+                                PUSH_DIRECTIONS, PUSH_TEMPLATE_BINS, PUSH_TEMPLATE_RATE,
+                                RESET_ARMED_AFTER_S)
+
 GAINS_SCHEMA = "mjx_cpg.gains/1"
 
 

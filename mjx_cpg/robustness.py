@@ -1,14 +1,19 @@
 """`python -m mjx_cpg.robustness TABLE --speed V`: how much the feedback buys, measured.
 
 Compares, for one table gait, the open loop, the hand-set gains (feedback.DEFAULT_GAINS, every
-controller on), the searched gains (the entry's `feedback` block, or `--gains FILE`) and, without
-`--gains`, the gains the entry has for the workspace (`feedback_worlds`), each on every case:
+controller on, theta_ref the gait's measured lean), the searched gains (the entry's `feedback`
+block, or `--gains FILE`) and, without `--gains`, the gains the entry has for the workspace
+(`feedback_worlds`), each on every case:
 * slopes: survival for the walk's duration (30 s) on every slope from -20 to +20 degrees in
   1-degree steps;
 * pushes: survival against a 0.1 s half-sine head push at the paper's event (left single
   support after 10 s) for four azimuths, forces from 0 in 5 N steps, walked to 30 s;
-* the workspace (Fig. 3): crossed within 60 s (`--workspace-duration`), or where it fell.
-Slopes and pushes of one controller are one batched call (scenarios.py), the workspace another.
+* the workspace (Fig. 3): crossed within 60 s (`--workspace-duration`), or where it fell;
+* `--sets`: the closed-loop search's world set (scenarios.CLOSED_LOOP_ITEMS) and the cases it
+  never walks (scenarios.HELD_OUT_ITEMS), the share of each survived, reported apart: a
+  robustness that holds only where the search looked is overfitting.
+Slopes, pushes and sets of one controller are one batched call (scenarios.py), the workspace
+another.
 Writes robustness.json (every walk), robustness.png and robustness.md into the output folder.
 `--quick` (a CPU in a few minutes): 5-degree and 15 N steps.
 """
@@ -25,10 +30,12 @@ import time
 
 import numpy as np
 
-from mjx_cpg import cli, feedback, tables, world
+from mjx_cpg import cli, feedback, scenarios, tables, world
 from mjx_cpg import markdown as md  # this module has its own markdown()
 
 AZIMUTHS = {"front": 0, "left": 90, "back": 180, "right": 270}
+SETS = {"both": ("closed-loop", "held-out"), "search": ("closed-loop",), "held-out": ("held-out",),
+        "none": ()}  # --sets: scenarios.SETS names walked
 PUSH_S = 0.1
 WORKSPACE_S = 60.0
 
@@ -56,15 +63,23 @@ def parser() -> argparse.ArgumentParser:
                         "exists and is not empty)")
     p.add_argument("--quick", action="store_true",
                    help="CPU-sized: slopes in 5-degree steps, pushes in 15 N steps")
+    p.add_argument("--sets", choices=tuple(SETS), default="both",
+                   help="world sets walked beside the sweeps: the closed-loop search's "
+                        f"({len(scenarios.CLOSED_LOOP_ITEMS)} items) and the held-out cases "
+                        f"({len(scenarios.HELD_OUT_ITEMS)} items, never searched): 'both' "
+                        "(default), 'search', 'held-out' or 'none'")
     return p
 
 
 def controllers(entry, gains_file: str | None) -> dict:
     """name -> (Switches, Gains): open loop, hand-set, searched if there are such gains (--gains
     or the entry's block) and, without --gains, the entry's workspace gains if it has some."""
+    from mjx_cpg import objectives
+
     on = feedback.Switches.parse("all")
+    lean = objectives.measured_lean(tuple(entry.genes), entry.xi, entry.K_f)
     out = {"open loop": (feedback.Switches(), feedback.gains()),
-           "hand-set": (on, feedback.gains())}
+           "hand-set": (on, feedback.gains(theta_ref=lean))}
     try:
         if gains_file:
             out["searched"] = (on, feedback.load_gains(gains_file))
@@ -111,9 +126,29 @@ def walk_set(items, entry, switches, gains, duration, impl):
             "farthest_x_m": np.asarray(q["farthest_x_m"]).round(4).tolist()}
 
 
-def summarise(walks: dict, slopes, forces) -> dict:
-    """Per controller: the slopes survived, the contiguous range around 0, and per azimuth the
-    largest push impulse survived below the first fall."""
+def set_items(names) -> dict[str, tuple[str, ...]]:
+    """scenarios.SETS name -> its items, for the sets walked."""
+    return {name: scenarios.SETS[name] for name in names}
+
+
+def survived_share(walks: dict, start: int, cases: scenarios.ScenarioSet) -> dict:
+    """Of the walks from row `start` on, one a case of `cases`: how many stood to the end, in
+    all and per group."""
+    fell = walks["fell"][start:start + len(cases)]
+    groups: dict = {}
+    for case, f in zip(cases.cases, fell):
+        g = groups.setdefault(case.group, [0, 0])
+        g[0] += not f
+        g[1] += 1
+    return {"survived": sum(not f for f in fell), "cases": len(cases),
+            "by_group": {k: {"survived": a, "cases": n} for k, (a, n) in groups.items()},
+            "fell_in": [c.name for c, f in zip(cases.cases, fell) if f]}
+
+
+def summarise(walks: dict, slopes, forces, sets: dict | None = None) -> dict:
+    """Per controller: the slopes survived, the contiguous range around 0, per azimuth the
+    largest push impulse survived below the first fall, and the share of each world set
+    survived (`sets`: name -> items, walked after the sweeps)."""
     n_s = len(slopes)
     fell = walks["fell"]
     slope_ok = [not f for f in fell[:n_s]]
@@ -140,9 +175,17 @@ def summarise(walks: dict, slopes, forces) -> dict:
                       "largest_survived_impulse_Ns": (walks["impulse_Ns"][survived]
                                                       if survived is not None else None),
                       "survived": [not fell[i] for i in rows]}
+    start, shares = n_s + len(AZIMUTHS) * len(forces), {}
+    for name, items in (sets or {}).items():
+        cases = scenarios.parse(items, 1)
+        shares[name] = survived_share(walks, start, cases)
+        start += len(cases)
     return {"slopes_survived_deg": [s for s, ok in zip(slopes, slope_ok) if ok],
             "steepest_ascent_deg": reach(1), "steepest_descent_deg": reach(-1),
-            "pushes": push}
+            "pushes": push, "sets": shares}
+
+
+SET_TITLES = {"closed-loop": "the search's worlds", "held-out": "held out (never searched)"}
 
 
 def markdown(report: dict) -> str:
@@ -161,11 +204,21 @@ def markdown(report: dict) -> str:
                                              f"{w['farthest_x_m']:.2f} m" if w["fell"]
                                              else f"reached x {w['farthest_x_m']:.2f} m")
         rows.append([name, f"{s['steepest_descent_deg']:+d} .. {s['steepest_ascent_deg']:+d} deg",
-                     imp, ws])
+                     imp, ws, *(f"{x['survived']} of {x['cases']}" for x in s["sets"].values())])
+    sets = list(next(iter(report["controllers"].values()))["summary"]["sets"])
     header = ["controller", "slopes walked for the whole walk (contiguous from 0)",
               "largest survived push impulse at the event, front / left / back / right (N s)",
-              "workspace"]
-    return "\n".join([*lines, md.table(header, rows)]) + "\n"
+              "workspace", *(f"{SET_TITLES[n]}: survived" for n in sets)]
+    out = [*lines, md.table(header, rows)]
+    for n in sets:
+        groups = list(next(iter(report["controllers"].values()))["summary"]["sets"][n]
+                      ["by_group"])
+        out += ["", f"{SET_TITLES[n]}, survived by group:", "", md.table(
+            ["controller", *groups],
+            [[name, *(f"{g['survived']}/{g['cases']}" for g in
+                      (r["summary"]["sets"][n]["by_group"][k] for k in groups))]
+             for name, r in report["controllers"].items()])]
+    return "\n".join(out) + "\n"
 
 
 def plot(report: dict, slopes, forces, path) -> None:
@@ -234,25 +287,28 @@ def main(argv: list[str] | None = None) -> int:
     impl = evolve.resolve_backend(args.backend)
     path = out_folder(args.out)
     slopes, forces, items = sweep_items(args.quick, args.max_force)
+    sets = set_items(SETS[args.sets])
+    items = [*items, *(i for set_ in sets.values() for i in set_)]
     report = {"schema": "mjx_cpg.robustness/1", "table": args.table, "speed_cm_s": args.speed,
               "K_f": entry.K_f, "xi": entry.xi, "backend": impl,
               "device": population.walk_device(impl),
               "date": datetime.date.today().isoformat(), "duration_s": args.duration,
               "workspace_duration_s": args.workspace_duration,
               "slopes_deg": slopes, "push_forces_n": forces, "push_duration_s": PUSH_S,
-              "azimuths_deg": AZIMUTHS, "command": " ".join(
+              "azimuths_deg": AZIMUTHS, "sets": {k: list(v) for k, v in sets.items()},
+              "command": " ".join(
                   ["python -m mjx_cpg.robustness", *(sys.argv[1:] if argv is None else argv)]),
               "controllers": {}}
     for name, (switches, gains) in ctrl.items():
         t0 = time.perf_counter()
-        print(f"{name}: {len(items)} slope and push walks ...", file=sys.stderr, flush=True)
+        print(f"{name}: {len(items)} slope, push and set walks ...", file=sys.stderr, flush=True)
         walks = walk_set(items, entry, switches, gains, args.duration, impl)
         print(f"{name}: the workspace ...", file=sys.stderr, flush=True)
         ws = walk_set(["workspace"], entry, switches, gains, args.workspace_duration, impl)
         crossed = world.WORKSPACE.crossed(ws["farthest_x_m"][0])
         report["controllers"][name] = {
             "switches": list(switches.names()), "gains": feedback.gains_to_json(gains),
-            "walks": walks, "summary": summarise(walks, slopes, forces),
+            "walks": walks, "summary": summarise(walks, slopes, forces, sets),
             "workspace": {"fell": ws["fell"][0], "fall_time_s": ws["fall_time_s"][0],
                           "farthest_x_m": ws["farthest_x_m"][0], "crossed": bool(crossed)},
             "seconds": time.perf_counter() - t0}

@@ -66,6 +66,8 @@ class Record:
     push_force: jax.Array  # (n, 3) force on the head over the tick, N (world frame)
     substep_accel: jax.Array | None = None  # (n, n_substeps, 3) accelerometer at every
     #       physics step: [k, j] at time k * control_dt + j * timestep (walk_mujoco)
+    sensors: Sensors | None = None  # leaves (n, ...): the reading each tick's controller got
+    #       (walk_mujoco): what a robot's own controller would read, to replay it elsewhere
 
 
 @jax.tree_util.register_dataclass
@@ -260,9 +262,10 @@ def _batched(idx: RobotIndex, scenario: Scenario, record: bool):
     obs = lambda arrays: observe(idx, *arrays)  # noqa: E731
 
     def one_tick(ind, st, a, k, stopped):  # a stopped robot's state stays as it was
-        new, ctrl, force, trace = tick(ind, st, obs(a), k, idx, scenario)
+        o = obs(a)
+        new, ctrl, force, trace = tick(ind, st, o, k, idx, scenario)
         st = jax.tree.map(lambda n, o: jnp.where(stopped, o, n), new, st)
-        return st, ctrl, force, (trace if record else None)
+        return st, ctrl, force, ((trace, o.sensors) if record else None)
 
     start_b = jax.jit(jax.vmap(lambda ind, a: start(ind, obs(a), scenario)))
     tick_b = jax.jit(jax.vmap(one_tick, in_axes=(0, 0, 0, None, 0)))
@@ -330,7 +333,7 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
                 diverged |= warned & np.isinf(np.asarray(st.metrics.fall_time))
             if record:
                 recs.append((np.array(fields[OBSERVED_FIELDS.index("qpos")]),
-                             jax.device_get(trace), np.asarray(force), np.stack(sub, 1)
+                             *jax.device_get(trace), np.asarray(force), np.stack(sub, 1)
                              if sub else None))
         if stats is not None:
             stats["simulated_fraction"] = stepped / (pop * n)
@@ -338,11 +341,12 @@ def walk_mujoco(m: mujoco.MjModel, idx: RobotIndex, inds: controller.Individual,
     acc = dataclasses.replace(acc, diverged=acc.diverged | diverged)
     rec = None
     if record:
-        qpos, traces, force, sub = zip(*recs)
-        rec = Record(qpos=np.stack(qpos, 1),
-                     trace=jax.tree.map(lambda *a: np.stack(a, 1), *traces),
+        qpos, traces, sensors, force, sub = zip(*recs)
+        stack = lambda *a: np.stack(a, 1)  # noqa: E731
+        rec = Record(qpos=np.stack(qpos, 1), trace=jax.tree.map(stack, *traces),
                      push_force=np.stack(force, 1),
-                     substep_accel=np.stack(sub, 1) if substep_accel else None)
+                     substep_accel=np.stack(sub, 1) if substep_accel else None,
+                     sensors=jax.tree.map(stack, *sensors))
     return acc, rec
 
 

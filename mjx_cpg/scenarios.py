@@ -12,16 +12,19 @@ Items (the command line's `--worlds`; `parse`):
     slope:DEG               a uniform slope (+ = ascent)
     workspace               the paper's workspace (Fig. 3)
     push:F,D,AZ,WHEN        a head push on flat ground (world.parse_push; `push:paper`)
-    body:N                  N bodies perturbed at random on flat ground: every link's mass and
+    body:N[:SEED]           N bodies perturbed at random on flat ground: every link's mass and
                             inertia by a factor in 1 +/- MASS_SPREAD, the sole friction in
-                            FRICTION_RANGE (drawn from a fixed seed, the same every run)
+                            FRICTION_RANGE (drawn from a fixed seed, BODY_SEED unless given)
+    slope:DEG+push:...      a push on a slope (a ground item and a push item joined by '+')
     search                  the gains search's default set (SEARCH_ITEMS)
     closed-loop             the closed-loop search's default set (CLOSED_LOOP_ITEMS)
+    held-out                cases the closed-loop search never walks (HELD_OUT_ITEMS)
     quick                   a CPU-sized set (QUICK_ITEMS)
 
-The closed-loop search walks slopes of 4, 8 and 12 degrees and pushes at the paper's event and two
-other phases; `robustness` holds out the slopes between them, pushes at other onsets, azimuths
-and forces, other bodies and a slope with a push (robustness.HELD_OUT).
+The closed-loop search walks slopes of 4, 8 and 12 degrees, pushes at the paper's event and at
+two other phases from the four sector centres, and bodies of BODY_SEED; the held-out set has the
+slopes between them, pushes at random onsets and azimuths between the sectors, bodies of
+another seed, and slopes with a push (`robustness` reports both sets apart).
 """
 
 from __future__ import annotations
@@ -58,8 +61,30 @@ SEARCH_ITEMS = ("flat", *(f"slope:{d}" for d in (-15, -10, -5, 5, 10, 15)), "wor
 CLOSED_LOOP_ITEMS = ("flat", *(f"slope:{d}" for d in (-12, -8, -4, 4, 8, 12)), "workspace",
                      *(f"push:{f},0.1,{az},support" for f in (25, 35) for az in (0, 90, 180, 270)),
                      *_phase_pushes((1, 3)), "body:4")
+HELD_OUT_SEED = 20261222
+
+
+def _held_out() -> tuple[str, ...]:
+    """Cases the closed-loop search never walks, drawn once from HELD_OUT_SEED: every integer
+    slope within +/-15 degrees but the searched ones; 25 N pushes at random onsets 8..20 s and
+    azimuths at least 15 degrees from a sector centre; 0.1 s pushes of 15-30 N at the paper's
+    event from between the sectors; six bodies of another seed; slopes of 3, 6 and 9 degrees
+    with the paper's push from the side."""
+    rng = np.random.default_rng(HELD_OUT_SEED)
+    searched = {0, 4, 8, 12, -4, -8, -12}
+    slopes = [f"slope:{d}" for d in range(-15, 16) if d not in searched]
+    az = lambda: (90 * rng.integers(4) + rng.uniform(15, 75)) % 360  # noqa: E731
+    onset = [f"push:25,0.1,{az():.1f},{rng.uniform(8, 20):.2f}" for _ in range(12)]
+    forces = [f"push:{rng.uniform(15, 30):.1f},0.1,{az():.1f},support" for _ in range(6)]
+    combined = [f"slope:{d}+push:25,0.1,{a},support" for d in (-9, -6, -3, 3, 6, 9)
+                for a in ((90,) if d > 0 else (270,))]
+    return (*slopes, *onset, *forces, f"body:6:{BODY_SEED + 1}", *combined)
+
+
+HELD_OUT_ITEMS = _held_out()
 QUICK_ITEMS = ("flat", "slope:10", "slope:-10", "workspace", "push:paper", "body:1")
-SETS = {"search": SEARCH_ITEMS, "closed-loop": CLOSED_LOOP_ITEMS, "quick": QUICK_ITEMS}
+SETS = {"search": SEARCH_ITEMS, "closed-loop": CLOSED_LOOP_ITEMS, "held-out": HELD_OUT_ITEMS,
+        "quick": QUICK_ITEMS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,7 +92,7 @@ class Case:
     """One world: its ground, pushes (K = 1) and body."""
 
     name: str
-    group: str  # flat, slope, workspace, push, body
+    group: str  # flat, slope, workspace, push, body, slope+push
     ground: world.Ground
     push: world.Push
     mass_scale: np.ndarray | None = None  # (nbody,) per body; None: the model's masses
@@ -124,6 +149,30 @@ def bodies(n: int, nbody: int, seed: int = BODY_SEED) -> list[tuple[np.ndarray, 
             for _ in range(n)]
 
 
+def _body_item(raw: str) -> tuple[int, int]:
+    """(N, seed) of 'body:N' or 'body:N:SEED'."""
+    fields = raw.strip().split(":")[1:]
+    try:
+        n = int(fields[0])
+        seed = int(fields[1]) if len(fields) == 2 else BODY_SEED
+    except (ValueError, IndexError):
+        n = 0
+    if n < 1 or len(fields) > 2:
+        raise ValueError(f"world {raw!r}: body:N[:SEED] needs whole numbers, N >= 1")
+    return n, seed
+
+
+def _combined(raw: str, nbody: int) -> Case:
+    """'slope:DEG+push:...': the push on that ground."""
+    parts = raw.split("+")
+    if len(parts) != 2:
+        raise ValueError(f"world {raw!r}: join one ground item and one push item with '+'")
+    ground, push = (parse([p], nbody).cases[0] for p in parts)
+    if ground.group not in ("flat", "slope") or push.group != "push":
+        raise ValueError(f"world {raw!r}: a combined world is a slope (or flat) '+' a push")
+    return Case(f"{ground.name} + {push.name}", "slope+push", ground.ground, push.push)
+
+
 def parse(items, nbody: int) -> ScenarioSet:
     """A ScenarioSet from command-line items (module docstring); ValueError on a bad item or an
     empty set."""
@@ -133,6 +182,8 @@ def parse(items, nbody: int) -> ScenarioSet:
         item = raw.strip().lower()
         if item in SETS:
             cases += parse(SETS[item], nbody).cases
+        elif "+" in item:
+            cases.append(_combined(raw, nbody))
         elif item in ("flat", "workspace") or item.startswith("slope:"):
             terrain, slope = world.parse_world(item)
             group = "slope" if slope else terrain
@@ -144,18 +195,15 @@ def parse(items, nbody: int) -> ScenarioSet:
             p = world.parse_push(text)
             cases.append(Case(f"push {text}", "push", world.ground(terrain_on=0.0), p))
         elif item.startswith("body:"):
-            try:
-                n = int(item.split(":", 1)[1])
-            except ValueError:
-                n = 0
-            if n < 1:
-                raise ValueError(f"world {raw!r}: body:N needs a whole number N >= 1")
-            for k, (mass, mu) in enumerate(bodies(n, nbody)):
-                cases.append(Case(f"body {k + 1} (friction {mu:.2f})", "body",
+            n, seed = _body_item(raw)
+            for k, (mass, mu) in enumerate(bodies(n, nbody, seed)):
+                tag = "" if seed == BODY_SEED else f" seed {seed}"
+                cases.append(Case(f"body {k + 1}{tag} (friction {mu:.2f})", "body",
                                   world.ground(friction=mu, terrain_on=0.0), no_push, mass))
         else:
             raise ValueError(f"unknown world {raw!r} (use flat, slope:DEG, workspace, "
-                             f"push:F,D,AZ,WHEN, body:N or {', '.join(SETS)})")
+                             f"push:F,D,AZ,WHEN, body:N[:SEED], slope:DEG+push:... or "
+                             f"{', '.join(SETS)})")
     if not cases:
         raise ValueError("the scenario set is empty: give at least one world")
     return ScenarioSet(tuple(cases))

@@ -22,8 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-SUPPORT_FORCE_N = 1.0
-NO_SUPPORT_MARGIN_M = -0.05
+from mjx_cpg.standalone import NO_SUPPORT_MARGIN_M, SUPPORT_FORCE_N  # noqa: F401 (one copy)
+
 
 _PAIRS = np.array([(i, j) for i, j in itertools.permutations(range(8), 2)])  # directed edges
 

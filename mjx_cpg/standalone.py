@@ -10,8 +10,20 @@ an optional phase reset (the CPG set to a phase of its limit cycle, section II.E
 targets of eq. (3) and Table V from the CPG's current outputs, blended in from the stand pose
 over the first `ramp_s`, then one RK4 step of eqs. (1)-(2) with the neurons' inputs f. Feedback
 enters as the quantities the paper's controllers modulate: `f` (stepping, II.C.2), `bias1`
-(posture, II.C.1), `xi` (stride, II.C.3), `k5` (turning, II.D) and `reset_phase_deg`; whoever
-runs the controller computes them from its own sensors (mjx_cpg/feedback.py shows how).
+(posture, II.C.1), `xi` (stride, II.C.3), `k5` (turning, II.D) and `reset_phase_deg`.
+
+The closed loop, from a robot's raw readings, is `ClosedLoop`: the five controllers of
+mjx_cpg/feedback.py, in numpy, with a table entry's gains:
+
+    from mjx_cpg.standalone import ClosedLoop, load_entry
+    c = ClosedLoop(**load_entry("table.json", 5.0, gains=True))
+    for tick in range(3000):
+        angles = c.step(fsr, accel, gyro, corners)   # 8 FSR forces (N), m/s^2, rad/s, and the
+                                                     # 8 sole corners in the torso frame (m)
+
+`fsr` in the order L FrontLeft, FrontRight, RearLeft, RearRight, then R; accelerometer and gyro
+in the torso frame (x forward, y left, z up); `corners` the FSR positions from the robot's
+forward kinematics (only the stride controller reads them).
 
 The paper's constants (Tables II, III, V) live here, and the jax modules (cpg.py, gait.py) take
 them from here, so both controllers read one copy. Tested against the jax controller tick by
@@ -76,6 +88,22 @@ STAND_POSE = {
     "RHipRoll": 0.0, "RHipPitch": -1.02878, "RKneePitch": 1.47344, "RAnklePitch": -0.62478,
     "RAnkleRoll": 0.0,
 }
+
+
+# The feedback controllers' constants (feedback.py takes them from here; its docstring explains
+# them).
+CONTROLLERS = ("posture", "stepping", "stride", "turn", "reset")
+PUSH_DIRECTIONS = ("front", "left", "back", "right")
+ATTITUDE_TAU_S = 1.0
+ATTITUDE_START_TAU_S = 0.03
+ATTITUDE_SETTLE_S = 0.2
+PUSH_TEMPLATE_BINS = 32
+PUSH_TEMPLATE_RATE = 0.2
+RESET_ARMED_AFTER_S = 4.0
+BIAS1_RANGE = (-1.7, 0.5)
+GRAVITY = 9.81
+SUPPORT_FORCE_N = 1.0  # an FSR corner carrying more is in the support polygon (stability.py)
+NO_SUPPORT_MARGIN_M = -0.05  # the margin with no corner loaded
 
 
 def derivative(x: np.ndarray, k_f: float, f) -> np.ndarray:
@@ -160,16 +188,25 @@ class Controller:
         """The CPG's outputs now (4,)."""
         return np.maximum(self.x[:4], 0.0)
 
+    @property
+    def phase_deg(self) -> float:
+        """The CPG's phase read off its state (cpg.phase_deg)."""
+        return phase_deg(self.x)
+
     def step(self, f=0.0, bias1: float | None = None, xi: float | None = None,
              k5: float | None = None, reset_phase_deg: float | None = None) -> dict:
-        """This tick's joint targets {joint: rad}; then the CPG advances by dt with inputs f."""
+        """This tick's joint targets {joint: rad}; then the CPG advances by dt with inputs f. A
+        modulated bias1 moves the stand pose's hip pitch alike (controller.tick)."""
         if reset_phase_deg is not None:
             self.x = state_at_phase(reset_phase_deg)
         genes = self.genes if bias1 is None else {**self.genes, "bias1": bias1}
         target = joint_targets(genes, self.xi if xi is None else xi,
                                self.k5 if k5 is None else k5, self.y)
         ramp = min(max(self.tick * self.dt / self.ramp_s, 0.0), 1.0)
-        out = {j: self.stand[j] + ramp * (target[j] - self.stand[j]) for j in JOINTS}
+        hip = 0.0 if bias1 is None else bias1 - self.genes["bias1"]
+        stand = {j: v + (hip if j in ("LHipPitch", "RHipPitch") else 0.0)
+                 for j, v in self.stand.items()}
+        out = {j: stand[j] + ramp * (target[j] - stand[j]) for j in JOINTS}
         self.x = rk4_step(self.x, self.dt, self.k_f, f)
         self.tick += 1
         return out
@@ -180,12 +217,146 @@ class Controller:
         return np.array([[row[j] for j in JOINTS] for row in (self.step() for _ in range(n))])
 
 
-def load_entry(path: str, speed_cm_s: float) -> dict:
+def phase_deg(x: np.ndarray) -> float:
+    """The phase (degrees after the peak of y1) of a CPG state x = (u, v): the angle of
+    (u1 - u3, u2 - u4) from the limit cycle's start (cpg.phase_deg)."""
+    angle = lambda u: np.degrees(np.arctan2(u[1] - u[3], u[0] - u[2]))  # noqa: E731
+    return float((angle(x) - angle(LIMIT_CYCLE_START)) % 360.0)
+
+
+def tilt_from_accel(accel) -> tuple[float, float]:
+    """(pitch, roll) of the specific force's direction (feedback.tilt_from_accel)."""
+    ax, ay, az = accel
+    return float(np.arctan2(-ax, np.sqrt(ay * ay + az * az))), float(np.arctan2(ay, az))
+
+
+def levelled(points: np.ndarray, pitch: float, roll: float) -> np.ndarray:
+    """Torso-frame points (n, 3) in the levelled heading frame: R_y(pitch) R_x(roll) p."""
+    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    return np.stack([cp * x + sp * sr * y + sp * cr * z, cr * y - sr * z,
+                     -sp * x + cp * sr * y + cp * cr * z], -1)
+
+
+def sagittal_margin_m(points: np.ndarray, fsr: np.ndarray) -> float:
+    """mu_X (m): the ZMP's distance to the nearer of the loaded corners' front and back
+    extremes in x (stability.sagittal_margin), points (8, 2)."""
+    f = np.maximum(fsr, 0.0)
+    active = fsr > SUPPORT_FORCE_N
+    if not active.any():
+        return NO_SUPPORT_MARGIN_M
+    c = (f @ points) / max(f.sum(), 1e-9)
+    x = points[active, 0]
+    return float(min(x.max() - c[0], c[0] - x.min()))
+
+
+class ClosedLoop:
+    """The paper's five feedback controllers around a `Controller`, numpy only: what
+    feedback.update does each tick, from the raw readings (module docstring). `gains`: a dict of
+    feedback.FIELDS (a table entry's `feedback` block); `controllers`: those that run."""
+
+    def __init__(self, genes, xi: float, k_f: float, gains: dict, k5: float = 0.0,
+                 controllers=CONTROLLERS, dt: float = 0.01, ramp_s: float = 1.0,
+                 stand: dict | None = None):
+        unknown = sorted(set(controllers) - set(CONTROLLERS))
+        if unknown:
+            raise ValueError(f"unknown controller {', '.join(unknown)}")
+        self.cpg = Controller(genes, xi, k_f, k5, dt, ramp_s, stand)
+        self.g = {k: (np.asarray(v, float) if k == "reset_phase_deg" else float(v))
+                  for k, v in gains.items() if k != "schema"}
+        self.on = set(controllers)
+        self.pitch = self.roll = self.stand_pitch = None
+        self.template = np.zeros((PUSH_TEMPLATE_BINS, 2))
+        self.reset_at, self.reset_target = np.inf, 0.0
+        self.quiet_until, self.learn_from, self.resets = RESET_ARMED_AFTER_S, 0.0, 0
+        self.last = {}  # this tick's signals: theta_hat, bias1, xi, f, push_signal, ...
+
+    def _attitude(self, accel, gyro, t) -> float:
+        """The complementary filter (feedback.estimate_attitude); returns the gyro's pitch rate."""
+        dt = self.cpg.dt
+        wx, wy, wz = gyro
+        sr, cr = np.sin(self.roll), np.cos(self.roll)
+        roll_rate = wx + (wy * sr + wz * cr) * np.tan(self.pitch)
+        pitch_rate = wy * cr - wz * sr
+        pitch_a, roll_a = tilt_from_accel(accel)
+        w = dt / (min(max(t - ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S), ATTITUDE_TAU_S) + dt)
+        self.pitch = (1 - w) * (self.pitch + dt * pitch_rate) + w * pitch_a
+        self.roll = (1 - w) * (self.roll + dt * roll_rate) + w * roll_a
+        return pitch_rate
+
+    def _template(self, phase: float):
+        x = phase % 360.0 / 360.0 * PUSH_TEMPLATE_BINS
+        i = int(np.floor(x)) % PUSH_TEMPLATE_BINS
+        w = x - np.floor(x)
+        bins, wts = (i, (i + 1) % PUSH_TEMPLATE_BINS), (1.0 - w, w)
+        return bins, wts, wts[0] * self.template[bins[0]] + wts[1] * self.template[bins[1]]
+
+    def step(self, fsr, accel, gyro, corners=None) -> dict:
+        """This tick's joint targets {joint: rad} from one reading; the CPG then advances."""
+        g, c, dt = self.g, self.cpg, self.cpg.dt
+        fsr, accel, gyro = (np.asarray(a, float) for a in (fsr, accel, gyro))
+        t = c.tick * dt
+        if self.pitch is None:  # the first reading: the stand pose on flat ground
+            self.pitch, self.roll = tilt_from_accel(accel)
+            self.stand_pitch = self.pitch
+        pitch_rate = self._attitude(accel, gyro, t)
+        ramp, ramp_rate = min(max(t / c.ramp_s, 0.0), 1.0), (1.0 / c.ramp_s if t < c.ramp_s
+                                                              else 0.0)
+        bias1_0 = c.genes["bias1"]
+        out = {"theta_hat": self.pitch}
+        bias1 = xi = None
+        if "posture" in self.on:
+            ref = self.stand_pitch + ramp * (g["theta_ref"] - self.stand_pitch)
+            rate = ramp_rate * (g["theta_ref"] - self.stand_pitch) - pitch_rate
+            bias1 = float(np.clip(bias1_0 + g["k1"] * (ref - self.pitch) + g["k2"] * rate,
+                                  *BIAS1_RANGE))
+        f_left, f_right = fsr[:4].sum(), fsr[4:].sum()
+        if "stride" in self.on:
+            pts = levelled(np.asarray(corners, float), self.pitch, self.roll)[:, :2]
+            mu = 100.0 * sagittal_margin_m(pts, fsr)
+            xi = (float(np.clip(g["k4"] * mu, 0.0, c.xi)) if mu <= g["kappa_cm"] else c.xi)
+        f1 = g["k3"] * (f_right - f_left) if "stepping" in self.on else 0.0
+        reset = None
+        if "reset" in self.on:
+            pending = self.reset_at  # a detection waits for no reset (feedback.detect_push)
+            if t >= pending - 1e-6:
+                reset, self.reset_at = self.reset_target, np.inf
+                self.resets += 1
+            lin = levelled(accel[None], self.pitch, self.roll)[0] - [0.0, 0.0, GRAVITY]
+            bins, wts, expect = self._template(c.phase_deg)
+            dev = lin[:2] - expect
+            rise = float(np.hypot(*dev))
+            detected = bool(rise > g["reset_threshold"] and t >= self.quiet_until
+                            and np.isinf(pending))
+            if not detected and t >= self.learn_from:
+                for b, w in zip(bins, wts):
+                    self.template[b] += PUSH_TEMPLATE_RATE * w * dev
+            if detected:
+                sector = int(np.round(np.degrees(np.arctan2(dev[1], dev[0])) / 90.0)) % 4
+                self.reset_at = t + g["reset_delay_s"]
+                self.reset_target = float(g["reset_phase_deg"][sector])
+                self.quiet_until = self.learn_from = t + g["reset_cooldown_s"]
+            out.update(push_signal=rise, detected=detected)
+        k5 = None if "turn" in self.on else 0.0
+        out.update(bias1=bias1_0 if bias1 is None else bias1, xi=c.xi if xi is None else xi,
+                   f=f1, reset=reset is not None)
+        self.last = out
+        return c.step(f=[f1, f1, -f1, -f1], bias1=bias1, xi=xi, k5=k5, reset_phase_deg=reset)
+
+
+def load_entry(path: str, speed_cm_s: float, gains: bool = False) -> dict:
     """Controller arguments (genes, xi, k_f) of one speed of an mjx_cpg table JSON
-    (schema mjx_cpg.table/1), read without the package's other modules."""
+    (schema mjx_cpg.table/1), read without the package's other modules; with `gains`, also the
+    entry's feedback gains (`gains`, for ClosedLoop; ValueError if it has none)."""
     doc = json.loads(open(path).read())
     for e in doc["speeds"]:
         if abs(float(e["speed_cm_s"]) - speed_cm_s) < 1e-6:
-            return {"genes": {g: float(e[g]) for g in GENES}, "xi": float(e["xi"]),
-                    "k_f": float(e["K_f"])}
+            out = {"genes": {g: float(e[g]) for g in GENES}, "xi": float(e["xi"]),
+                   "k_f": float(e["K_f"])}
+            if gains:
+                if "feedback" not in e:
+                    raise ValueError(f"{path}: the {speed_cm_s:g} cm/s entry has no feedback "
+                                     "gains")
+                out["gains"] = e["feedback"]
+            return out
     raise ValueError(f"{path} has no entry for {speed_cm_s:g} cm/s")

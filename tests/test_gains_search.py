@@ -187,16 +187,26 @@ def test_robustness_bad_gains_file_is_one_line_and_exit_2(tmp_path, capsys):
 
 def test_robustness_quick_writes_its_report(tmp_path):
     """The report at a smoke size: four controllers (the paper table's 5 cm/s gait ships
-    searched gains and gains for the workspace), every walk in the JSON, a PNG and a markdown
-    table."""
+    searched gains and gains for the workspace), every walk in the JSON (the sweeps, then the
+    held-out cases), the share of the held-out cases survived, in all and per group, a PNG and
+    a markdown table."""
     out = tmp_path / "report"
     assert robustness.main(["paper", "--speed", "5", "--quick", "--duration", "12.5",
                             "--workspace-duration", "5", "--max-force", "15", "--backend",
-                            "mujoco", "--out", str(out)]) == 0
+                            "mujoco", "--sets", "held-out", "--out", str(out)]) == 0
     r = json.loads((out / "robustness.json").read_text())
     assert list(r["controllers"]) == ["open loop", "hand-set", "searched", "workspace gains"]
+    held_out = scenarios.parse(["held-out"], 1)
+    assert r["sets"] == {"held-out": list(scenarios.HELD_OUT_ITEMS)}
     for c in r["controllers"].values():
-        assert len(c["walks"]["fell"]) == len(r["slopes_deg"]) + 4 * len(r["push_forces_n"])
+        n_sweep = len(r["slopes_deg"]) + 4 * len(r["push_forces_n"])
+        assert len(c["walks"]["fell"]) == n_sweep + len(held_out)
         assert c["summary"]["pushes"].keys() == robustness.AZIMUTHS.keys()
+        share = c["summary"]["sets"]["held-out"]
+        fell = c["walks"]["fell"][n_sweep:]
+        assert share["survived"] == fell.count(False) and share["cases"] == len(held_out)
+        assert sum(g["cases"] for g in share["by_group"].values()) == len(held_out)
+        assert len(share["fell_in"]) == fell.count(True)
     assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"
-    assert "| searched |" in (out / "robustness.md").read_text()
+    md = (out / "robustness.md").read_text()
+    assert "| searched |" in md and "held out (never searched), survived by group" in md

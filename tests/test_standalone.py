@@ -82,6 +82,51 @@ def test_feedback_inputs_act_as_in_the_jax_controller():
     assert np.abs(mine - np.asarray(ref)).max() < 1e-6
 
 
+def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings():
+    """A 15 s C MuJoCo walk of the paper's 5 cm/s gait with every controller on and the paper's
+    push, its readings recorded (FSRs, accelerometer, gyro, sole corners): replayed into the
+    jax controller (controller.tick, float64) and into standalone.ClosedLoop, the joint targets
+    agree within 1e-5 rad at every tick; the walk exercised every controller (a reset, a
+    shortened stride, posture corrections, stepping inputs)."""
+    from mjx_cpg import feedback, objectives, world
+
+    lean = objectives.measured_lean(tuple(E5.genes), E5.xi, E5.K_f)
+    g = feedback.gains(theta_ref=lean, kappa_cm=4.0)
+    sw = feedback.Switches.parse("all")
+    m = robot.load_model(imu=True)
+    idx = robot.RobotIndex.resolve(m)
+    ind = controller.Individual.build(E5.genes, E5.xi, E5.K_f, gains=g,
+                                      push=world.parse_push("paper"))
+    sc = rollout.Scenario(duration=15.0, feedback=sw)
+    _, rec = rollout.rollout_mujoco(m, idx, ind, sc, record=True)
+    readings = jax.tree.map(np.asarray, rec.sensors)
+    assert rec.trace.reset.sum() >= 1 and (rec.trace.xi < f32(E5.xi) - 1e-3).any()
+    with jax.enable_x64(True):
+        ind64 = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64), ind)
+        cast = lambda a: jnp.asarray(a, jnp.float64)  # noqa: E731
+        first = jax.tree.map(lambda a: cast(a[0]), readings)
+        step = jax.jit(lambda st, s, t: controller.tick(ind64, st, s, t, idx, sw, 0.01, 1.0))
+
+        def tick(st, a):
+            k, s = a
+            st, ctrl, tr = step(st, s, k * 0.01)
+            return st, (ctrl, tr.bias1, tr.f_left)
+
+        _, (ref, bias1, _) = jax.lax.scan(tick, controller.init(ind64, first), (
+            jnp.arange(1500), jax.tree.map(cast, readings)))
+    gains = {k: v for k, v in feedback.gains_to_json(g).items()}
+    c = standalone.ClosedLoop([f32(x) for x in E5.genes], f32(E5.xi), f32(E5.K_f), gains)
+    order = [gait.JOINTS[j] for j in idx.joint_of_actuator]
+    mine = []
+    for k in range(1500):
+        out = c.step(readings.fsr[k], readings.accel[k], readings.gyro[k],
+                     readings.corners_body[k])
+        mine.append([out[j] for j in order])
+    mine, ref = np.asarray(mine), np.asarray(ref)
+    assert np.abs(mine - ref).max() < 1e-5
+    assert c.resets >= 1 and np.ptp(np.asarray(bias1)) > 0.02
+
+
 def test_export_writes_csv_naoqi_and_json(tmp_path):
     t, q = export.trajectory(E5, 2.0)
     for fmt in export.FORMATS:

@@ -226,7 +226,7 @@ def settings_from_args(args) -> dict:
     if s["evolve"] in SEARCHES:
         if s["evolve"] == "feedback" and "population" not in given:
             s["population"] = FEEDBACK_POPULATION
-        if s["table"] not in ("paper", "fitted"):  # a resume elsewhere finds the same table
+        if s["table"] not in tables.NAMES:  # a resume elsewhere finds the same table
             s["table"] = str(pathlib.Path(s["table"]).resolve())
     check_settings(s)
     return s

@@ -7,7 +7,10 @@ over the first second, one row per 10 ms tick.
 * csv: header `t,<joint>,...` (NAOqi joint names), one row per tick, radians.
 * naoqi: JSON with `names`, `angleLists` and `timeLists` (seconds, from 0.01: NAOqi wants them
   positive) for `ALMotion.angleInterpolation(names, angleLists, timeLists, True)`.
-* json: the same trajectory with the gait's parameters (genes, xi, K_f, k5) and its source.
+* json: the same trajectory with the gait's parameters (genes, xi, K_f, k5), its source and,
+  where the entry has them, its feedback gains (`feedback`: the arguments of
+  standalone.ClosedLoop, which runs the closed loop from the robot's own readings; the
+  trajectory itself is the open loop's).
 The output is written whole to a temporary file and then renamed, so a failed export leaves any
 earlier file as it was.
 """
@@ -73,7 +76,9 @@ def render(fmt: str, t, q, entry, table: str, k5: float) -> str:
                "speed_cm_s": entry.speed_cm_s, "K_f": entry.K_f, "xi": entry.xi, "k5": k5,
                "genes": dict(zip(standalone.GENES, entry.genes)), "dt_s": 0.01,
                "note": "the stand pose at t = 0 (timeLists start at 0.01 s), blended into the "
-                       "gait over the first second; radians", **doc}
+                       "gait over the first second; radians; open loop", **doc}
+        if "feedback" in entry.extra:  # the closed loop's gains, for standalone.ClosedLoop
+            doc["feedback"] = entry.extra["feedback"]
     return json.dumps(doc) + "\n"
 
 

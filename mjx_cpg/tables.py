@@ -209,24 +209,29 @@ def read_csv(path) -> ParamTable:
 
 
 FITTED = "fitted.json"  # data/: the built-in speed fit (speedfit.py)
+CLOSED_LOOP = "closed-loop.json"  # data/: gait and feedback gains evolved together (evolve
+#                                   --closed-loop), one set of gains a speed for every world
+NAMES = ("paper", "fitted", "closed-loop")  # the built-in tables load_table knows by name
 
 
 def load_table(name_or_path: str) -> ParamTable:
-    """`paper`, `fitted` (a gait for any speed in the fitted range, speedfit.py), or a .json /
-    .csv parameter-table file (a speed fit's file too)."""
+    """`paper`, `fitted` (a gait for any speed in the fitted range, speedfit.py), `closed-loop`
+    (gaits with their feedback gains), or a .json / .csv parameter-table file (a speed fit's
+    file too)."""
     from mjx_cpg import speedfit
 
     if name_or_path == "paper":
         return paper_table()
-    if name_or_path == "fitted":
-        path = pathlib.Path(__file__).resolve().parent / "data" / FITTED
+    if name_or_path in ("fitted", "closed-loop"):
+        path = pathlib.Path(__file__).resolve().parent / "data" / (
+            FITTED if name_or_path == "fitted" else CLOSED_LOOP)
         if not path.is_file():
-            raise TableError("this install ships no fitted table (data/fitted.json)")
-        return speedfit.load(path)
-    path = pathlib.Path(name_or_path)
+            raise TableError(f"this install ships no {name_or_path} table (data/{path.name})")
+    else:
+        path = pathlib.Path(name_or_path)
     if not path.is_file():
-        raise TableError(f"no such table file: {name_or_path} (or use the name 'paper' or "
-                         "'fitted')")
+        raise TableError(f"no such table file: {name_or_path} (or use a name: "
+                         f"{', '.join(NAMES)})")
     if path.suffix.lower() == ".csv":
         return read_csv(path)
     try:

@@ -165,7 +165,7 @@ def test_gains_json_round_trip_and_schema_errors(tmp_path):
 def turning():
     """The paper's 5 cm/s gait turning in place (xi = 0) with k5 = +0.5 and -0.5 for 2.5 s with
     every controller on, recorded, in C MuJoCo and in MJX (JAX) as one batch each. (Phase
-    resetting arms after 2 s; over longer walks turning in place shakes the torso past its push
+    resetting arms after 4 s; over longer walks turning in place shakes the torso past its push
     threshold.)"""
     e = tables.paper_table().entry(5.0)
     genes = np.tile(np.asarray(e.genes, np.float32), (2, 1))
@@ -197,16 +197,17 @@ def test_closed_loop_mjx_matches_c_mujoco(turning):
     assert np.abs(rec_c.qpos[:, -1, 3:] - rec_c.qpos[:, 0, 3:]).max() > 0.05  # it moved
     # A push detection is a threshold crossing: where one engine crosses and the other does not,
     # the reset 40 ms later parts the walks, so each robot is compared until its first detection
-    # in either engine (or to the end), and never for less than the 2 s before detection arms.
+    # in either engine (or to the end), and never for less than 2 s (detection arms at 4 s).
     n = rec_c.qpos.shape[1]
     for i in range(2):
         first = [np.flatnonzero(np.asarray(r.trace.detected[i])) for r in (rec_c, rec_j)]
         k = min([f[0] + 4 for f in first if len(f)] + [n])
         assert k >= 200
         np.testing.assert_allclose(rec_j.qpos[i, :k, :3], rec_c.qpos[i, :k, :3], atol=1e-3)
-        for name in ("theta_hat", "bias1", "y"):
+        for name, tol in (("theta_hat", 2e-3), ("bias1", 4e-3), ("y", 2e-3)):
+            # bias1 carries k2 times the raw gyro rate, whose engine difference no filter damps
             np.testing.assert_allclose(getattr(rec_j.trace, name)[i, :k],
-                                       getattr(rec_c.trace, name)[i, :k], atol=2e-3)
+                                       getattr(rec_c.trace, name)[i, :k], atol=tol)
 
 
 def test_evaluate_closed_loop_writes_trace_plot_and_json(tmp_path):

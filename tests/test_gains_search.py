@@ -170,7 +170,7 @@ def test_evolve_gait_refuses_the_options_of_a_feedback_search(tmp_path, capsys):
     out = tmp_path / "run"
     assert cli.run(evolve.main, ["--speed", "5", "--worlds", "flat", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--worlds: for --evolve feedback only" in err[0], err
+    assert len(err) == 1 and "--worlds: for --evolve feedback or closed-loop only" in err[0], err
     assert not out.exists()
 
 

@@ -149,6 +149,8 @@ def test_export_writes_csv_naoqi_and_json(tmp_path):
             np.testing.assert_allclose(np.asarray(doc["angleLists"]).T, q, atol=1e-6)
             if fmt == "json":
                 assert doc["K_f"] == E5.K_f and doc["genes"]["bias1"] == E5.genes[6]
+                assert doc["feedback"] == E5.extra["feedback"]  # ClosedLoop's gains
+                standalone.ClosedLoop(doc["genes"], doc["xi"], doc["K_f"], doc["feedback"])
 
 
 @pytest.mark.parametrize("args, message", [

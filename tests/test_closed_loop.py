@@ -165,3 +165,57 @@ def test_no_push_is_detected_while_walking_and_the_papers_push_within_50_ms(walk
             ticks = int(seconds * 100)
             assert not tr.detected[k][:ticks].any(), name
             assert float(tr.push_signal[k][400:ticks].max()) < thr - 0.3, name
+
+
+def test_the_closed_loop_search_improves_and_writes_gait_and_gains(tmp_path, capsys):
+    """A tiny `evolve --closed-loop` in C MuJoCo (8 genomes x 3 worlds x 3 s): the best of its
+    last generation beats the best of its first (the seeds among it), every log line names the
+    terms and the best genome's measured reference, and the table entry carries the best
+    genome's gait with its gains, theta_ref the gait's lean measured again; a resume whose
+    world set changed is refused in one line."""
+    out = tmp_path / "run"
+    assert evolve.main(["--closed-loop", "--speed", "5", "--population", "8", "--generations",
+                        "3", "--duration", "3", "--worlds", *SMALL_SET, "--backend", "mujoco",
+                        "--video-seconds", "0", "--quiet", "--out", str(out)]) == 0
+    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    assert [r["generation"] for r in log] == [1, 2, 3]
+    assert log[-1]["best"] > log[0]["best"] + 0.01
+    for r in log:
+        assert set(r["terms_of_best"]) == {"flat_fitness", "survival", "progress"}
+        assert r["best"] == pytest.approx(sum(r["terms_of_best"].values()), abs=1e-5)
+        assert set(r["metrics_of_best"]) == set(scenarios.parse(SMALL_SET, 1).names)
+        assert 0.0 < r["theta_ref_of_best"] < 0.4
+    e = tables.load_table(str(out / "best-table.json")).entry(5.0)
+    run = json.loads((out / "runs.jsonl").read_text())
+    best = [run["best_genes"][g] for g in objectives.ClosedLoop.gene_names]
+    assert list(e.genes) == pytest.approx(best[:10])
+    g = feedback.entry_gains(e)
+    assert float(g.k1) == pytest.approx(best[10]) and float(g.reset_threshold) == pytest.approx(
+        best[16])
+    assert float(g.theta_ref) == pytest.approx(objectives.measured_lean(
+        tuple(e.genes), e.xi, e.K_f))
+    assert e.extra["closed_loop_search"]["cases"] == len(SMALL_SET)
+    config = json.loads((out / "config.json").read_text())
+    config["cases"] = config["cases"][:-1]
+    (out / "config.json").write_text(json.dumps(config))
+    capsys.readouterr()
+    assert cli.run(evolve.main, ["--resume", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no longer the one it was started with" in err[0], err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--worlds", "moon"], "unknown world 'moon'"),
+    (["--worlds"], "the scenario set is empty"),
+    (["--worlds", "slope:5", "workspace"], "needs the flat world and at least one other"),
+    (["--worlds", "flat"], "needs the flat world and at least one other"),
+    (["--evolve", "feedback"], "--closed-loop is --evolve closed-loop"),
+    (["--world", "slope:5"], "drop --world"),
+])
+def test_evolve_closed_loop_bad_input_is_one_line_and_exit_2(tmp_path, args, message, capsys):
+    out = tmp_path / "run"
+    assert cli.run(evolve.main, ["--closed-loop", "--speed", "5", *args,
+                                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()

@@ -150,7 +150,7 @@ def test_evolve_feedback_writes_the_gains_into_the_table(tmp_path, capsys):
 @pytest.mark.parametrize("args, message", [
     (["--worlds", "moon"], "unknown world 'moon'"),
     (["--worlds"], "the scenario set is empty"),
-    (["--worlds", "body:0"], "body:N needs a whole number"),
+    (["--worlds", "body:0"], "body:N[:SEED] needs whole numbers"),
     (["--worlds", "push:5,0,0,1"], "duration > 0"),
     (["--worlds", "quick", "--duration", "10"], "ends before the push of world 'push paper'"),
     (["--world", "slope:5"], "drop --world"),

@@ -20,10 +20,14 @@ on a slope knows it within 0.2 s, not a few seconds, and the filter slows as the
 Centred on the gait (docs/design.md, "Closed loop"): on flat ground without disturbance every
 controller leaves the open-loop walk as it is.
 * Posture: theta_ref is the gait's own lean (a table entry's gains carry the one measured from
-  its open-loop walk on flat ground, `metrics` "mean_lean"); the reference blends from the
-  stand pose's lean (the t = 0 reading, on flat ground: rollout.FIRST_READING) into theta_ref
-  over the gait's ramp, as the joints do, and the correction acts from the first tick on the
-  stand pose's hip pitch too, so a robot standing on a slope leans into it before it walks.
+  its open-loop walk on flat ground, `metrics` "mean_lean"); the proportional term regulates
+  the lean averaged over POSTURE_TAU_S, not the lean of each instant, so the loop corrects a
+  lean that lasts (a slope, a push) and leaves the gait's own sway in a stride alone (on the
+  raw lean, k1 = -1 made an evolved 5 cm/s gait fall on flat ground); the reference blends
+  from the stand pose's lean (the t = 0 reading, on flat ground: rollout.FIRST_READING) into
+  theta_ref over the gait's ramp, as the joints do, and the correction acts from the first tick
+  on the stand pose's hip pitch too, so a robot standing on a slope leans into it before it
+  walks.
 * Push detection: the levelled horizontal acceleration is compared with what the gait did at the
   same CPG phase, a template over PUSH_TEMPLATE_BINS phase bins learnt online (least squares,
   rate PUSH_TEMPLATE_RATE a tick), so the walk's own rhythm, a slope or a ramp read near zero
@@ -50,9 +54,11 @@ from mjx_cpg.world import world_name
 # degrees each) learnt at PUSH_TEMPLATE_RATE a tick, no detection before RESET_ARMED_AFTER_S (the
 # gait ramps in over 1 s and the template learns over two cycles or more), the sectors
 # PUSH_DIRECTIONS of the estimated azimuth; BIAS1_RANGE, Table VI's, inside which the posture
-# loop keeps bias1.
+# loop keeps bias1, and POSTURE_TAU_S, the average of the lean the posture loop's proportional
+# term regulates (module docstring).
 from mjx_cpg.standalone import (ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S,
                                 ATTITUDE_TAU_S, BIAS1_RANGE, CONTROLLERS, GRAVITY,
+                                POSTURE_TAU_S,
                                 PUSH_DIRECTIONS, PUSH_TEMPLATE_BINS, PUSH_TEMPLATE_RATE,
                                 RESET_ARMED_AFTER_S)
 
@@ -246,6 +252,9 @@ CLOSED_LOOP_GAIN_GENES = (
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
 # negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
 NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}
+# A closed-loop search's third seed: posture and phase resetting centred on the gait, the rest
+# neutral (objectives.ClosedLoop.first).
+CENTRED_SEED_GAINS = {**NEUTRAL_GAINS, "k1": -0.8, "k2": 0.0, "reset_threshold": 5.0}
 NEUTRAL_BY_CONTROLLER = {"posture": ("k1", "k2"), "stepping": ("k3",), "stride": ("kappa_cm",),
                          "turn": (), "reset": ("reset_threshold",)}
 
@@ -289,6 +298,7 @@ class State:
     pitch: jax.Array  # theta_hat, rad
     roll: jax.Array  # rad
     stand_pitch: jax.Array  # theta_hat at t = 0: the stand pose's lean on flat ground
+    slow_pitch: jax.Array  # theta_hat averaged over POSTURE_TAU_S: the lean the posture loop sees
     accel_template: jax.Array  # (PUSH_TEMPLATE_BINS, 2) the gait's horizontal acceleration
     #                            by CPG phase (levelled, m/s^2)
     reset_at: jax.Array  # time a pending reset is due (s), +inf if none
@@ -312,7 +322,7 @@ def init(s: Sensors, g: Gains) -> State:
     else:
         pitch, roll = tilt_from_accel(s.accel)
     inf, zero = jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype)
-    return State(pitch=pitch, roll=roll, stand_pitch=pitch,
+    return State(pitch=pitch, roll=roll, stand_pitch=pitch, slow_pitch=pitch,
                  accel_template=jnp.zeros((PUSH_TEMPLATE_BINS, 2), dtype), reset_at=inf,
                  reset_target=zero, quiet_until=jnp.asarray(RESET_ARMED_AFTER_S, dtype),
                  learn_from=zero, resets=jnp.zeros((), jnp.int32))
@@ -454,12 +464,13 @@ def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_d
     pitch, roll, pitch_rate = (estimate_attitude(st, s, t, dt) if s.accel is not None
                                else (st.pitch, st.roll, zero))
     ref, ref_rate = posture_reference(st, g, ramp, ramp_rate)
-    error, rate = ref - pitch, ref_rate - pitch_rate
+    slow = st.slow_pitch + dt / (POSTURE_TAU_S + dt) * (pitch - st.slow_pitch)
+    error, rate = ref - slow, ref_rate - pitch_rate
     bias1 = posture_bias1(bias1_0, g, error, rate) if sw.posture else bias1_0
     mu_x = sagittal_margin_cm(s, pitch, roll)
     xi = stride_xi(xi_0, g, mu_x) if sw.stride else xi_0
     f = stepping_input(g, f_left, f_right) if sw.stepping else jnp.zeros(4, s.fsr.dtype)
-    new = dataclasses.replace(st, pitch=pitch, roll=roll)
+    new = dataclasses.replace(st, pitch=pitch, roll=roll, slow_pitch=slow)
     detected = reset_now = jnp.asarray(False)
     reset_to, signal = None, zero
     if sw.reset:

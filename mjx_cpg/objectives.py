@@ -18,7 +18,8 @@
   theta_ref is not searched: before each generation's walk every genome's gait walks
   CALIBRATION_S open loop on flat ground and its mean lean becomes its theta_ref (the gait's
   own lean: feedback.py). The first population holds a table's gait (`--table`, default the
-  paper's) with its gains and with neutral gains, as individuals 0 and 1.
+  paper's) with its gains, with neutral gains and with posture and phase resetting centred on
+  it, as individuals 0, 1 and 2.
 
 `steps(objective, cfg)` gives a generation's two jitted halves, ask and score -> tell; the walk
 between them is PopulationEvaluator.walk, with survivor compaction (`Gait.compaction`).
@@ -193,16 +194,19 @@ class ClosedLoop(Feedback):
                                     gains=self.gains(genes))
 
     def first(self, state: ga.GAState, speed: float) -> ga.GAState:
-        """Individuals 0 and 1 of the first population: the table's gait for the speed with
-        its gains, and with gains that leave the gait alone."""
+        """Individuals 0, 1 and 2 of the first population: the table's gait for the speed with
+        its gains, with gains that leave the gait alone, and with posture and phase resetting
+        centred on it (feedback.CENTRED_SEED_GAINS)."""
         if int(state.generation):
             return state
         e = self.table.entry(speed)
         gait_genes = jnp.asarray(e.genes, jnp.float32)
-        start = jnp.stack([jnp.concatenate([gait_genes, feedback.genes_from_gains(g, self.gain_genes)])
-                           for g in (feedback.entry_gains(e), feedback.gains(**feedback.NEUTRAL_GAINS))])
+        seeds = (feedback.entry_gains(e), feedback.gains(**feedback.NEUTRAL_GAINS),
+                 feedback.gains(**feedback.CENTRED_SEED_GAINS))
+        start = jnp.stack([jnp.concatenate([gait_genes, feedback.genes_from_gains(
+            g, self.gain_genes)]) for g in seeds])
         low, high = map(jnp.asarray, self.box())
-        n = min(2, state.population.shape[0])
+        n = min(len(seeds), state.population.shape[0])
         return dataclasses.replace(state, population=state.population.at[:n].set(
             jnp.clip(start[:n], low, high)))
 

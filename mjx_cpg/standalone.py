@@ -101,6 +101,9 @@ PUSH_TEMPLATE_BINS = 32
 PUSH_TEMPLATE_RATE = 0.2
 RESET_ARMED_AFTER_S = 4.0
 BIAS1_RANGE = (-1.7, 0.5)
+POSTURE_TAU_S = 1.0
+GAIN_FIELDS = ("k1", "k2", "theta_ref", "k3", "k4", "kappa_cm", "reset_delay_s",
+               "reset_threshold", "reset_cooldown_s", "reset_phase_deg")  # feedback.Gains's
 GRAVITY = 9.81
 SUPPORT_FORCE_N = 1.0  # an FSR corner carrying more is in the support polygon (stability.py)
 NO_SUPPORT_MARGIN_M = -0.05  # the margin with no corner loaded
@@ -262,10 +265,13 @@ class ClosedLoop:
         if unknown:
             raise ValueError(f"unknown controller {', '.join(unknown)}")
         self.cpg = Controller(genes, xi, k_f, k5, dt, ramp_s, stand)
-        self.g = {k: (np.asarray(v, float) if k == "reset_phase_deg" else float(v))
-                  for k, v in gains.items() if k != "schema"}
+        missing = [k for k in GAIN_FIELDS if k not in gains]
+        if missing:
+            raise ValueError(f"gains missing: {', '.join(missing)}")
+        self.g = {k: (np.asarray(gains[k], float) if k == "reset_phase_deg" else float(gains[k]))
+                  for k in GAIN_FIELDS}
         self.on = set(controllers)
-        self.pitch = self.roll = self.stand_pitch = None
+        self.pitch = self.roll = self.stand_pitch = self.slow_pitch = None
         self.template = np.zeros((PUSH_TEMPLATE_BINS, 2))
         self.reset_at, self.reset_target = np.inf, 0.0
         self.quiet_until, self.learn_from, self.resets = RESET_ARMED_AFTER_S, 0.0, 0
@@ -298,8 +304,9 @@ class ClosedLoop:
         t = c.tick * dt
         if self.pitch is None:  # the first reading: the stand pose on flat ground
             self.pitch, self.roll = tilt_from_accel(accel)
-            self.stand_pitch = self.pitch
+            self.stand_pitch = self.slow_pitch = self.pitch
         pitch_rate = self._attitude(accel, gyro, t)
+        self.slow_pitch += dt / (POSTURE_TAU_S + dt) * (self.pitch - self.slow_pitch)
         ramp, ramp_rate = min(max(t / c.ramp_s, 0.0), 1.0), (1.0 / c.ramp_s if t < c.ramp_s
                                                               else 0.0)
         bias1_0 = c.genes["bias1"]
@@ -308,7 +315,7 @@ class ClosedLoop:
         if "posture" in self.on:
             ref = self.stand_pitch + ramp * (g["theta_ref"] - self.stand_pitch)
             rate = ramp_rate * (g["theta_ref"] - self.stand_pitch) - pitch_rate
-            bias1 = float(np.clip(bias1_0 + g["k1"] * (ref - self.pitch) + g["k2"] * rate,
+            bias1 = float(np.clip(bias1_0 + g["k1"] * (ref - self.slow_pitch) + g["k2"] * rate,
                                   *BIAS1_RANGE))
         f_left, f_right = fsr[:4].sum(), fsr[4:].sum()
         if "stride" in self.on:

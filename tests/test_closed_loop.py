@@ -99,19 +99,23 @@ def test_posture_acts_from_the_first_tick_on_the_stand_pose():
         for k in range(21):  # the standing robot's filter settles within 0.2 s
             st, ctrl, tr = controller.tick(ind, st, later if k else flat_reading, k * 0.01, idx,
                                            switches, 0.01, 1.0)
-            out.append((np.asarray(ctrl), tr))
+            out.append((np.asarray(ctrl), tr, st))
         return out
 
     on_flat, open_loop = walk(sw, flat_reading), walk(feedback.Switches(), uphill)
     np.testing.assert_allclose(on_flat[0][0], np.asarray(idx.stand_ctrl), atol=1e-6)
-    for (a, _), (b, _) in zip(on_flat, walk(feedback.Switches(), flat_reading)):
+    for (a, _, _), (b, _, _) in zip(on_flat, walk(feedback.Switches(), flat_reading)):
         np.testing.assert_allclose(a, b, atol=5e-3)  # flat: the reference moves off 0.18 only
-    ctrl, tr = walk(sw, uphill)[-1]
+    ctrl, tr, st = walk(sw, uphill)[-1]
     assert float(tr.theta_hat) == pytest.approx(0.18 - np.deg2rad(10), abs=0.005)
+    # the loop regulates the lean averaged over POSTURE_TAU_S, 0.2 s into its first second
+    slow = float(st.feedback.slow_pitch)
+    assert slow == pytest.approx(0.18 - np.deg2rad(10) * (1 - np.exp(-0.2 / feedback.POSTURE_TAU_S)),
+                                 abs=0.01)
     ref = 0.18 + 0.2 * (0.2 - 0.18)  # the reference 0.2 s into the 1 s ramp
     delta = ctrl - open_loop[-1][0]  # the same CPG, the same blend: only the correction
-    np.testing.assert_allclose(delta[hips], -0.8 * (ref - float(tr.theta_hat)), atol=1e-5)
-    assert np.all(delta[hips] < -0.1)
+    np.testing.assert_allclose(delta[hips], -0.8 * (ref - slow), atol=1e-5)
+    assert np.all(delta[hips] < -0.02)
     np.testing.assert_array_equal(np.delete(delta, hips), 0.0)
 
 

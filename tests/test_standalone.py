@@ -50,9 +50,9 @@ def test_open_loop_matches_the_jax_controller_over_30_s():
 
 
 def test_feedback_inputs_act_as_in_the_jax_controller():
-    """Neuron inputs f, a modulated bias1 and xi, turning (k5 0.2) and a phase reset at tick
-    1500, given to both: the numpy controller and the jax CPG and eq. (3) agree within 1e-6 rad
-    over 30 s."""
+    """Neuron inputs f, a modulated bias1 (moving the stand pose's hip pitch too) and xi,
+    turning (k5 0.2) and a phase reset at tick 1500, given to both: the numpy controller and the
+    jax CPG and eq. (3) agree within 1e-6 rad over 30 s."""
     n = 3000
     k = np.arange(n)
     f = 0.05 * np.sin(2 * np.pi * k / 173.0)
@@ -66,6 +66,7 @@ def test_feedback_inputs_act_as_in_the_jax_controller():
     with jax.enable_x64(True):
         p = gait.GaitParams.from_genes(jnp.asarray(E5.genes), E5.xi, E5.K_f, 0.2)
         stand = jnp.asarray([standalone.STAND_POSE[j] for j in gait.JOINTS])
+        hips = jnp.asarray([float(j in ("LHipPitch", "RHipPitch")) for j in gait.JOINTS])
         target = cpg.state_at_phase(120.0)
 
         def tick(s, a):
@@ -73,7 +74,8 @@ def test_feedback_inputs_act_as_in_the_jax_controller():
             s = jax.tree.map(lambda u, v: jnp.where(r, v, u), s, target)
             q = gait.targets(dataclasses.replace(p, bias1=b1, xi=x), s.y)
             ramp = jnp.clip(i * 0.01, 0.0, 1.0)
-            out = stand + ramp * (q - stand)
+            moved = stand + (b1 - E5.genes[6]) * hips  # the stand pose carries bias1's change
+            out = moved + ramp * (q - moved)
             return cpg.step(s, 0.01, E5.K_f, jnp.stack([fi, fi, -fi, -fi])), out
 
         _, ref = jax.lax.scan(tick, cpg.initial_state(), (jnp.asarray(k), jnp.asarray(f),
@@ -124,6 +126,7 @@ def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings()
         mine.append([out[j] for j in order])
     mine, ref = np.asarray(mine), np.asarray(ref)
     assert np.abs(mine - ref).max() < 1e-5
+    assert standalone.GAIN_FIELDS == feedback.FIELDS
     assert c.resets >= 1 and np.ptp(np.asarray(bias1)) > 0.02
 
 

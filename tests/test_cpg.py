@@ -134,3 +134,20 @@ def test_cli_argparse_errors_exit_2():
     r = subprocess.run([sys.executable, "-m", "mjx_cpg.cpg", "--kf", "abc"], capture_output=True,
                        text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "error:" in r.stderr
+
+
+def test_phase_read_off_the_state_is_the_phase_of_the_limit_cycle():
+    """cpg.phase_deg inverts state_at_phase around the cycle (within 4 degrees: the angle of
+    (u1 - u3, u2 - u4) is not uniform in time) and rises monotonically with it, and the numpy
+    controller reads the same phase."""
+    from mjx_cpg import standalone
+
+    phases = np.arange(0.0, 360.0, 7.5)
+    read = np.array([float(cpg.phase_deg(cpg.state_at_phase(p))) for p in phases])
+    err = (read - phases + 180.0) % 360.0 - 180.0
+    assert np.abs(err).max() < 4.0 and np.abs(err).max() > 0.1
+    assert np.all(np.diff(np.unwrap(np.deg2rad(read))) > 0)
+    for p in (10.0, 200.0):
+        s = cpg.state_at_phase(p)
+        x = np.concatenate([np.asarray(s.u), np.asarray(s.v)])
+        assert standalone.phase_deg(x) == pytest.approx(float(cpg.phase_deg(s)), abs=1e-4)

@@ -398,8 +398,9 @@ def _push_walks(ctx: Context, duration: float, switches, gains, forces):
 def push(ctx: Context) -> dict:
     """The paper's push (25 N for 0.1 s from the left, at its gait event after 10 s): the
     accelerometer at 500 Hz without a push, with it in open loop and with phase resetting (the
-    hand-set gains; Fig. 8); the CPG outputs without and with the reset (Fig. 9); snapshot
-    strips of both (Figs. 10 and 11); detection and reset instants marked."""
+    gains of a closed-loop table's entry, else the hand-set ones; Fig. 8); the CPG outputs
+    without and with the reset (Fig. 9); snapshot strips of both (Figs. 10 and 11); detection
+    and reset instants marked."""
     import jax
 
     from mjx_cpg import feedback, metrics, video, world
@@ -409,8 +410,9 @@ def push(ctx: Context) -> dict:
     ctx.say(f"open loop, without and with the push: {duration:g} s, 2 ms steps (C MuJoCo)")
     acc_o, rec_o, m = _push_walks(ctx, duration, feedback.Switches(), None, (0.0, force))
     ctx.say("phase resetting, with the push")
-    acc_r, rec_r, _ = _push_walks(ctx, duration, feedback.Switches(reset=True),
-                                  feedback.load_gains(feedback.HAND_SET), (force,))
+    closed = "closed_loop_search" in ctx.entry.extra  # gains searched with the gait
+    gains = feedback.entry_gains(ctx.entry) if closed else feedback.load_gains(feedback.HAND_SET)
+    acc_r, rec_r, _ = _push_walks(ctx, duration, feedback.Switches(reset=True), gains, (force,))
     onset = float(np.asarray(acc_o.push_onset)[1, 0])
     dt = 0.01
     walks = {"no push": (acc_o, rec_o, 0), "push, open loop": (acc_o, rec_o, 1),

@@ -65,9 +65,9 @@ def parser() -> argparse.ArgumentParser:
                    help="CPU-sized: slopes in 5-degree steps, pushes in 15 N steps")
     p.add_argument("--sets", choices=tuple(SETS), default="both",
                    help="world sets walked beside the sweeps: the closed-loop search's "
-                        f"({len(scenarios.CLOSED_LOOP_ITEMS)} items) and the held-out cases "
-                        f"({len(scenarios.HELD_OUT_ITEMS)} items, never searched): 'both' "
-                        "(default), 'search', 'held-out' or 'none'")
+                        f"({len(scenarios.parse(['closed-loop'], 1))} cases) and the held-out "
+                        f"ones ({len(scenarios.parse(['held-out'], 1))} cases, never searched): "
+                        "'both' (default), 'search', 'held-out' or 'none'")
     return p
 
 

@@ -56,9 +56,8 @@ from mjx_cpg.world import world_name
 # PUSH_DIRECTIONS of the estimated azimuth; BIAS1_RANGE, Table VI's, inside which the posture
 # loop keeps bias1, and POSTURE_TAU_S, the average of the lean the posture loop's proportional
 # term regulates (module docstring).
-from mjx_cpg.standalone import (ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S,
-                                ATTITUDE_TAU_S, BIAS1_RANGE, CONTROLLERS, GRAVITY,
-                                POSTURE_TAU_S,
+from mjx_cpg.standalone import (ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S, ATTITUDE_TAU_S,
+                                BIAS1_RANGE, CONTROLLERS, GRAVITY, POSTURE_TAU_S,
                                 PUSH_DIRECTIONS, PUSH_TEMPLATE_BINS, PUSH_TEMPLATE_RATE,
                                 RESET_ARMED_AFTER_S)
 
@@ -121,9 +120,9 @@ class Gains:
 # drift from 0.14 to 0.01 m; the stride loop with kappa 3 cm leaves the flat walk as it is. The
 # detection threshold sits between the phase-locked signal of walking (with the posture loop: at
 # most 2.1 m/s^2 on flat ground, 1.7 on a -5 degree slope, 4.3 on the workspace) and the paper's
-# push from any azimuth within 50 ms of its onset (6.6 to 7.5); the target phases are the choice of the sweep in docs/data/phase-sweep-paper-v5/
-# (`python -m mjx_cpg.phase_sweep`). theta_ref 0 is upright: a table entry's gains carry its
-# gait's own lean.
+# push from any azimuth within 50 ms of its onset (6.6 to 7.5); the target phases are the
+# choice of the sweep in docs/data/phase-sweep-paper-v5/ (`python -m mjx_cpg.phase_sweep`).
+# theta_ref 0 is upright: a table entry's gains carry its gait's own lean.
 DEFAULT_GAINS = {
     "k1": -0.4, "k2": -0.02, "theta_ref": 0.0, "k3": 0.0005, "k4": 0.5, "kappa_cm": 3.0,
     "reset_delay_s": 0.04, "reset_threshold": 5.0, "reset_cooldown_s": 3.0,

@@ -110,8 +110,8 @@ def test_posture_acts_from_the_first_tick_on_the_stand_pose():
     assert float(tr.theta_hat) == pytest.approx(0.18 - np.deg2rad(10), abs=0.005)
     # the loop regulates the lean averaged over POSTURE_TAU_S, 0.2 s into its first second
     slow = float(st.feedback.slow_pitch)
-    assert slow == pytest.approx(0.18 - np.deg2rad(10) * (1 - np.exp(-0.2 / feedback.POSTURE_TAU_S)),
-                                 abs=0.01)
+    settled = 1 - np.exp(-0.2 / feedback.POSTURE_TAU_S)
+    assert slow == pytest.approx(0.18 - np.deg2rad(10) * settled, abs=0.01)
     ref = 0.18 + 0.2 * (0.2 - 0.18)  # the reference 0.2 s into the 1 s ramp
     delta = ctrl - open_loop[-1][0]  # the same CPG, the same blend: only the correction
     np.testing.assert_allclose(delta[hips], -0.8 * (ref - slow), atol=1e-5)
@@ -223,3 +223,30 @@ def test_evolve_closed_loop_bad_input_is_one_line_and_exit_2(tmp_path, args, mes
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+def test_the_shipped_closed_loop_table_walks_flat_ground_at_every_speed():
+    """`closed-loop` (built in): five speeds, each with one gains block whose theta_ref is its
+    gait's measured lean; walked together in C MuJoCo with every controller for 30 s on flat
+    ground, each passes eq. (3) with both restrictions (>= 2.4) within 10 % of its speed."""
+    t = tables.load_table("closed-loop")
+    assert t.speeds == (1.0, 3.0, 5.0, 7.0, 9.0)
+    gains = [feedback.entry_gains(e) for e in t.entries]
+    for e, g in zip(t.entries, gains):
+        assert e.extra["closed_loop_search"]["cases"] == 28
+        assert float(g.theta_ref) == pytest.approx(
+            objectives.measured_lean(tuple(e.genes), e.xi, e.K_f), abs=1e-6)
+    m = robot.load_model(imu=True)
+    idx = robot.RobotIndex.resolve(m)
+    inds = controller.Individual.build(
+        np.asarray([e.genes for e in t.entries], np.float32), np.asarray([e.xi for e in t.entries]),
+        np.asarray([e.K_f for e in t.entries]),
+        gains=jax.tree.map(lambda *a: jnp.stack(a), *gains))
+    sc = rollout.Scenario(duration=30.0, feedback=feedback.Switches.parse("all"))
+    acc, _ = rollout.walk_mujoco(m, idx, inds, sc)
+    for k, e in enumerate(t.entries):
+        one = jax.tree.map(lambda a: np.asarray(a)[k], acc)
+        f, code, _ = objectives.fitness.score(one, e.speed_cm_s, 30.0)
+        v = metrics.derived(one, 30.0)["velocity_cm_s"]
+        assert float(f) >= 2.4 and objectives.fitness.REASONS[int(code)] == "ok", e.speed_cm_s
+        assert abs(float(v) - e.speed_cm_s) <= 0.1 * e.speed_cm_s, (e.speed_cm_s, float(v))

@@ -90,7 +90,7 @@ class Trace:
     accel: jax.Array  # (3,) accelerometer, m/s^2 (zeros without an IMU)
     xi: jax.Array  # the modulated stride
     bias1: jax.Array  # the modulated bias1
-    push_signal: jax.Array  # horizontal acceleration above its walking baseline, m/s^2
+    push_signal: jax.Array  # horizontal acceleration off the gait's at this phase, m/s^2
     detected: jax.Array  # a push detected at this tick
     reset: jax.Array  # the CPG was reset at this tick
 

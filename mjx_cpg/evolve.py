@@ -201,6 +201,8 @@ def settings_from_args(args) -> dict:
     if args.closed_loop:
         if given.get("evolve", "closed-loop") != "closed-loop":
             raise cli.UserError("--closed-loop is --evolve closed-loop; drop one of them")
+        if args.paper:
+            raise cli.UserError("--paper is the paper's protocol (the gait); drop --closed-loop")
         given["evolve"] = "closed-loop"
     if args.paper:
         clash = [k for k in ("speed", "repeats", "population", "duration", "generations",
@@ -292,8 +294,10 @@ def check_feedback_settings(s: dict) -> None:
     except ValueError as e:
         raise cli.UserError(f"--worlds: {e}") from None
     for v in s["speed"]:
+        k_f = (tables.kf_xi_for_speed(v, bool(s["extrapolate"]))[0]
+               if s["evolve"] == "closed-loop" else table.entry(v).K_f)  # what is walked
         for case in cases:
-            end = world.push_end_s(case.push, table.entry(v).K_f)
+            end = world.push_end_s(case.push, k_f)
             if end >= s["duration"]:
                 raise cli.UserError(f"--duration {s['duration']:g} s ends before the push of "
                                     f"world '{case.name}' can be over ({end:.2f} s for the "

@@ -1,8 +1,8 @@
 """The paper's feedback controllers (section II.C-E), reading only a NAO's own sensors.
 
 Switches (which controllers run) are static, part of the scenario; gains are traced, one set per
-robot, so a batch can sweep them. The controller state (the attitude estimate, the accelerometer
-baseline, a pending phase reset) travels in the rollout's scan carry.
+robot, so a batch can sweep them. The controller state (the attitude estimate, the walk's
+acceleration template, a pending phase reset) travels in the rollout's scan carry.
 
 Conventions: torso frame x forward, y left, z up. Pitch is positive for a forward lean (a
 rotation about +y), roll positive for a lean to the right (about +x). On this NAO a larger
@@ -115,8 +115,9 @@ class Gains:
 
 
 # Hand-set on the paper's 5 cm/s gait, C MuJoCo, 20 s on flat ground, one controller at a time
-# (docs/design.md, "Closed loop"): k1 -0.4 lowers the largest sustained lean from 11.4 degrees
-# to the stand pose's 10.3 (+0.2 raises it to 14.2: the sign check); k3 5e-4 cuts the lateral
+# (docs/design.md, "Closed loop"; k1 and k2 with the loop before it was centred on the gait,
+# theta_ref 0 on the raw lean: k1 -0.4 lowered the largest sustained lean from 11.4 degrees to
+# the stand pose's 10.3, +0.2 raised it to 14.2, the sign check); k3 5e-4 cuts the lateral
 # drift from 0.14 to 0.01 m; the stride loop with kappa 3 cm leaves the flat walk as it is. The
 # detection threshold sits between the phase-locked signal of walking (with the posture loop: at
 # most 2.1 m/s^2 on flat ground, 1.7 on a -5 degree slope, 4.3 on the workspace) and the paper's
@@ -242,10 +243,10 @@ GAIN_GENE_NAMES = tuple(name for name, _, _ in GAIN_GENES)
 # genome): theta_ref is not searched but measured, the gait's own lean (module docstring); k2
 # may take either sign (the derivative acts through the hip servos' lag); the detection
 # threshold's box spans the phase-locked signal's range (walking 2-4 m/s^2, the paper's push 5-8
-# within 50 ms, docs/design.md).
+# within 50 ms, docs/design.md) up to the neutral 30 (no push detected).
 CLOSED_LOOP_GAIN_GENES = (
     ("k1", -1.5, 0.0), ("k2", -0.1, 0.05), ("k3", 0.0, 0.002), ("k4", 0.0, 1.5),
-    ("kappa_cm", -1.0, 5.0), ("reset_delay_s", 0.0, 0.1), ("reset_threshold", 3.0, 15.0),
+    ("kappa_cm", -1.0, 5.0), ("reset_delay_s", 0.0, 0.1), ("reset_threshold", 3.0, 30.0),
     *((f"reset_phase_{d}", 0.0, 360.0) for d in PUSH_DIRECTIONS),
 )
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a

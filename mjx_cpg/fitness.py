@@ -126,10 +126,11 @@ def robust_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float, n
 # Gait and gains evolved together over a world set (`evolve --evolve closed-loop`):
 # docs/design.md, "Closed-loop search".
 
-def progress_term(velocity_cm_s, speed_cm_s):
-    """Mean over scenarios (last axis) of the forward velocity as a fraction of the request,
-    within 0..1: walking on at the asked speed (a fall ends the distance walked)."""
-    return jnp.mean(jnp.clip(velocity_cm_s / speed_cm_s, 0.0, 1.0), axis=-1)
+def progress_term(advance_m, speed_cm_s, duration_s):
+    """Mean over scenarios (last axis) of the forward advance while standing (the farthest x
+    reached before any fall) as a fraction of the request's distance, within 0..1: walking on
+    at the asked speed. Frozen at a fall, so survivor compaction cannot change it."""
+    return jnp.mean(jnp.clip(advance_m / (speed_cm_s / 100.0 * duration_s), 0.0, 1.0), axis=-1)
 
 
 def closed_loop_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: float,
@@ -141,10 +142,10 @@ def closed_loop_score(m: metrics_lib.Metrics, speed_cm_s: float, duration_s: flo
     as in the paper's search). At best 5.0."""
     fit, code, _ = score(m, speed_cm_s, duration_s)
     fit, code = fit.reshape(-1, n_cases), code.reshape(-1, n_cases)
-    q = metrics_lib.derived(m, duration_s)
     others = jnp.asarray([s for s in range(n_cases) if s != flat], jnp.int32)
-    standing = jnp.where(m.diverged, 0.0, m.fall_time).reshape(-1, n_cases)[:, others]
-    velocity = jnp.where(m.diverged, 0.0, q["velocity_cm_s"]).reshape(-1, n_cases)[:, others]
+    per_case = lambda a: a.reshape(-1, n_cases)[:, others]  # noqa: E731
+    standing = per_case(jnp.where(m.diverged, 0.0, m.fall_time))
+    advance = per_case(jnp.where(m.diverged, 0.0, jnp.nan_to_num(m.max_x - m.start_pos[..., 0])))
     terms = {"flat_fitness": fit[:, flat], "survival": survival_term(standing, duration_s),
-             "progress": progress_term(jnp.nan_to_num(velocity), speed_cm_s)}
+             "progress": progress_term(advance, speed_cm_s, duration_s)}
     return sum(terms.values()), terms, code

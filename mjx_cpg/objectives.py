@@ -156,8 +156,9 @@ def gait_lean(m: metrics.Metrics) -> jax.Array:
 
 @functools.lru_cache(maxsize=256)
 def measured_lean(genes: tuple[float, ...], xi: float, k_f: float) -> float:
-    """A gait's own lean (rad), measured as the search measures it, in C MuJoCo: what a table
-    entry's theta_ref holds."""
+    """A gait's own lean (rad), measured as the search measures it, in C MuJoCo (a search on
+    MJX measured it there, within float rounding of the engines): what a table entry's
+    theta_ref holds."""
     from mjx_cpg import robot
 
     m = robot.load_model(lean=True)

@@ -285,10 +285,15 @@ def main(argv: list[str] | None = None) -> int:
     if not (np.isfinite(args.max_force) and args.max_force >= 0):
         raise cli.UserError("--max-force must be 0 N or more")
     impl = evolve.resolve_backend(args.backend)
-    path = out_folder(args.out)
     slopes, forces, items = sweep_items(args.quick, args.max_force)
     sets = set_items(SETS[args.sets])
+    for name, set_ in sets.items():  # a push that never came would count as survived
+        late = max(world.push_end_s(c.push, entry.K_f) for c in scenarios.parse(set_, 1).cases)
+        if late >= args.duration:
+            raise cli.UserError(f"--duration {args.duration:g} s ends before the last push of "
+                                f"the {name} set ({late:.2f} s); give more or --sets none")
     items = [*items, *(i for set_ in sets.values() for i in set_)]
+    path = out_folder(args.out)
     report = {"schema": "mjx_cpg.robustness/1", "table": args.table, "speed_cm_s": args.speed,
               "K_f": entry.K_f, "xi": entry.xi, "backend": impl,
               "device": population.walk_device(impl),

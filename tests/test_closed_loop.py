@@ -250,3 +250,20 @@ def test_the_shipped_closed_loop_table_walks_flat_ground_at_every_speed():
         v = metrics.derived(one, 30.0)["velocity_cm_s"]
         assert float(f) >= 2.4 and objectives.fitness.REASONS[int(code)] == "ok", e.speed_cm_s
         assert abs(float(v) - e.speed_cm_s) <= 0.1 * e.speed_cm_s, (e.speed_cm_s, float(v))
+
+
+def test_the_held_out_cases_are_none_of_the_searched_ones():
+    """The held-out set shares no case with the closed-loop search's: its slopes are the
+    integers within +/-15 degrees the search skips, its pushes come at other onsets or forces
+    and from at least 15 degrees off a sector centre (or on a slope), its bodies from another
+    seed; 54 cases in all."""
+    searched = scenarios.parse(["closed-loop"], 25)
+    held = scenarios.parse(["held-out"], 25)
+    assert len(held) == 54 and not set(held.names) & set(searched.names)
+    slopes = sorted(float(c.ground.slope_deg) for c in held.cases if c.group == "slope")
+    assert slopes == [d for d in range(-15, 16) if d not in (0, 4, 8, 12, -4, -8, -12)]
+    for c in held.cases:
+        if c.group == "push":
+            az = float(np.asarray(c.push.azimuth_deg)[0]) % 90
+            assert 15 <= az <= 75, c.name
+    assert {c.group for c in held.cases} == {"slope", "push", "body", "slope+push"}

@@ -188,25 +188,27 @@ def test_robustness_bad_gains_file_is_one_line_and_exit_2(tmp_path, capsys):
 def test_robustness_quick_writes_its_report(tmp_path):
     """The report at a smoke size: four controllers (the paper table's 5 cm/s gait ships
     searched gains and gains for the workspace), every walk in the JSON (the sweeps, then the
-    held-out cases), the share of the held-out cases survived, in all and per group, a PNG and
-    a markdown table."""
+    search's worlds), the share of those survived, in all and per group, a PNG and a markdown
+    table; a walk shorter than a set's last push is refused."""
     out = tmp_path / "report"
-    assert robustness.main(["paper", "--speed", "5", "--quick", "--duration", "12.5",
-                            "--workspace-duration", "5", "--max-force", "15", "--backend",
-                            "mujoco", "--sets", "held-out", "--out", str(out)]) == 0
+    args = ["paper", "--speed", "5", "--quick", "--duration", "12.5", "--workspace-duration",
+            "5", "--max-force", "15", "--backend", "mujoco"]
+    assert cli.run(robustness.main, [*args, "--out", str(tmp_path / "no")]) == 2  # held out:
+    assert not (tmp_path / "no").exists()  # pushes to 20 s
+    assert robustness.main([*args, "--sets", "search", "--out", str(out)]) == 0
     r = json.loads((out / "robustness.json").read_text())
     assert list(r["controllers"]) == ["open loop", "hand-set", "searched", "workspace gains"]
-    held_out = scenarios.parse(["held-out"], 1)
-    assert r["sets"] == {"held-out": list(scenarios.HELD_OUT_ITEMS)}
+    searched = scenarios.parse(["closed-loop"], 1)
+    assert r["sets"] == {"closed-loop": list(scenarios.CLOSED_LOOP_ITEMS)}
     for c in r["controllers"].values():
         n_sweep = len(r["slopes_deg"]) + 4 * len(r["push_forces_n"])
-        assert len(c["walks"]["fell"]) == n_sweep + len(held_out)
+        assert len(c["walks"]["fell"]) == n_sweep + len(searched)
         assert c["summary"]["pushes"].keys() == robustness.AZIMUTHS.keys()
-        share = c["summary"]["sets"]["held-out"]
+        share = c["summary"]["sets"]["closed-loop"]
         fell = c["walks"]["fell"][n_sweep:]
-        assert share["survived"] == fell.count(False) and share["cases"] == len(held_out)
-        assert sum(g["cases"] for g in share["by_group"].values()) == len(held_out)
+        assert share["survived"] == fell.count(False) and share["cases"] == len(searched)
+        assert sum(g["cases"] for g in share["by_group"].values()) == len(searched)
         assert len(share["fell_in"]) == fell.count(True)
     assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"
     md = (out / "robustness.md").read_text()
-    assert "| searched |" in md and "held out (never searched), survived by group" in md
+    assert "| searched |" in md and "the search's worlds, survived by group" in md

@@ -32,15 +32,24 @@ def test_first_ask_returns_the_initial_population():
 
 def test_a_jitted_ask_and_tell_compile_once_over_generations():
     """init's state has tell's leaf types (a weakly typed float in it recompiled both in
-    generation 2: seconds on a GPU)."""
+    generation 2: seconds on a GPU): over three generations each is traced once. (Traces are
+    counted, not the dispatch cache's entries, which can also split on how arrays are placed.)"""
     s = ga.init(jax.random.key(0), CFG)
     nxt = ga.tell(s, s.population, jnp.zeros(64, jnp.float32), CFG)
     assert [jax.typeof(a) for a in jax.tree.leaves(s)] == \
         [jax.typeof(a) for a in jax.tree.leaves(nxt)]
-    a, t = jax.jit(ga.ask, static_argnames="cfg"), jax.jit(ga.tell, static_argnames="cfg")
+    traces = {"ask": 0, "tell": 0}
+
+    def counted(name, fn):
+        def traced(*args, **kw):
+            traces[name] += 1
+            return fn(*args, **kw)
+        return jax.jit(traced, static_argnames="cfg")
+
+    a, t = counted("ask", ga.ask), counted("tell", ga.tell)
     for g in range(3):
-        s = t(s, a(jax.random.key(g), s, CFG), jnp.arange(64.0, dtype=jnp.float32), CFG)
-    assert a._cache_size() == 1 and t._cache_size() == 1
+        s = t(s, a(jax.random.key(g), s, cfg=CFG), jnp.arange(64.0, dtype=jnp.float32), cfg=CFG)
+    assert traces == {"ask": 1, "tell": 1}
 
 
 def told(fit, key=0):

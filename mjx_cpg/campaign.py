@@ -4,10 +4,10 @@ Each generation round, every live GA run asks for its next population; the popul
 several runs are walked in one batched call (up to `batch_robots` robots a call, so that
 memory stays bounded), with survivor compaction; each run then scores and tells its own part.
 A run keeps its own GA state, key, stop rule, checkpoints and log lines; a run that has
-stopped leaves the batch. A run's walks do not depend on which runs it is walked with (up to the float rounding that
-batch composition causes: XLA may vectorise a batch of one size otherwise than another), and a
-resumed campaign walks the batches it would have (C MuJoCo: bit for bit), so it ends with the
-tables of an uninterrupted one: `table` (the paper's medians)
+stopped leaves the batch. A run's walks do not depend on which runs it is walked with (up to
+the float rounding that batch composition causes: XLA may vectorise a batch of one size
+otherwise than another), and a resumed campaign walks the batches it would have (C MuJoCo: bit
+for bit), so it ends with the tables of an uninterrupted one: `table` (the paper's medians)
 and `best-table` (each speed's best run), TABLES.
 """
 

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import cli
+from mjx_cpg import cli, standalone
 
 # The paper's constants (Tables II, III) and the limit cycle's start, in numpy: one copy for this
 # module and the numpy controller (standalone.py).
@@ -75,17 +75,10 @@ def state_at_phase(phase_deg) -> CPGState:
     return CPGState(u=s[:4], v=s[4:])
 
 
-def _angle_deg(u) -> jax.Array:
-    return jnp.rad2deg(jnp.arctan2(u[..., 1] - u[..., 3], u[..., 0] - u[..., 2]))
-
-
 def phase_deg(state: CPGState) -> jax.Array:
-    """The CPG's phase (degrees after the peak of y1, as state_at_phase's) read off its state:
-    the angle of (u1 - u3, u2 - u4), which turns once a cycle, monotonically on the limit
-    cycle, zero at the cycle's start. Off the cycle (feedback inputs, a reset) it still turns
-    once a cycle: what the push detector's template needs (feedback.py)."""
-    start = _angle_deg(jnp.asarray(LIMIT_CYCLE_START[:4]))
-    return jnp.mod(_angle_deg(state.u) - start, 360.0)
+    """The CPG's phase read off its state (standalone.phase_deg: the angle of (u1 - u3,
+    u2 - u4) from the limit cycle's start)."""
+    return standalone.phase_deg(state.u, jnp)
 
 
 def derivative(state: CPGState, k_f, f) -> CPGState:

@@ -65,7 +65,11 @@ FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34
 CLOSED_LOOP_POPULATION = 400  # genomes per generation of --evolve closed-loop: x 28 cases (the
 #                               default set) 11,200 walks
 CLOSED_LOOP_THRESHOLD = 4.2  # of 5.0: 2.4 on flat ground and 90 % survival and progress elsewhere
-SEARCHES = ("feedback", "closed-loop")  # --evolve kinds that walk a world set with feedback
+SEARCH_DEFAULTS = {  # --evolve kinds that walk a world set with feedback, and their defaults
+    "feedback": {"population": FEEDBACK_POPULATION},
+    "closed-loop": {"population": CLOSED_LOOP_POPULATION, "worlds": ["closed-loop"],
+                    "threshold": CLOSED_LOOP_THRESHOLD}}
+SEARCHES = tuple(SEARCH_DEFAULTS)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -218,16 +222,8 @@ def settings_from_args(args) -> dict:
     if s["evolve"] == "gait" and unused:
         names = ", ".join("--" + k for k in unused)
         raise cli.UserError(f"{names}: for --evolve feedback or closed-loop only")
-    if s["evolve"] == "closed-loop":
-        if "population" not in given:
-            s["population"] = CLOSED_LOOP_POPULATION
-        if "worlds" not in given:
-            s["worlds"] = ["closed-loop"]
-        if "threshold" not in given:
-            s["threshold"] = CLOSED_LOOP_THRESHOLD
     if s["evolve"] in SEARCHES:
-        if s["evolve"] == "feedback" and "population" not in given:
-            s["population"] = FEEDBACK_POPULATION
+        s.update({k: v for k, v in SEARCH_DEFAULTS[s["evolve"]].items() if k not in given})
         if s["table"] not in tables.NAMES:  # a resume elsewhere finds the same table
             s["table"] = str(pathlib.Path(s["table"]).resolve())
     check_settings(s)

@@ -44,7 +44,7 @@ import pathlib
 import jax
 import jax.numpy as jnp
 
-from mjx_cpg import cpg, stability
+from mjx_cpg import cpg, stability, standalone
 from mjx_cpg.robot import Sensors
 from mjx_cpg.world import world_name
 
@@ -310,9 +310,7 @@ class State:
 
 def tilt_from_accel(accel: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(pitch, roll) of the specific force's direction, the attitude of a robot at rest."""
-    pitch = jnp.arctan2(-accel[0], jnp.sqrt(accel[1] ** 2 + accel[2] ** 2))
-    roll = jnp.arctan2(accel[1], accel[2])
-    return pitch, roll
+    return standalone.tilt_from_accel(accel, jnp)
 
 
 def init(s: Sensors, g: Gains) -> State:
@@ -365,13 +363,8 @@ def stepping_input(g: Gains, f_left, f_right) -> jax.Array:
 
 
 def levelled(points_body: jax.Array, pitch, roll) -> jax.Array:
-    """Body-frame points (n, 3) turned by the estimated roll and pitch into a frame whose z is
-    vertical and whose x is the robot's heading: R_y(pitch) R_x(roll) p, written out term by
-    term (a matrix product may round differently with the batch size)."""
-    cp, sp, cr, sr = jnp.cos(pitch), jnp.sin(pitch), jnp.cos(roll), jnp.sin(roll)
-    x, y, z = points_body[..., 0], points_body[..., 1], points_body[..., 2]
-    return jnp.stack([cp * x + sp * sr * y + sp * cr * z, cr * y - sr * z,
-                      -sp * x + cp * sr * y + cp * cr * z], -1)
+    """Body-frame points (n, 3) in the levelled heading frame (standalone.levelled)."""
+    return standalone.levelled(points_body, pitch, roll, jnp)
 
 
 def sagittal_margin_cm(s: Sensors, pitch, roll) -> jax.Array:

@@ -170,7 +170,8 @@ def measured_lean(genes: tuple[float, ...], xi: float, k_f: float) -> float:
 class ClosedLoop(Feedback):
     name = "closed-loop"
     gain_genes = feedback.CLOSED_LOOP_GAIN_GENES
-    gene_names = gait.GENES + tuple(name for name, _, _ in gain_genes)
+    gain_names = tuple(name for name, _, _ in gain_genes)
+    gene_names = gait.GENES + gain_names
 
     def __init__(self, settings: dict, nbody: int):
         super().__init__(settings, nbody)
@@ -185,8 +186,7 @@ class ClosedLoop(Feedback):
         return (*map(float, tables.GENE_LOW), *low), (*map(float, tables.GENE_HIGH), *high)
 
     def gains(self, genes) -> feedback.Gains:
-        return feedback.gains_from_genes(genes[..., len(gait.GENES):],
-                                         tuple(n for n, _, _ in self.gain_genes))
+        return feedback.gains_from_genes(genes[..., len(gait.GENES):], self.gain_names)
 
     def template(self, ev, state: ga.GAState, speed: float) -> controller.Individual:
         k_f, xi = self.kf_xi(speed)

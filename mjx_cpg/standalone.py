@@ -194,7 +194,7 @@ class Controller:
     @property
     def phase_deg(self) -> float:
         """The CPG's phase read off its state (cpg.phase_deg)."""
-        return phase_deg(self.x)
+        return float(phase_deg(self.x))
 
     def step(self, f=0.0, bias1: float | None = None, xi: float | None = None,
              k5: float | None = None, reset_phase_deg: float | None = None) -> dict:
@@ -220,24 +220,31 @@ class Controller:
         return np.array([[row[j] for j in JOINTS] for row in (self.step() for _ in range(n))])
 
 
-def phase_deg(x: np.ndarray) -> float:
-    """The phase (degrees after the peak of y1) of a CPG state x = (u, v): the angle of
-    (u1 - u3, u2 - u4) from the limit cycle's start (cpg.phase_deg)."""
-    angle = lambda u: np.degrees(np.arctan2(u[1] - u[3], u[0] - u[2]))  # noqa: E731
-    return float((angle(x) - angle(LIMIT_CYCLE_START)) % 360.0)
+# The feedback's geometry, written once for numpy and jax alike (`xp`: the array module; the jax
+# modules pass jax.numpy, as gait.py does for eq. (3)).
+
+def phase_deg(u, xp=np):
+    """The phase (degrees after the peak of y1, as state_at_phase's) of a CPG state with
+    membrane potentials u (first four entries used): the angle of (u1 - u3, u2 - u4) from the
+    limit cycle's start. It turns once a cycle, monotonically on the limit cycle, and still once
+    a cycle off it (feedback inputs, a reset): what the push detector's template needs."""
+    angle = lambda v: xp.degrees(xp.arctan2(v[1] - v[3], v[0] - v[2]))  # noqa: E731
+    return xp.mod(angle(u) - angle(LIMIT_CYCLE_START), 360.0)
 
 
-def tilt_from_accel(accel) -> tuple[float, float]:
-    """(pitch, roll) of the specific force's direction (feedback.tilt_from_accel)."""
-    ax, ay, az = accel
-    return float(np.arctan2(-ax, np.sqrt(ay * ay + az * az))), float(np.arctan2(ay, az))
+def tilt_from_accel(accel, xp=np):
+    """(pitch, roll) of the specific force's direction (3,), the attitude of a robot at rest."""
+    return (xp.arctan2(-accel[0], xp.sqrt(accel[1] ** 2 + accel[2] ** 2)),
+            xp.arctan2(accel[1], accel[2]))
 
 
-def levelled(points: np.ndarray, pitch: float, roll: float) -> np.ndarray:
-    """Torso-frame points (n, 3) in the levelled heading frame: R_y(pitch) R_x(roll) p."""
-    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+def levelled(points, pitch, roll, xp=np):
+    """Body-frame points (n, 3) turned by the estimated roll and pitch into a frame whose z is
+    vertical and whose x is the robot's heading: R_y(pitch) R_x(roll) p, written out term by
+    term (a matrix product may round differently with the batch size)."""
+    cp, sp, cr, sr = xp.cos(pitch), xp.sin(pitch), xp.cos(roll), xp.sin(roll)
     x, y, z = points[..., 0], points[..., 1], points[..., 2]
-    return np.stack([cp * x + sp * sr * y + sp * cr * z, cr * y - sr * z,
+    return xp.stack([cp * x + sp * sr * y + sp * cr * z, cr * y - sr * z,
                      -sp * x + cp * sr * y + cp * cr * z], -1)
 
 
@@ -303,7 +310,7 @@ class ClosedLoop:
         fsr, accel, gyro = (np.asarray(a, float) for a in (fsr, accel, gyro))
         t = c.tick * dt
         if self.pitch is None:  # the first reading: the stand pose on flat ground
-            self.pitch, self.roll = tilt_from_accel(accel)
+            self.pitch, self.roll = map(float, tilt_from_accel(accel))
             self.stand_pitch = self.slow_pitch = self.pitch
         pitch_rate = self._attitude(accel, gyro, t)
         self.slow_pitch += dt / (POSTURE_TAU_S + dt) * (self.pitch - self.slow_pitch)

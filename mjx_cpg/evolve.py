@@ -274,6 +274,8 @@ def check_feedback_settings(s: dict) -> None:
 
     table = tables.load_table(s["table"])  # TableError: one line
     for v in s["speed"]:
+        if s["evolve"] == "closed-loop":  # its gaits walk Table IV's K_f and xi
+            tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
         try:
             feedback.check_entry_gains(table.entry(v))
         except ValueError as e:

@@ -6,17 +6,15 @@ import sys
 from collections.abc import Callable
 
 
-class UserError(Exception):
+class UserError(ValueError):
     """Bad input or an impossible request; its message is shown to the user as is."""
 
 
 def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) -> int:
-    """Call main(argv); a UserError or a TableError is reported in one line, exit status 2."""
-    from mjx_cpg.tables import TableError
-
+    """Call main(argv); a UserError (a TableError too) is reported in one line, exit status 2."""
     try:
         return main(argv)
-    except (UserError, TableError) as e:
+    except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -52,7 +50,7 @@ def add_table_speed(p) -> None:
 
 
 def add_backend(p, default: str = "auto", what: str = "physics") -> None:
-    """--backend of the commands that walk batches (evolve.resolve_backend reads it)."""
+    """--backend of the commands that walk batches (population.resolve_backend reads it)."""
     p.add_argument("--backend", choices=BACKENDS, default=default,
                    help=f"{what}: 'auto' MJX-Warp on an NVIDIA GPU, else C MuJoCo on every CPU "
                         f"core; 'warp', 'jax' (MJX) or 'mujoco' (C) (default {default})")

@@ -11,17 +11,11 @@ object instead. `--trace` writes the controller's signals tick by tick, `--plot`
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
-import time
-
-import numpy as np
 
 from mjx_cpg import cli, feedback, fitness, world
-from mjx_cpg.tables import load_table
-
-BACKENDS = ("mujoco", "mjx")
+from mjx_cpg.api import BACKENDS
 
 
 def parser() -> argparse.ArgumentParser:
@@ -88,165 +82,18 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-TRACE_COLUMNS = ("t", "y1", "y2", "y3", "y4", "theta_hat", "F_L", "F_R", "mu_X_cm", "accel_x",
-                 "accel_y", "accel_z", "xi", "bias1", "push_signal", "push_detected", "reset")
+def walk(args):
+    """The walk the command line asks for (api.walk), its output paths checked first."""
+    from mjx_cpg import api
 
-
-def trace_table(trace, dt: float) -> np.ndarray:
-    """The Record's controller trace as rows of TRACE_COLUMNS."""
-    n = len(trace.xi)
-    return np.column_stack([
-        np.arange(n) * dt, trace.y, trace.theta_hat, trace.f_left, trace.f_right, trace.mu_x_cm,
-        trace.accel, trace.xi, trace.bias1, trace.push_signal, trace.detected, trace.reset,
-    ]).astype(float)
-
-
-@dataclasses.dataclass(frozen=True)
-class Request:
-    """One walk as the command line asks for it."""
-
-    table: str
-    speed: float
-    duration: float = 30.0
-    backend: str = "mujoco"
-    switches: feedback.Switches = feedback.Switches()
-    gains: feedback.Gains | None = None  # None: the entry's gains for the world
-    k5: float = 0.0
-    xi: float | None = None
-    k_f: float | None = None
-    world: str = "flat"
-    pushes: tuple[str, ...] = ()
-
-    @property
-    def terrain(self) -> str:
-        return world.parse_world(self.world)[0]
-
-    @property
-    def slope_deg(self) -> float:
-        return world.parse_world(self.world)[1]
-
-
-def resolve(args) -> Request:
-    """Check the command line before any simulation; every refusal is a one-line UserError."""
-    from mjx_cpg import controller, robot
-
-    cli.seconds("--duration", args.duration)
-    if not np.isfinite(args.speed):
-        raise cli.UserError("--speed must be a number")
-    try:  # fail on a bad table before any simulation
-        feedback.check_entry_gains(load_table(args.table).entry(args.speed))
-    except ValueError as e:
-        raise cli.UserError(str(e)) from None
-    try:
-        switches = feedback.Switches.parse(args.feedback)
-    except ValueError as e:
-        raise cli.UserError(f"--feedback: {e}") from None
-    gains = None
-    if args.gains:
-        try:
-            gains = feedback.load_gains(args.gains)
-        except ValueError as e:
-            raise cli.UserError(f"--gains: {e}") from None
-    k5 = 0.0
-    if args.turn is not None:
-        idx = robot.RobotIndex.resolve(robot.load_model())
-        limit = controller.max_turn_k5(idx)
-        if not (np.isfinite(args.turn) and abs(args.turn) <= limit):
-            raise cli.UserError(f"--turn {args.turn:g} would drive HipYawPitch past its range "
-                                f"{idx.hip_yaw_pitch_range[0]:.3f}..{idx.hip_yaw_pitch_range[1]:.3f}"
-                                f" rad (|K5| <= {limit:.3f})")
-        k5 = args.turn
-        switches = dataclasses.replace(switches, turn=True)
-    for name, v in (("--xi", args.xi), ("--kf", args.kf)):
-        if v is not None and not np.isfinite(v):
-            raise cli.UserError(f"{name} must be a number")
-    if args.xi is not None and args.xi < 0:
-        raise cli.UserError(f"--xi must be 0 or more, got {args.xi:g}")
-    if args.kf is not None and not (args.kf > 0):
-        raise cli.UserError(f"--kf must be positive, got {args.kf:g}")
-    try:
-        world.parse_world(args.world)
-        for text in args.push:
-            world.parse_push(text)
-    except ValueError as e:
-        raise cli.UserError(str(e)) from None
     for path, suffixes in ((args.video, (".mp4",)), (args.plot, cli.PLOT_SUFFIXES),
                            (args.trace, ()), (args.strip, (".png",))):
         if path:
             cli.writable_file(path, suffixes)
-    if args.radius is not None:  # last: it may walk the curve first
-        from mjx_cpg import turning
-
-        if args.turn is not None or args.xi is not None or args.kf is not None:
-            raise cli.UserError("--radius picks K5 from the curve measured with the entry's xi "
-                                "and K_f: drop --turn, --xi and --kf")
-        entry = load_table(args.table).entry(args.speed)
-        try:
-            k5 = turning.k5_for_radius(turning.entry_curve(entry), args.radius)
-        except ValueError as e:
-            raise cli.UserError(f"--radius: {e}") from None
-        switches = dataclasses.replace(switches, turn=True)
-    return Request(args.table, args.speed, args.duration, args.backend, switches, gains, k5,
-                   args.xi, args.kf, args.world, tuple(args.push))
-
-
-def evaluate(req: Request):
-    """Walk as asked. Returns (results dict, the walk's Record, the C model)."""
-    import functools
-
-    import jax
-
-    from mjx_cpg import controller, metrics, robot, rollout
-
-    entry = load_table(req.table).entry(req.speed)
-    try:
-        gains, source = ((req.gains, "--gains") if req.gains is not None
-                         else feedback.entry_gains_and_source(entry, req.world))
-    except ValueError as e:
-        raise cli.UserError(str(e)) from None
-    xi = entry.xi if req.xi is None else req.xi
-    k_f = entry.K_f if req.k_f is None else req.k_f
-    push = (world.pushes(*map(world.parse_push, req.pushes)) if req.pushes else None)
-    ind = controller.Individual.build(entry.genes, xi, k_f, req.k5, gains=gains, push=push,
-                                      slope_deg=req.slope_deg)
-    m = robot.load_model(terrain=req.terrain)
-    idx = robot.RobotIndex.resolve(m)
-    scenario = rollout.Scenario(duration=req.duration, feedback=req.switches, terrain=req.terrain)
-    t0 = time.perf_counter()
-    if req.backend == "mujoco":
-        acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
-    else:
-        mjx = robot.import_mjx()
-
-        walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
-                                         n_substeps=scenario.n_substeps(m), record=True))
-        acc, _, rec = walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), ind=ind)
-        acc, rec = jax.device_get(jax.block_until_ready((acc, rec)))
-    wall = time.perf_counter() - t0
-    result = {"table": req.table, "speed_cm_s_requested": req.speed, "K_f": k_f, "xi": xi,
-              "k5": req.k5, "duration_s": req.duration, "backend": req.backend,
-              "feedback": list(req.switches.names()),
-              "gains": feedback.gains_to_json(gains),
-              "gains_source": source,
-              "resets": int(np.asarray(rec.trace.reset).sum()),
-              "world": req.world,
-              "pushes": [{"spec": text,
-                          "time_s": float(t) if np.isfinite(t) else None,
-                          "impulse_Ns": float(j)}
-                         for text, t, j in zip(req.pushes, np.asarray(acc.push_onset),
-                                               np.asarray(acc.push_impulse))],
-              **metrics.summary(acc, req.duration), **score_summary(acc, req.speed, req.duration),
-              "wall_s": wall}
-    if req.terrain == "workspace":
-        result["workspace_crossed"] = world.WORKSPACE.crossed(result["farthest_x_m"])
-    return result, rec, m
-
-
-def score_summary(acc, speed: float, duration: float) -> dict:
-    """The walk's fitness (eq. (3)), why it was rejected if it was, and its four terms."""
-    fit, code, terms = fitness.score(acc, speed, duration)
-    return {"fitness": float(fit), "fitness_reason": fitness.REASONS[int(code)],
-            "fitness_terms": {k: float(v) for k, v in terms.items()}}
+    return api.walk(args.table, args.speed, world=args.world, pushes=args.push,
+                    feedback=args.feedback, gains=args.gains, turn=args.turn,
+                    radius=args.radius, xi=args.xi, k_f=args.kf, duration=args.duration,
+                    backend=args.backend)
 
 
 def gains_label(source: str) -> str:
@@ -293,34 +140,19 @@ def report(r: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(cli.attach_negative_values(argv, ("--push",)))
-    req = resolve(args)
-    result, rec, m = evaluate(req)
-    dt = 0.01
+    w = walk(args)
+    result = dict(w.result, table=args.table)
     if args.trace:
-        np.savetxt(args.trace, trace_table(rec.trace, dt), delimiter=",",
-                   header=",".join(TRACE_COLUMNS), comments="", fmt="%.6g")
+        w.save_trace(args.trace)
         result["trace"] = args.trace
     if args.plot:
-        from mjx_cpg.plots import plot_walk
-
-        t = np.arange(1, len(rec.qpos) + 1) * dt
-        plot_walk(t, np.asarray(rec.qpos)[:, :2], args.speed, args.plot,
-                  trace=trace_table(rec.trace, dt), columns=TRACE_COLUMNS)
+        w.plot(args.plot)
         result["plot"] = args.plot
     if args.video:
-        from mjx_cpg.video import write_video
-
-        result["video_frames"] = write_video(m, np.asarray(rec.qpos), dt, args.video,
-                                             push_force=np.asarray(rec.push_force),
-                                             slope_deg=req.slope_deg, head_body=m.body("Head").id)
+        result["video_frames"] = w.save_video(args.video)
         result["video"] = args.video
     if args.strip:
-        from mjx_cpg.video import write_strip
-
-        qpos = np.asarray(rec.qpos)
-        write_strip(m, qpos, dt, np.round(np.linspace(0, len(qpos) * dt, 6), 1), args.strip,
-                    push_force=np.asarray(rec.push_force), slope_deg=req.slope_deg,
-                    head_body=m.body("Head").id)
+        w.save_strip(args.strip)
         result["strip"] = args.strip
     print(json.dumps(result) if args.json else report(result))
     return 0

@@ -34,43 +34,9 @@ writes the run folder (multihost.py).
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import datetime
-import json
-import math
-import os
-import pathlib
 import sys
 
-import jax
-
-from mjx_cpg import cli, fitness, multihost, provenance, tables
-from mjx_cpg.campaign import Campaign, ga_config, objective_of, world_of, write_table
-from mjx_cpg.runfolder import SCHEMA, RunFolder
-# Settings a run folder records; --resume takes them from there.
-RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
-               "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
-               "worlds", "feedback", "patience", "segment", "batch_robots")
-DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
-            "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
-            "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
-            "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
-            "batch_robots": 240_000}
-PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
-OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", "feedback",
-                                           "patience", "batch_robots")},
-              "segment": 0.0}  # what a run folder from before these options walked with
-FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
-#                            default set) about one gait generation's 12,000 walks
-CLOSED_LOOP_POPULATION = 400  # genomes per generation of --evolve closed-loop: x 28 cases (the
-#                               default set) 11,200 walks
-CLOSED_LOOP_THRESHOLD = 4.2  # of 5.0: 2.4 on flat ground and 90 % survival and progress elsewhere
-SEARCH_DEFAULTS = {  # --evolve kinds that walk a world set with feedback, and their defaults
-    "feedback": {"population": FEEDBACK_POPULATION},
-    "closed-loop": {"population": CLOSED_LOOP_POPULATION, "worlds": ["closed-loop"],
-                    "threshold": CLOSED_LOOP_THRESHOLD}}
-SEARCHES = tuple(SEARCH_DEFAULTS)
-
+from mjx_cpg import cli, evolution, multihost
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -83,7 +49,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, nargs="+", metavar="V",
                    help="walking speed(s) in cm/s, within Table IV's 1..9 (e.g. --speed 1 3 5 7 9 "
                         "for the whole table). Required unless --resume")
-    p.add_argument("--evolve", choices=("gait", *SEARCHES),
+    p.add_argument("--evolve", choices=("gait", *evolution.SEARCHES),
                    help="what the GA searches: 'gait' (default: the ten gait genes, the paper's "
                         "optimisation), 'feedback' (the feedback gains of a table's gait for "
                         "--speed, each scored over the scenario set --worlds) or 'closed-loop' "
@@ -93,8 +59,8 @@ def parser() -> argparse.ArgumentParser:
                    help="the same as --evolve closed-loop")
     p.add_argument("--population", type=int,
                    help=f"individuals per generation (default 12000 gaits, "
-                        f"{FEEDBACK_POPULATION} gain sets with --evolve feedback, "
-                        f"{CLOSED_LOOP_POPULATION} genomes with --evolve closed-loop; >= 4)")
+                        f"{evolution.FEEDBACK_POPULATION} gain sets with --evolve feedback, "
+                        f"{evolution.CLOSED_LOOP_POPULATION} genomes with --evolve closed-loop; >= 4)")
     p.add_argument("--generations", type=int,
                    help="generation limit per GA run (default 8, the paper's)")
     p.add_argument("--patience", type=int,
@@ -113,7 +79,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
                         "best possible 3.0; with --evolve feedback of 4.0; with --evolve "
-                        f"closed-loop {CLOSED_LOOP_THRESHOLD:g} of 5.0: eq. (3) on flat ground "
+                        f"closed-loop {evolution.CLOSED_LOOP_THRESHOLD:g} of 5.0: eq. (3) on flat ground "
                         "plus survival and progress elsewhere)")
     p.add_argument("--seed", type=int, help="random seed; same seed and library versions on a CPU: "
                                             "same table (on a GPU float rounding can differ "
@@ -189,8 +155,10 @@ def parser() -> argparse.ArgumentParser:
 # Settings
 
 
-def settings_from_args(args) -> dict:
-    given = {k: getattr(args, k) for k in RUN_OPTIONS if getattr(args, k) is not None}
+def given_settings(args) -> dict:
+    """The settings the command line gives (RUN_OPTIONS names), its flags' combinations checked;
+    evolution.settings adds the defaults and checks the values."""
+    given = {k: getattr(args, k) for k in evolution.RUN_OPTIONS if getattr(args, k) is not None}
     if args.resume:
         if args.paper:
             given["paper"] = True
@@ -214,264 +182,28 @@ def settings_from_args(args) -> dict:
         if clash:
             raise cli.UserError("--paper is the paper's protocol; drop "
                                 + ", ".join("--" + k for k in clash))
-        given.update(PAPER)
+        given.update(evolution.PAPER)
     if not given.get("speed"):
         raise cli.UserError("give --speed V (cm/s), --paper, or --resume RUN_DIR")
-    s = {**DEFAULTS, **given}
-    unused = [k for k in ("table", "worlds", "feedback") if k in given]
-    if s["evolve"] == "gait" and unused:
-        names = ", ".join("--" + k for k in unused)
-        raise cli.UserError(f"{names}: for --evolve feedback or closed-loop only")
-    if s["evolve"] in SEARCHES:
-        s.update({k: v for k, v in SEARCH_DEFAULTS[s["evolve"]].items() if k not in given})
-        if s["table"] not in tables.NAMES:  # a resume elsewhere finds the same table
-            s["table"] = str(pathlib.Path(s["table"]).resolve())
-    check_settings(s)
-    return s
-
-
-def check_settings(s: dict) -> None:
-    if s["evolve"] in SEARCHES:
-        check_feedback_settings(s)
-    else:
-        for v in s["speed"]:
-            tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
-    if len(set(s["speed"])) != len(s["speed"]):
-        raise cli.UserError("each speed may be given once")
-    if s["population"] < 4:
-        raise cli.UserError(f"--population must be at least 4 (got {s['population']})")
-    if s["generations"] < 1:
-        raise cli.UserError(f"--generations must be at least 1 (got {s['generations']})")
-    if s["patience"] < 1:
-        raise cli.UserError(f"--patience must be at least 1 (got {s['patience']})")
-    if s["repeats"] < 1:
-        raise cli.UserError(f"--repeats must be at least 1 (got {s['repeats']})")
-    if not (math.isfinite(s["duration"]) and s["duration"] > 0):
-        raise cli.UserError(f"--duration must be a positive number of seconds (got {s['duration']:g})")
-    if not math.isfinite(s["threshold"]):
-        raise cli.UserError("--threshold must be a number")
-    if not (math.isfinite(s["segment"]) and s["segment"] >= 0):
-        raise cli.UserError(f"--segment must be 0 (off) or a positive number of seconds "
-                            f"(got {s['segment']:g})")
-    if s["batch_robots"] < 1:
-        raise cli.UserError(f"--batch-robots must be at least 1 (got {s['batch_robots']})")
-    if s["chunk"] is not None and s["chunk"] < 1:
-        raise cli.UserError(f"--chunk must be at least 1 (got {s['chunk']})")
-    try:
-        world_of(s)
-    except ValueError as e:
-        raise cli.UserError(f"--world: {e}") from None
-    if not (math.isfinite(s["video_seconds"]) and s["video_seconds"] >= 0):
-        raise cli.UserError("--video-seconds must be 0 or more")
-    from mjx_cpg import rollout
-
-    if rollout.Scenario(duration=s["duration"]).n_ticks() < 1:
-        raise cli.UserError("--duration is shorter than one 10 ms control tick")
-
-
-def check_feedback_settings(s: dict) -> None:
-    from mjx_cpg import feedback, robot, scenarios, world
-
-    table = tables.load_table(s["table"])  # TableError: one line
-    for v in s["speed"]:
-        if s["evolve"] == "closed-loop":  # its gaits walk Table IV's K_f and xi
-            tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
-        try:
-            feedback.check_entry_gains(table.entry(v))
-        except ValueError as e:
-            raise cli.UserError(f"--table: {e}") from None
-    try:
-        switches = feedback.Switches.parse(s["feedback"])
-    except ValueError as e:
-        raise cli.UserError(f"--feedback: {e}") from None
-    if not set(switches.names()) - {"turn"}:
-        raise cli.UserError("--feedback: no controller with gains to search (give posture, "
-                            "stepping, stride or reset)")
-    try:
-        cases = scenarios.parse(s["worlds"], robot.load_model().nbody).cases
-    except ValueError as e:
-        raise cli.UserError(f"--worlds: {e}") from None
-    for v in s["speed"]:
-        k_f = (tables.kf_xi_for_speed(v, bool(s["extrapolate"]))[0]
-               if s["evolve"] == "closed-loop" else table.entry(v).K_f)  # what is walked
-        for case in cases:
-            end = world.push_end_s(case.push, k_f)
-            if end >= s["duration"]:
-                raise cli.UserError(f"--duration {s['duration']:g} s ends before the push of "
-                                    f"world '{case.name}' can be over ({end:.2f} s for the "
-                                    f"{v:g} cm/s gait)")
-    if s["world"] != "flat":
-        raise cli.UserError(f"--evolve {s['evolve']} walks the --worlds set; drop --world")
-    if s["evolve"] == "closed-loop":
-        try:
-            objective_of(s)
-        except ValueError as e:
-            raise cli.UserError(f"--worlds: {e}") from None
-
-
-def resolve_backend(name: str) -> str:
-    from mjx_cpg import population
-
-    if name == "auto":
-        impl = population.default_impl()
-        return impl if impl == "warp" else "mujoco"
-    if name == "warp" and population.default_impl() != "warp":
-        raise cli.UserError("--backend warp needs an NVIDIA GPU with jax[cuda] and warp-lang "
-                            "(pip install -e '.[cuda]')")
-    return name
-
-
-# ---------------------------------------------------------------------------------------------
-# Main
-
-
-def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: dict
-                     ) -> dict[str, tables.ParamTable]:
-    """Walk each evolved entry of each table (campaign.TABLES, by name) once in C MuJoCo for
-    the evaluation duration (what `evaluate` measures; a feedback search's entries in closed
-    loop with their gains, on flat ground), record the result in the table, and render the
-    first `video_seconds` of it (`table`'s walk of a speed in `walk_v<speed>.mp4`,
-    `best-table`'s in `best-walk_v<speed>.mp4`). A gait in both tables is walked once."""
-    from mjx_cpg import controller, feedback, metrics, robot, rollout, video
-
-    terrain, slope = world_of(s)
-    switches = (feedback.Switches.parse(s["feedback"]) if s["evolve"] in SEARCHES
-                else feedback.Switches())
-    m = robot.load_model(terrain=terrain, imu=switches.needs_imu)
-    idx = robot.RobotIndex.resolve(m)
-    scenario = rollout.Scenario(duration=s["duration"], terrain=terrain, feedback=switches)
-    done = {}  # the checks made, by gait
-
-    def check(e: tables.TableEntry, prefix: str) -> dict:
-        key = json.dumps([e.speed_cm_s, e.K_f, e.xi, e.genes, e.extra.get("feedback")],
-                         sort_keys=True)
-        if key in done:
-            return done[key]
-        ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope,
-                                          gains=feedback.entry_gains(e))
-        acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
-        fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
-        q = metrics.summary(acc, s["duration"])
-        out = done[key] = {"check_fitness_c_mujoco": float(fit),
-                           "check_reason_c_mujoco": fitness.REASONS[int(code)],
-                           "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
-                           "check_fell_c_mujoco": q["fell"]}
-        if s["video_seconds"] > 0:
-            mp4 = f"{prefix}walk_v{e.speed_cm_s:g}.mp4"
-            n = int(round(min(s["video_seconds"], s["duration"]) / scenario.control_dt))
-            try:
-                video.write_video(m, rec.qpos[:n], scenario.control_dt, folder.path / mp4,
-                                  slope_deg=slope)
-                out["video"] = mp4
-            except cli.UserError as err:  # no OpenGL here: the table is what matters
-                print(f"note: no video ({err})", file=sys.stderr)
-        return out
-
-    return {name: dataclasses.replace(table, entries=tuple(
-                dataclasses.replace(e, extra={**e.extra, **check(e, name.removesuffix("table"))})
-                if e.speed_cm_s in s["speed"] else e for e in table.entries))
-            for name, table in made.items()}
-
-
-def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: dict) -> str:
-    """The run's result: per speed, the runs and the C MuJoCo check of each table's gait."""
-    def check(e):
-        x = e.extra
-        return (f"{x['check_velocity_cm_s_c_mujoco']:5.2f}, {x['check_fitness_c_mujoco']:6.3f} "
-                f"({x['check_reason_c_mujoco']})")
-
-    lines = [f"run folder: {folder.path}",
-             "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check (cm/s, "
-             "fitness): table | best-table"]
-    median, best = checked["table"], checked["best-table"]
-    failing, unpassed = [], False
-    for v in (v for v in median.speeds if v in s["speed"]):
-        e = median.entry(v)
-        x = {**e.extra, **e.extra.get("feedback_search", {})}
-        lines.append(f"{v:12g} | {x['best_fitness']:12.3f} | {'yes' if x['passed'] else 'NO':6} "
-                     f"| {x['runs_passed']:>4}/{x['runs']:<6} | {check(e):27} | "
-                     f"{check(best.entry(v))}")
-        unpassed |= not x["passed"]
-        if e.extra["check_reason_c_mujoco"] != "ok" and x["runs_passed"] > 1:
-            failing.append(f"{v:g}")
-    if unpassed:
-        lines.append(f"note: no GA run reached the threshold {s['threshold']:g} for the speeds "
-                     "marked NO; their entries are the best run's parameters")
-    if failing:
-        lines.append(f"note: the median gait of {', '.join(failing)} cm/s fails its check (a "
-                     "median of different runs' gaits need not walk); best-table's check is "
-                     "beside it")
-    lines.append(f"tables: {folder.path / 'table.json'} (the paper's Table VII: medians of the "
-                 "passing runs) and best-table.json (each speed's best run), with .csv")
-    return "\n".join(lines)
+    return given
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mjx_cpg import population
+    from mjx_cpg import api
 
     args = parser().parse_args(argv)
     distributed = args.distributed or args.coordinator is not None
     if distributed:  # before anything touches a jax device
         multihost.initialize(args.coordinator, args.num_processes, args.process_id)
-    settings = settings_from_args(args)
-    if args.devices is not None and not 1 <= args.devices <= jax.device_count():
-        raise cli.UserError(f"--devices must be within 1..{jax.device_count()} (the devices jax "
-                            "sees)")
-
-    def refuse_c_mujoco(backend):
-        if distributed and backend == "mujoco":
-            raise cli.UserError("--distributed spreads MJX walks over devices, and this run's "
-                                "backend is C MuJoCo: use --backend warp or jax")
-
-    def open_folder():
-        """(path, config) of the run folder, created or reopened; process 0 only."""
-        if args.resume:
-            folder = RunFolder.open(args.resume)
-            config = folder.read_config(RUN_OPTIONS, OLDER_RUNS)
-            check_settings(config["settings"])
-            refuse_c_mujoco(config["backend"])
-            cases = config.get("cases")
-            if cases is not None and cases != list(objective_of(config["settings"]).set.names):
-                raise cli.UserError(f"--resume {folder.path}: its scenario set is no longer "
-                                    "the one it was started with (config.json 'cases'); "
-                                    "nothing was changed")
-            if config["backend"] == "warp":
-                resolve_backend("warp")  # refuses where there is no GPU to continue on
-        else:
-            backend = resolve_backend(settings["backend"])
-            refuse_c_mujoco(backend)
-            folder = RunFolder.create(args.out, settings)
-            config = {"schema": SCHEMA, "settings": settings, "backend": backend,
-                      "ga": dataclasses.asdict(ga_config(settings, objective_of(settings))),
-                      "device": population.walk_device(backend),
-                      "devices": 1 if backend == "mujoco" else args.devices or jax.device_count(),
-                      "processes": jax.process_count(),
-                      "command": " ".join(["python -m mjx_cpg.evolve",
-                                           *(sys.argv[1:] if argv is None else argv)]),
-                      "created": datetime.datetime.now(datetime.timezone.utc)
-                      .isoformat(timespec="seconds"),
-                      "commit": provenance.commit(), "versions": provenance.versions()}
-            obj = objective_of(settings)
-            if obj.name in SEARCHES:  # the cases as walked, checked again on --resume
-                config["cases"] = list(obj.set.names)
-            folder.write_json("config.json", config)
-        return str(folder.path), config
-
-    path, config = multihost.share(open_folder)
-    folder = RunFolder(pathlib.Path(path), writer=multihost.is_primary())
-    if folder.writer:
-        where = (f"C MuJoCo on {os.cpu_count()} CPU threads" if config["backend"] == "mujoco"
-                 else f"MJX-{config['backend']} on {args.devices or jax.device_count()} x "
-                      f"{population.device_name()}, {jax.process_count()} process(es)")
-        print(f"run folder: {folder.path} ({where})", file=sys.stderr)
-    made = Campaign(folder, config, quiet=args.quiet or not folder.writer,
-                    devices=args.devices).run()
-    if not folder.writer:
-        return 0
-    checked = check_and_render(folder, made, config["settings"])
-    for name, table in checked.items():
-        write_table(folder, table, name)
-    print(summary_text(checked, folder, config["settings"]))
+    given = given_settings(args)
+    command = " ".join(["python -m mjx_cpg.evolve", *(sys.argv[1:] if argv is None else argv)])
+    run = (api.run_evolution(resume=args.resume, quiet=args.quiet, devices=args.devices,
+                             distributed=distributed) if args.resume else
+           api.run_evolution(given.pop("speed"), out=args.out, quiet=args.quiet,
+                             devices=args.devices, command=command, distributed=distributed,
+                             **given))
+    if run.summary:
+        print(run.summary)
     return 0
 
 

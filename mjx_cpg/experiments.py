@@ -285,13 +285,13 @@ def turning_in_place(ctx: Context) -> dict:
 
 
 def _walk(ctx: Context, duration: float, world_name: str, gains=None):
-    """One recorded walk of the entry in C MuJoCo (evaluate.py) with every controller and these
+    """One recorded walk of the entry in C MuJoCo (api.walk) with every controller and these
     gains, or in open loop (gains None): (result, Record, model)."""
-    from mjx_cpg import evaluate, feedback
+    from mjx_cpg import api
 
-    switches = feedback.Switches.parse("none" if gains is None else "all")
-    return evaluate.evaluate(evaluate.Request(ctx.table, ctx.speed, duration, "mujoco",
-                                              switches, gains, world=world_name))
+    w = api.walk(ctx.table, ctx.speed, world=world_name, duration=duration, gains=gains,
+                 feedback="none" if gains is None else "all")
+    return w.result, w.record, w.model
 
 
 def _slug(label: str) -> str:
@@ -570,7 +570,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mjx_cpg import evolve
+    from mjx_cpg import population
 
     args = parser().parse_args(argv)
     if args.list or not args.name:
@@ -583,7 +583,7 @@ def main(argv: list[str] | None = None) -> int:
         raise cli.UserError(f"unknown experiment {args.name!r} (one of: "
                             f"{', '.join(EXPERIMENTS)})")
     tables.load_table(args.table).entry(args.speed)
-    impl = evolve.resolve_backend(args.backend)
+    impl = population.resolve_backend(args.backend)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = cli.new_folder(args.out or f"runs/experiments/{args.name}-{stamp}-"
                                      f"{secrets.token_hex(2)}")

@@ -17,7 +17,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_cpg import cli
-from mjx_cpg.tables import TableError
 
 
 def initialize(coordinator: str | None, num_processes: int | None,
@@ -53,7 +52,7 @@ def share(fn):
     if is_primary():
         try:
             payload = json.dumps({"ok": fn()}).encode()
-        except (cli.UserError, TableError) as e:
+        except cli.UserError as e:  # a TableError too
             payload = json.dumps({"error": str(e)}).encode()
     n = int(multihost_utils.broadcast_one_to_all(np.int32(len(payload))))
     buf = np.zeros(n, np.uint8)

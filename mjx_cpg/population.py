@@ -43,7 +43,7 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mjx_cpg import controller, fitness, metrics, multihost, physics_steps, robot, rollout
+from mjx_cpg import cli, controller, fitness, metrics, multihost, physics_steps, robot, rollout
 from mjx_cpg.tables import kf_xi_for_speed
 
 
@@ -141,6 +141,18 @@ def default_impl() -> str:
     except ImportError:
         return "jax"
     return "warp"
+
+
+def resolve_backend(name: str) -> str:
+    """The physics a command's --backend (cli.BACKENDS) names, here: 'auto' is MJX-Warp on an
+    NVIDIA GPU, else C MuJoCo; 'warp' where there is no GPU is refused in one line."""
+    if name == "auto":
+        impl = default_impl()
+        return impl if impl == "warp" else "mujoco"
+    if name == "warp" and default_impl() != "warp":
+        raise cli.UserError("--backend warp needs an NVIDIA GPU with jax[cuda] and warp-lang "
+                            "(pip install -e '.[cuda]')")
+    return name
 
 
 def device_name() -> str:

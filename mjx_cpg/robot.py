@@ -51,7 +51,7 @@ def load_model(scene: str = "scene.xml", lean: bool = False, imu: bool = False,
                terrain: str = "flat") -> mujoco.MjModel:
     """A scene of models/ (default: flat ground) compiled by C MuJoCo.
 
-    terrain="workspace" adds the paper's workspace (world.WORKSPACE) to the flat floor: three
+    terrain="workspace" adds the paper's workspace (terrain.WORKSPACE) to the flat floor: three
     boxes whose top faces are the ascent, the flat top and the descent, each in contact with the
     eight sole spheres (explicit pairs, as the floor is).
 
@@ -113,7 +113,7 @@ def add_workspace(spec: mujoco.MjSpec) -> None:
     sole spheres like the floor (same friction)."""
     import math
 
-    from mjx_cpg.world import WORKSPACE
+    from mjx_cpg.terrain import WORKSPACE
 
     floor_pairs = [p for p in spec.pairs if p.geomname1 == "floor"]
     thick, half_w = 0.025, WORKSPACE.width / 2

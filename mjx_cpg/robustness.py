@@ -104,28 +104,6 @@ def sweep_items(quick: bool, max_force: float):
     return slopes, forces, items
 
 
-def walk_set(items, entry, switches, gains, duration, impl):
-    """Walk one gait in every case of `items` in one batched call: per case fell, fall time,
-    velocity, push impulse, and the end's x (the workspace's progress)."""
-    from mjx_cpg import metrics, population, robot, rollout, scenarios
-
-    nbody = robot.load_model().nbody
-    cases = scenarios.parse(items, nbody)
-    sc = rollout.Scenario(duration=duration, feedback=switches, terrain=cases.terrain,
-                          vary_body=cases.vary_body)
-    ev = population.PopulationEvaluator(sc, impl=impl)
-    inds = cases.individuals(entry.genes, entry.xi, entry.K_f, nbody, gains=gains)
-    acc = ev.evaluate(inds, entry.speed_cm_s).metrics
-    q = metrics.derived(acc, duration)
-    fell = np.asarray(q["fell"]) | np.asarray(q["diverged"])
-    return {"case": list(cases.names), "fell": fell.tolist(),
-            "fall_time_s": [float(t) if np.isfinite(t) else None
-                            for t in np.asarray(acc.fall_time)],
-            "velocity_cm_s": np.asarray(q["velocity_cm_s"]).round(4).tolist(),
-            "impulse_Ns": np.asarray(acc.push_impulse)[:, 0].round(5).tolist(),
-            "farthest_x_m": np.asarray(q["farthest_x_m"]).round(4).tolist()}
-
-
 def set_items(names) -> dict[str, tuple[str, ...]]:
     """scenarios.SETS name -> its items, for the sets walked."""
     return {name: scenarios.SETS[name] for name in names}
@@ -271,7 +249,7 @@ def out_folder(out: str | None) -> pathlib.Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mjx_cpg import evolve, population
+    from mjx_cpg import api, population
 
     args = parser().parse_args(argv)
     entry = tables.load_table(args.table).entry(args.speed)
@@ -284,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         raise cli.UserError("--workspace-duration must be a positive number of seconds")
     if not (np.isfinite(args.max_force) and args.max_force >= 0):
         raise cli.UserError("--max-force must be 0 N or more")
-    impl = evolve.resolve_backend(args.backend)
+    impl = population.resolve_backend(args.backend)
     slopes, forces, items = sweep_items(args.quick, args.max_force)
     sets = set_items(SETS[args.sets])
     for name, set_ in sets.items():  # a push that never came would count as survived
@@ -307,9 +285,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, (switches, gains) in ctrl.items():
         t0 = time.perf_counter()
         print(f"{name}: {len(items)} slope, push and set walks ...", file=sys.stderr, flush=True)
-        walks = walk_set(items, entry, switches, gains, args.duration, impl)
+        walks = api.walk_many(entry, None, items, feedback=switches, gains=gains,
+                              duration=args.duration, backend=impl)
         print(f"{name}: the workspace ...", file=sys.stderr, flush=True)
-        ws = walk_set(["workspace"], entry, switches, gains, args.workspace_duration, impl)
+        ws = api.walk_many(entry, None, ["workspace"], feedback=switches, gains=gains,
+                           duration=args.workspace_duration, backend=impl)
         crossed = world.WORKSPACE.crossed(ws["farthest_x_m"][0])
         report["controllers"][name] = {
             "switches": list(switches.names()), "gains": feedback.gains_to_json(gains),

@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import functools
 import json
 import pathlib
 import sys
@@ -35,9 +34,9 @@ import sys
 import numpy as np
 
 from mjx_cpg import cli, provenance, tables
+from mjx_cpg.tables import FIT_SCHEMA, FittedTable, evaluate_unit
 from mjx_cpg.gait import GENES
 
-SCHEMA = "mjx_cpg.speedfit/1"
 DEGREE = 2
 WALK_S = 30.0  # the walks of the search and the validation: the paper's evaluation period
 
@@ -89,12 +88,6 @@ def fit_unit(speeds: np.ndarray, genes: np.ndarray, degree: int) -> np.ndarray:
     return coef.T
 
 
-def evaluate_unit(coef: np.ndarray, speed) -> np.ndarray:
-    """Genes (..., 10) at `speed` from unit-box coefficients, clipped to Table VI's box."""
-    u = np.stack([np.polyval(c, np.asarray(speed, float)) for c in coef], -1)
-    return tables.GENE_LOW + np.clip(u, 0.0, 1.0) * (tables.GENE_HIGH - tables.GENE_LOW)
-
-
 def residuals(coef: np.ndarray, speeds, genes) -> tuple[np.ndarray, float]:
     """RMS distance of the curve from the points: per gene in its own units, and over all genes
     in the unit box (each speed weighing alike)."""
@@ -129,7 +122,7 @@ def fit_document(folders, hold_out=(), degree: int = DEGREE) -> dict:
         raise cli.UserError("no passing GA run in those folders (outside --hold-out)")
     coef = fit_unit(s, g, degree)
     lo, hi = float(s.min()), float(s.max())
-    return {"schema": SCHEMA, "degree": degree, "speed_range_cm_s": [lo, hi],
+    return {"schema": FIT_SCHEMA, "degree": degree, "speed_range_cm_s": [lo, hi],
             "coefficients_unit_box": {name: c.tolist() for name, c in zip(GENES, coef)},
             "fit_speeds_cm_s": sorted(set(map(float, s))), "points": int(len(s)),
             "held_out_cm_s": sorted(set(map(float, speeds[held]))),
@@ -222,26 +215,6 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
             "rms_residual_unit_box": rms_unit}
 
 
-class FittedTable(tables.ParamTable):
-    """A table with an entry for any speed within its fitted range (tables.load_table)."""
-
-    def __init__(self, doc: dict, source: str):
-        set_ = functools.partial(object.__setattr__, self)  # ParamTable is frozen
-        set_("doc", doc)
-        set_("range", tuple(doc["speed_range_cm_s"]))
-        set_("coef", np.asarray([doc["coefficients_unit_box"][g] for g in GENES]))
-        super().__init__(tuple(self.entry(v) for v in doc["fit_speeds_cm_s"]), source)
-
-    def entry(self, speed: float) -> tables.TableEntry:
-        lo, hi = self.range
-        if not (lo - 1e-9 <= speed <= hi + 1e-9):
-            raise tables.TableError(f"{speed:g} cm/s is outside the fitted range "
-                                    f"{lo:g}..{hi:g} cm/s")
-        k_f, xi = tables.kf_xi_for_speed(speed)
-        genes = tuple(map(float, evaluate_unit(self.coef, speed)))
-        return tables.TableEntry(float(speed), k_f, xi, genes, {"fitted": True})
-
-
 TOLERANCE = 0.10  # validation: a held-out gait must walk within 10 % of the request, upright
 
 
@@ -270,13 +243,6 @@ def validate(table: FittedTable, speeds, impls, duration: float = WALK_S) -> lis
                          "reason": fitness.REASONS[int(r.reason[i])],
                          "ok": bool(abs(error) <= TOLERANCE and not q["fell"][i])})
     return rows
-
-
-def load(path) -> FittedTable:
-    doc = json.loads(pathlib.Path(path).read_text())
-    if doc.get("schema") != SCHEMA:
-        raise tables.TableError(f"{path}: not a speed fit (schema {SCHEMA})")
-    return FittedTable(doc, f"speed fit {pathlib.Path(path).name}")
 
 
 def plot(doc: dict, folders, path) -> None:
@@ -367,7 +333,7 @@ def main(argv=None) -> int:
         print(f"  {g:6} residual {e['rms_residual'][g]:.4f}  leave-one-speed-out "
               f"{e['leave_one_speed_out_rms'][g]:.4f}")
     if args.search:
-        from mjx_cpg.evolve import resolve_backend
+        from mjx_cpg.population import resolve_backend
 
         impl = resolve_backend(args.backend)
         speeds, genes, _ = passed_runs(args.folders)

@@ -11,19 +11,22 @@ the 10 genes a..f, bias1..bias4 (Table VII). Two file forms, both read and writt
   parameter (`K_f`, `xi`, `a`, ..., `bias4`), one column per speed.
 
 The paper's own table (Tables IV + VII) is available as `load_table("paper")`; a gait for any
-speed in range as `load_table("fitted")` / `gait_for_speed(v)` (speedfit.py).
+speed in range as `load_table("fitted")` / `gait_for_speed(v)` (a speed fit, `FittedTable`,
+which speedfit.py fits).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import math
 import pathlib
 
 import numpy as np
 
+from mjx_cpg import cli
 from mjx_cpg.gait import GENES
 
 SCHEMA = "mjx_cpg.table/1"
@@ -53,7 +56,7 @@ TABLE_VII = {
 }
 
 
-class TableError(ValueError):
+class TableError(cli.UserError):
     """A bad speed, a missing table entry or a malformed table file (message is user-facing)."""
 
 
@@ -208,6 +211,43 @@ def read_csv(path) -> ParamTable:
     return ParamTable(tuple(entries), source=str(path))
 
 
+# A speed fit (speedfit.py writes it): each gene a polynomial of the speed in the unit box.
+FIT_SCHEMA = "mjx_cpg.speedfit/1"
+
+
+def evaluate_unit(coef: np.ndarray, speed) -> np.ndarray:
+    """Genes (..., 10) at `speed` from unit-box coefficients, clipped to Table VI's box."""
+    u = np.stack([np.polyval(c, np.asarray(speed, float)) for c in coef], -1)
+    return GENE_LOW + np.clip(u, 0.0, 1.0) * (GENE_HIGH - GENE_LOW)
+
+
+class FittedTable(ParamTable):
+    """A table with an entry for any speed within its fitted range (tables.load_table)."""
+
+    def __init__(self, doc: dict, source: str):
+        set_ = functools.partial(object.__setattr__, self)  # ParamTable is frozen
+        set_("doc", doc)
+        set_("range", tuple(doc["speed_range_cm_s"]))
+        set_("coef", np.asarray([doc["coefficients_unit_box"][g] for g in GENES]))
+        super().__init__(tuple(self.entry(v) for v in doc["fit_speeds_cm_s"]), source)
+
+    def entry(self, speed: float) -> TableEntry:
+        lo, hi = self.range
+        if not (lo - 1e-9 <= speed <= hi + 1e-9):
+            raise TableError(f"{speed:g} cm/s is outside the fitted range "
+                                    f"{lo:g}..{hi:g} cm/s")
+        k_f, xi = kf_xi_for_speed(speed)
+        genes = tuple(map(float, evaluate_unit(self.coef, speed)))
+        return TableEntry(float(speed), k_f, xi, genes, {"fitted": True})
+
+
+def load_fit(path) -> FittedTable:
+    doc = json.loads(pathlib.Path(path).read_text())
+    if doc.get("schema") != FIT_SCHEMA:
+        raise TableError(f"{path}: not a speed fit (schema {FIT_SCHEMA})")
+    return FittedTable(doc, f"speed fit {pathlib.Path(path).name}")
+
+
 FITTED = "fitted.json"  # data/: the built-in speed fit (speedfit.py)
 CLOSED_LOOP = "closed-loop.json"  # data/: gait and feedback gains evolved together (evolve
 #                                   --closed-loop), one set of gains a speed for every world
@@ -218,8 +258,6 @@ def load_table(name_or_path: str) -> ParamTable:
     """`paper`, `fitted` (a gait for any speed in the fitted range, speedfit.py), `closed-loop`
     (gaits with their feedback gains), or a .json / .csv parameter-table file (a speed fit's
     file too)."""
-    from mjx_cpg import speedfit
-
     if name_or_path == "paper":
         return paper_table()
     if name_or_path in ("fitted", "closed-loop"):
@@ -238,8 +276,8 @@ def load_table(name_or_path: str) -> ParamTable:
         doc = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise TableError(f"{path}: not valid JSON ({e})") from None
-    if isinstance(doc, dict) and doc.get("schema") == speedfit.SCHEMA:
-        return speedfit.load(path)
+    if isinstance(doc, dict) and doc.get("schema") == FIT_SCHEMA:
+        return load_fit(path)
     return from_json(doc)
 
 

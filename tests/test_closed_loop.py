@@ -9,14 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_cpg import (cli, controller, evolve, feedback, gait, metrics, objectives, robot,
+from mjx_cpg import (cli, controller, evolution, evolve, feedback, gait, metrics, objectives, robot,
                      rollout, scenarios, tables)
 
 SMALL_SET = ["flat", "slope:6", "push:20,0.1,90,1.5"]
 
 
 def settings(**kw) -> dict:
-    return {**evolve.DEFAULTS, "evolve": "closed-loop", "worlds": SMALL_SET, "duration": 3.0,
+    return {**evolution.DEFAULTS, "evolve": "closed-loop", "worlds": SMALL_SET, "duration": 3.0,
             "speed": [5.0], **kw}
 
 

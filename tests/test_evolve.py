@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from mjx_cpg import campaign, cli, evolve, gait, objectives, population, tables
+from mjx_cpg import campaign, cli, evolution, evolve, gait, objectives, population, tables
 from mjx_cpg.runfolder import RunFolder
 
 # Small enough for a 2-core CPU, large enough that a generation takes a few tenths of a second:
@@ -239,7 +239,7 @@ def test_summary_names_the_speeds_whose_median_gait_fails_its_check(tmp_path):
                                            entry(5.0, "fell", 1))),
                "best-table": tables.ParamTable((entry(1.0, "ok", 4), entry(3.0, "ok", 4),
                                                 entry(5.0, "fell", 1)))}
-    text = evolve.summary_text(checked, RunFolder(tmp_path), s)
+    text = evolution.summary_text(checked, RunFolder(tmp_path), s)
     rows = [x for x in text.splitlines() if x.split("|")[0].strip() in ("1", "3", "5")]
     assert "(swing_foot)" in rows[0] and rows[0].rstrip().endswith("(ok)")
     # 5 cm/s: one passing run, so its median is that run's gait: no note for it
@@ -251,11 +251,11 @@ def config_handed_to_campaign(monkeypatch, backend: str, argv: list[str]) -> dic
     class Stop(Exception):
         pass
 
-    def campaign(folder, config, **_):
+    def stop(folder, config, **_):
         raise Stop(config)
 
-    monkeypatch.setattr(evolve, "resolve_backend", lambda name: backend)
-    monkeypatch.setattr(evolve, "Campaign", campaign)
+    monkeypatch.setattr(population, "resolve_backend", lambda name: backend)
+    monkeypatch.setattr(campaign, "Campaign", stop)
     with pytest.raises(Stop) as stop:
         evolve.main(argv)
     return stop.value.args[0]

@@ -60,6 +60,11 @@ def test_sideways_drift_lowers_the_deviation_and_distance_terms():
     assert t1["velocity"] == t0["velocity"]  # forward velocity is unchanged
     assert f1 < f0
     assert score(drift_m=5.0)[2]["deviation"] == pytest.approx(-fitness.MAX_DEVIATION_M)
+    # drifting to -y is penalised exactly like +y (the deviation is |y|), clipped alike
+    f2, _, t2 = score(drift_m=-0.3)
+    assert t2["deviation"] == pytest.approx(-0.3, abs=1e-6)
+    assert t2 == pytest.approx(t1) and f2 == pytest.approx(f1)
+    assert score(drift_m=-5.0)[2]["deviation"] == pytest.approx(-fitness.MAX_DEVIATION_M)
 
 
 def test_stability_term_is_the_good_margin_fraction():
@@ -78,6 +83,22 @@ def test_restrictions_give_the_floor_and_a_reason(kw, reason):
     f, r, terms = score(**kw)
     assert r == reason and f == fitness.FLOOR
     assert all(np.isfinite(v) for v in terms.values())
+
+
+@pytest.mark.parametrize("kw, reason", [
+    # the sustained lean just under and just over MAX_INCLINATION_DEG (16)
+    ({"lean_deg": 15.9}, "ok"),
+    ({"lean_deg": 16.1}, "torso_inclination"),
+    # good swing samples just under, at and just over MIN_SWING_GOOD_FRACTION (0.5 of 600)
+    ({"swing_good": 0.49}, "swing_foot"),
+    ({"swing_good": 0.5}, "ok"),
+    ({"swing_good": 0.51}, "ok"),
+])
+def test_restriction_thresholds_sit_where_the_paper_puts_them(kw, reason):
+    assert fitness.MAX_INCLINATION_DEG == 16.0 and fitness.MIN_SWING_GOOD_FRACTION == 0.5
+    f, r, _ = score(**kw)
+    assert r == reason
+    assert (f == fitness.FLOOR) == (reason != "ok")
 
 
 def test_floor_is_below_every_valid_score():

@@ -17,13 +17,13 @@ import pytest
 GENERATION = textwrap.dedent("""
     import dataclasses, json, sys
     import jax, numpy as np
-    from mjx_cpg import campaign, evolve, ga, objectives, population, rollout, tables
+    from mjx_cpg import campaign, evolution, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
     # the fitness (and so selection) is not all floor. One device walks the generation with
     # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
     # robots), four devices walk it whole and compacted: the same generation.
-    settings = {**evolve.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
+    settings = {**evolution.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
     ask, tell = objectives.steps(obj, cfg)

@@ -57,7 +57,7 @@ def test_fit_recovers_smooth_genes_and_gives_any_speed_in_range(tmp_path):
 def test_fitted_gaits_stay_in_the_box():
     coef = np.zeros((len(GENES), 3))
     coef[:, 0] = 1.0  # u = v^2: far outside [0, 1] at 9 cm/s
-    g = speedfit.evaluate_unit(coef, 9.0)
+    g = tables.evaluate_unit(coef, 9.0)
     np.testing.assert_allclose(g, tables.GENE_HIGH)
 
 
@@ -87,7 +87,7 @@ def test_validation_walks_the_fitted_gait_and_judges_it_by_its_measured_speed(tm
     from mjx_cpg import controller, metrics, robot, rollout
 
     folder = run_folder(tmp_path / "a", SPEEDS, 0.0)
-    table = speedfit.FittedTable(speedfit.fit_document([folder]), "")
+    table = tables.FittedTable(speedfit.fit_document([folder]), "")
     rows = speedfit.validate(table, [2.5, 6.5], ["mujoco"], duration=2.0)
     assert [(r["speed_cm_s"], r["backend"]) for r in rows] == [(2.5, "mujoco"), (6.5, "mujoco")]
     m = robot.load_model(lean=True)  # the batched walks' model (no body-ground contacts)
@@ -168,4 +168,4 @@ def test_the_curve_search_keeps_the_best_curve_and_the_table_uses_it(tmp_path, c
     assert written["least_squares_coefficients_unit_box"] == lsq
     coef = np.asarray([written["coefficients_unit_box"][g] for g in GENES])
     np.testing.assert_allclose(tables.load_table(str(out)).entry(4.2).genes,
-                               speedfit.evaluate_unit(coef, 4.2), rtol=1e-6)
+                               tables.evaluate_unit(coef, 4.2), rtol=1e-6)

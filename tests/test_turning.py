@@ -4,27 +4,27 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_cpg import cli, controller, evaluate, feedback, metrics, robot, rollout, tables, turning
+from mjx_cpg import cli, controller, curvature, evaluate, feedback, metrics, robot, rollout, tables
 
 E5 = tables.paper_table().entry(5.0)
 CURVE = E5.extra["turning"]
 
 
 def test_the_shipped_curve_rises_with_k5_and_inverts_both_ways():
-    kappa, k5 = turning.usable(CURVE)
+    kappa, k5 = curvature.usable(CURVE)
     assert np.all(np.diff(kappa) > 0) and k5[0] < 0 < k5[-1]
-    assert 0.1 < turning.k5_for_radius(CURVE, 0.45) < 0.2
-    assert -0.2 < turning.k5_for_radius(CURVE, -0.45) < -0.1
+    assert 0.1 < curvature.k5_for_radius(CURVE, 0.45) < 0.2
+    assert -0.2 < curvature.k5_for_radius(CURVE, -0.45) < -0.1
     # the gait drifts counterclockwise on its own: a wide circle either way needs k5 < 0 nearby
-    assert turning.k5_for_radius(CURVE, 100.0) < 0
+    assert curvature.k5_for_radius(CURVE, 100.0) < 0
     with pytest.raises(ValueError, match="tighter than this gait turns"):
-        turning.k5_for_radius(CURVE, 0.05)
+        curvature.k5_for_radius(CURVE, 0.05)
 
 
 def test_walks_at_the_chosen_k5_turn_the_asked_way_at_about_the_asked_radius():
     """C MuJoCo, 30 s, the omnidirectional controller alone: +0.45 m turns counterclockwise,
     -0.45 m clockwise, each on a circle within 20 % of 0.45 m."""
-    k5 = np.asarray([turning.k5_for_radius(CURVE, r) for r in (0.45, -0.45)], np.float32)
+    k5 = np.asarray([curvature.k5_for_radius(CURVE, r) for r in (0.45, -0.45)], np.float32)
     m = robot.load_model()
     idx = robot.RobotIndex.resolve(m)
     inds = controller.Individual.build(np.tile(np.asarray(E5.genes, np.float32), (2, 1)),

@@ -22,6 +22,13 @@ def test_cpg_writes_the_outputs(tmp_path):
     rows = np.loadtxt(out / "cpg.csv", delimiter=",", skiprows=1)
     assert rows.shape == (2001, 5) and (out / "cpg.png").read_bytes()[:4] == b"\x89PNG"
     assert r["period_s"] == pytest.approx(1.60658 * 0.741, rel=1e-6)
+    # the period of the simulated outputs written (cpg.simulate at the entry's K_f 0.741):
+    # y1 - y3 crosses zero upwards once a cycle (instants interpolated between samples)
+    t, s = rows[:, 0], rows[:, 1] - rows[:, 3]
+    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+    crossings = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
+    assert len(crossings) >= 7
+    assert np.diff(crossings) == pytest.approx(np.full(len(up) - 1, 1.60658 * 0.741), rel=5e-4)
 
 
 def test_velocity_rises_with_xi_across_the_walking_range(tmp_path):
@@ -68,16 +75,35 @@ def test_unknown_experiment_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 def test_table_vii_walks_a_table_beside_the_papers(tmp_path):
-    """The paper's own table as --table: both halves walk the same gaits alike, and the
-    measured speed rises with the requested one."""
+    """--table: the paper's table with one gene changed (the 5 cm/s gait's a, 0.8 x): the
+    "table" half is that table's gaits, walked (the changed gait walks otherwise, the others
+    as the paper's), the "paper" half the paper's; the measured speed rises with the
+    requested one."""
+    import dataclasses
+
+    from mjx_cpg import tables
+
+    paper_table = tables.paper_table()
+    changed = tuple(dataclasses.replace(e, genes=(0.8 * e.genes[0],) + tuple(e.genes[1:]),
+                                        extra={}) if e.speed_cm_s == 5.0 else e
+                    for e in paper_table.entries)
+    mine = tmp_path / "ours.json"
+    tables.write_json(tables.ParamTable(changed, source="test"), mine)
     out = tmp_path / "t7"
-    assert experiments.main(["table-vii", "--quick", "--backend", "mujoco", "--out",
-                             str(out)]) == 0
+    assert experiments.main(["table-vii", "--quick", "--backend", "mujoco", "--table",
+                             str(mine), "--out", str(out)]) == 0
     rows = json.loads((out / "result.json").read_text())["rows"]
     ours = [r for r in rows if r["from"] == "table"]
     paper = [r for r in rows if r["from"] == "paper"]
     assert len(ours) == len(paper) == 5
-    assert [r["measured_cm_s"] for r in ours] == [r["measured_cm_s"] for r in paper]
+    for half, entries in ((ours, changed), (paper, paper_table.entries)):
+        for r, e in zip(half, entries, strict=True):
+            assert [r[k] for k in ("speed_cm_s", "K_f", "xi", *tables.GENES)] == pytest.approx(
+                [e.speed_cm_s, e.K_f, e.xi, *e.genes], rel=1e-12)
+    assert ours[2]["a"] == pytest.approx(0.8 * paper[2]["a"]) and ours[2]["speed_cm_s"] == 5.0
+    same = [i for i in range(5) if i != 2]
+    assert [ours[i]["measured_cm_s"] for i in same] == [paper[i]["measured_cm_s"] for i in same]
+    assert ours[2]["measured_cm_s"] != paper[2]["measured_cm_s"]
     v = [r["measured_cm_s"] for r in paper]
     assert v == sorted(v) and v[-1] > 3 * v[0]
     assert (out / "table-vii.png").stat().st_size > 10_000

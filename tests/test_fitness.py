@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -95,7 +96,6 @@ def test_restrictions_give_the_floor_and_a_reason(kw, reason):
     ({"swing_good": 0.51}, "ok"),
 ])
 def test_restriction_thresholds_sit_where_the_paper_puts_them(kw, reason):
-    assert fitness.MAX_INCLINATION_DEG == 16.0 and fitness.MIN_SWING_GOOD_FRACTION == 0.5
     f, r, _ = score(**kw)
     assert r == reason
     assert (f == fitness.FLOOR) == (reason != "ok")
@@ -111,6 +111,38 @@ def test_batched_metrics_score_elementwise():
                               for f in dataclasses.fields(metrics.Metrics)])
     f, code, _ = fitness.score(batch, 5.0, T)
     assert f.shape == (2,) and float(f[0]) == pytest.approx(3.0) and float(f[1]) == fitness.FLOOR
+
+
+def test_robust_score_is_the_mean_over_each_individuals_cases_individual_major():
+    """3 individuals x 4 cases, every walk different (speed, falls at different times, a
+    divergence): individual i's cases are rows i*4 .. i*4+3; its fitness is the mean of their
+    paper fitness (FLOOR when rejected) plus the mean fraction of the walk they stood."""
+    p, s = 3, 4
+    walks = []
+    for k in range(p * s):
+        w = walk(v_cm_s=3.0 + 0.3 * k, drift_m=0.02 * k, margin_ok=1.0 - 0.05 * k)
+        if k in (1, 6, 7):  # falls at 3, 18 and 21 s
+            w = dataclasses.replace(w, fall_time=jnp.array(3.0 * k if k > 1 else 3.0))
+        if k == 10:
+            w = walk(nan=True)
+        walks.append(w)
+    batch = metrics.Metrics(*[jnp.stack([getattr(w, f.name) for w in walks])
+                              for f in dataclasses.fields(metrics.Metrics)])
+    one_walk = jax.jit(fitness.score, static_argnums=(1, 2))  # each walk on its own
+    one = [one_walk(w, 5.0, T) for w in walks]
+    fit1 = np.array([float(f) for f, _, _ in one])
+    code1 = np.array([int(c) for _, c, _ in one])
+    stood = np.array([0.0 if bool(w.diverged) else min(float(w.fall_time), T) / T for w in walks])
+    assert len(set(fit1.round(6))) >= 8 and set(stood) == {0.0, 0.1, 0.6, 0.7, 1.0}
+    total, terms, fit, code = fitness.robust_score(batch, 5.0, T, s)
+    assert fit.shape == code.shape == (p, s) and total.shape == (p,)
+    np.testing.assert_allclose(fit, fit1.reshape(p, s), rtol=1e-6)
+    np.testing.assert_array_equal(code, code1.reshape(p, s))
+    for i in range(p):
+        rows = slice(i * s, i * s + s)
+        assert float(terms["scenario_fitness"][i]) == pytest.approx(fit1[rows].mean(), rel=1e-6)
+        assert float(terms["survival"][i]) == pytest.approx(stood[rows].mean(), rel=1e-6)
+        assert float(total[i]) == pytest.approx(fit1[rows].mean() + stood[rows].mean(), rel=1e-6)
 
 
 RECT = np.array([[0.10, 0.05], [0.10, -0.039], [-0.05, 0.05], [-0.05, -0.039]])  # one sole

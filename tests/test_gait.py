@@ -8,7 +8,9 @@ from mjx_cpg import gait
 
 PARAMS = gait.GaitParams(a=0.2, b=0.5, c=0.25, d=1.0, e=2.0, f=1.5, bias1=-1.0, bias2=1.5,
                          bias3=-0.6, bias4=1.4, xi=2.0, k_f=0.8, k5=0.1)
-Y = np.array([0.3, 0.25, 0.1, 0.0])  # y1 - y3 = 0.2, y2 - y4 = 0.25
+# y1 - y3 = 0.2, y2 - y4 = 0.25; every y non-zero and the sums (0.4, 0.65) unlike the
+# differences, so that a sign error or a swapped index in any term changes some joint
+Y = np.array([0.3, 0.45, 0.1, 0.2])
 
 # By hand: e.g. RHipPitch = bias1 + a (-xi (y1-y3) + (y2-y4)) = -1 + 0.2 (-0.4 + 0.25) = -1.03.
 EXPECTED = {

@@ -153,6 +153,40 @@ def test_path_length_follows_a_swaying_arc_not_its_sway():
     assert q["path_radius_m"] == pytest.approx(1.0, rel=0.03)
 
 
+@pytest.mark.parametrize("side", [1.0, -1.0])  # left (counterclockwise) and right turns
+def test_path_radius_is_the_chord_up_to_300_degrees_and_kasas_fit_past_them(side):
+    """Metrics of a torso going round a circle of 0.5 m radius in 30 s, swaying 2 cm sideways
+    every 1.2 s, its heading at the end 6 degrees off the path's (a swaying torso yaws): walked
+    290 degrees the radius is the chord's, c / (2 sin(theta / 2)) with the heading's theta
+    (here 8 % off the circle's); walked 330 degrees, where that formula is 24 % off, it is
+    Kasa's circle fitted to the path's running sums, within 3 %."""
+    r0, n = 0.5, 3000
+    start = np.array([0.1, 0.02, 0.28])
+
+    def walked(turn_deg):
+        t = np.arange(1, n + 1) * 0.01
+        a = np.radians(turn_deg) * t / 30.0
+        r = r0 + 0.02 * np.sin(2 * np.pi * t / 1.2)  # centre at (0, side r0) from the start
+        x, y = r * np.sin(a), side * (r0 - r * np.cos(a))
+        sums = [x.sum(), y.sum(), (x * x).sum(), (y * y).sum(), (x * y).sum(), (x ** 3).sum(),
+                (y ** 3).sum(), (x * y * y).sum(), (x * x * y).sum()]  # Metrics.path_sums' order
+        theta = np.radians(turn_deg + 6.0)
+        acc = dataclasses.replace(
+            _init(_obs()), start_pos=jnp.asarray(start, jnp.float32),
+            last_pos=jnp.asarray(start + [x[-1], y[-1], 0.0], jnp.float32),
+            heading_change=jnp.asarray(side * theta, jnp.float32),
+            path_sums=jnp.asarray(sums, jnp.float32), n=jnp.asarray(n, jnp.int32))
+        chord = np.hypot(x[-1], y[-1]) / (2 * np.sin(theta / 2))
+        return float(metrics.path_radius(acc)), chord
+
+    got, chord = walked(290.0)
+    assert abs(chord / r0 - 1) > 0.05  # the chord's radius, not the circle's
+    assert got == pytest.approx(chord, rel=1e-5)
+    got, chord = walked(330.0)
+    assert abs(chord / r0 - 1) > 0.2
+    assert got == pytest.approx(r0, rel=0.03)
+
+
 def test_evaluate_json_output(capsys, tmp_path):
     video, plot, strip = tmp_path / "walk.mp4", tmp_path / "walk.png", tmp_path / "strip.png"
     assert evaluate.main(["paper", "--speed", "5", "--duration", "2", "--json",

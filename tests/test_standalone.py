@@ -1,6 +1,5 @@
 """The numpy controller against the jax one, and the trajectory export."""
 
-import dataclasses
 import json
 import subprocess
 import sys
@@ -10,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_cpg import cli, controller, cpg, export, gait, robot, rollout, standalone, tables
+from mjx_cpg import cli, controller, export, gait, robot, rollout, standalone, tables
 
 E5 = tables.paper_table().entry(5.0)
 
@@ -49,39 +48,51 @@ def test_open_loop_matches_the_jax_controller_over_30_s():
     assert np.ptp(q[1000:, list(idx.joint_of_actuator).index(gait.JOINTS.index("LHipPitch"))]) > 0.1
 
 
-def test_feedback_inputs_act_as_in_the_jax_controller():
+def test_feedback_inputs_act_as_in_the_jax_controller(monkeypatch):
     """Neuron inputs f, a modulated bias1 (moving the stand pose's hip pitch too) and xi,
     turning (k5 0.2) and a phase reset at tick 1500, given to both: the numpy controller and the
-    jax CPG and eq. (3) agree within 1e-6 rad over 30 s."""
+    package's jax controller (controller.tick, float64, its feedback controllers replaced by
+    these modulations: what tick does with an Effect is under test) agree within 1e-6 rad at
+    every tick over 30 s."""
+    from mjx_cpg import feedback
+
     n = 3000
     k = np.arange(n)
     f = 0.05 * np.sin(2 * np.pi * k / 173.0)
-    bias1 = E5.genes[6] + 0.05 * np.sin(2 * np.pi * k / 611.0)
-    xi = E5.xi * (0.8 + 0.2 * np.cos(2 * np.pi * k / 997.0))
+    bias1 = f32(E5.genes[6]) + 0.05 * np.sin(2 * np.pi * k / 611.0)
+    xi = f32(E5.xi) * (0.8 + 0.2 * np.cos(2 * np.pi * k / 997.0))
     reset = k == 1500
-    c = standalone.Controller(E5.genes, E5.xi, E5.K_f, k5=0.2)
-    mine = np.array([[row[j] for j in gait.JOINTS] for row in (
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    order = [gait.JOINTS[j] for j in idx.joint_of_actuator]
+    c = standalone.Controller([f32(g) for g in E5.genes], f32(E5.xi), f32(E5.K_f), k5=f32(0.2))
+    mine = np.array([[row[j] for j in order] for row in (
         c.step(f=[f[i], f[i], -f[i], -f[i]], bias1=bias1[i], xi=xi[i],
                reset_phase_deg=120.0 if reset[i] else None) for i in range(n))])
     with jax.enable_x64(True):
-        p = gait.GaitParams.from_genes(jnp.asarray(E5.genes), E5.xi, E5.K_f, 0.2)
-        stand = jnp.asarray([standalone.STAND_POSE[j] for j in gait.JOINTS])
-        hips = jnp.asarray([float(j in ("LHipPitch", "RHipPitch")) for j in gait.JOINTS])
-        target = cpg.state_at_phase(120.0)
+        ind = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64),
+                           controller.Individual.build(E5.genes, E5.xi, E5.K_f, k5=0.2))
+        mods = jax.tree.map(jnp.asarray, (f, bias1, xi, reset))
+        zero = jnp.zeros((), jnp.float64)
 
-        def tick(s, a):
-            i, fi, b1, x, r = a
-            s = jax.tree.map(lambda u, v: jnp.where(r, v, u), s, target)
-            q = gait.targets(dataclasses.replace(p, bias1=b1, xi=x), s.y)
-            ramp = jnp.clip(i * 0.01, 0.0, 1.0)
-            moved = stand + (b1 - E5.genes[6]) * hips  # the stand pose carries bias1's change
-            out = moved + ramp * (q - moved)
-            return cpg.step(s, 0.01, E5.K_f, jnp.stack([fi, fi, -fi, -fi])), out
+        def modulated(sw, st, s, g, bias1_0, xi_0, phase_deg, t, ramp, ramp_rate, dt):
+            i = jnp.round(t / dt).astype(jnp.int32)
+            fi, b1, x, r = (a[i] for a in mods)
+            return st, feedback.Effect(
+                bias1=b1, stand_hip_pitch=b1 - bias1_0, xi=x, f=jnp.stack([fi, fi, -fi, -fi]),
+                reset_to=jnp.asarray(120.0, jnp.float64), reset_now=r,
+                detected=jnp.asarray(False), push_signal=zero, mu_x_cm=zero, f_left=zero,
+                f_right=zero)
 
-        _, ref = jax.lax.scan(tick, cpg.initial_state(), (jnp.asarray(k), jnp.asarray(f),
-                                                          jnp.asarray(bias1), jnp.asarray(xi),
-                                                          jnp.asarray(reset)))
-    assert np.abs(mine - np.asarray(ref)).max() < 1e-6
+        monkeypatch.setattr(feedback, "update", modulated)
+        s = robot.Sensors(fsr=jnp.zeros(8), accel=jnp.zeros(3), gyro=jnp.zeros(3),
+                          encoders=jnp.zeros(len(order)), corners_body=jnp.zeros((8, 3)))
+        sw = feedback.Switches(turn=True)
+        step = jax.jit(lambda st, t: controller.tick(ind, st, s, t, idx, sw, 0.01, 1.0)[:2])
+        _, ref = jax.lax.scan(lambda st, i: step(st, i * 0.01), controller.init(ind, s),
+                              jnp.arange(n))
+    ref = np.asarray(ref)
+    assert mine.shape == ref.shape == (n, 21)
+    assert np.abs(mine - ref).max() < 1e-6
 
 
 def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings():

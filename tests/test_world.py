@@ -43,7 +43,9 @@ def test_standing_on_a_slope_weighs_the_same_and_leans_the_same_against_gravity(
         obs = robot.observe_data(idx, d)
         tilt = metrics.torso_tilt(obs, world.view("flat", g, obs.truth))
         out[slope] = (float(obs.sensors.fsr.sum()), float(np.degrees(tilt)))
-        assert out[slope][0] == pytest.approx(weight * np.cos(np.radians(slope)), rel=0.03)
+        # 0.6 %: the load still sways by 0.25 % after 1.5 s; the full weight is 1.5 % off on
+        # 10 degrees (1 / cos 10 - 1)
+        assert out[slope][0] == pytest.approx(weight * np.cos(np.radians(slope)), rel=0.006)
     assert out[10.0][1] == pytest.approx(out[0.0][1], abs=1.0)
 
 

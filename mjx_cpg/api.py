@@ -90,21 +90,21 @@ def _k5(entry: TableEntry, turn, radius, xi, k_f) -> float:
     from mjx_cpg import controller, curvature, robot
 
     if radius is not None and (turn is not None or xi is not None or k_f is not None):
-        raise cli.UserError("--radius picks K5 from the curve measured with the entry's xi "
-                            "and K_f: drop --turn, --xi and --kf")
+        raise cli.UserError("radius picks K5 from the curve measured with the entry's xi and "
+                            "K_f: drop turn, xi and k_f (--turn, --xi, --kf)")
     if turn is not None:
         idx = robot.RobotIndex.resolve(robot.load_model())
         limit = controller.max_turn_k5(idx)
         if not (np.isfinite(turn) and abs(turn) <= limit):
             lo, hi = idx.hip_yaw_pitch_range
-            raise cli.UserError(f"--turn {turn:g} would drive HipYawPitch past its range "
+            raise cli.UserError(f"turn {turn:g} would drive HipYawPitch past its range "
                                 f"{lo:.3f}..{hi:.3f} rad (|K5| <= {limit:.3f})")
         return float(turn)
     if radius is not None:
         try:
             return curvature.k5_for_radius(curvature.entry_curve(entry), radius)
         except ValueError as e:
-            raise cli.UserError(f"--radius: {e}") from None
+            raise cli.UserError(f"radius: {e}") from None
     return 0.0
 
 

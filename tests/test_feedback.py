@@ -1,7 +1,6 @@
 """The feedback controllers (section II.C-E) on hand-made sensor readings, and closed-loop walks
 on both backends."""
 
-import dataclasses
 import json
 import pathlib
 import subprocess
@@ -13,8 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_cpg import (controller, cpg, feedback, metrics, population, robot, rollout, stability,
-                     tables)
+from mjx_cpg import controller, cpg, feedback, metrics, robot, rollout, stability, tables
 
 DT = 0.01
 G = 9.81
@@ -234,7 +232,7 @@ def test_evaluate_closed_loop_writes_trace_plot_and_json(tmp_path):
     (["--gains", "GAINS_MISSING"], "missing field"),
     (["--gains", "GAINS_TEXT"], "must be a number"),
     (["--gains", "/nonexistent/gains.json"], "no such gains file"),
-    (["--kf", "0"], "--kf must be positive"),
+    (["--kf", "0"], "k_f must be positive"),
 ])
 def test_evaluate_feedback_bad_input_is_one_line_and_exit_2(tmp_path, args, message, capsys):
     """In-process through cli.run, as `python -m mjx_cpg.evaluate` runs it."""
@@ -345,23 +343,19 @@ def test_an_entry_uses_its_workspace_gains_there_and_gains_overrides_them():
     """The paper table's 5 cm/s entry carries gains found by hand for the workspace: evaluate
     walks the workspace with them and says so; --gains overrides them. (Found for the
     controllers before they were centred on the gait, they no longer cross it: NOTES 43.)"""
-    from mjx_cpg import evaluate
+    from mjx_cpg import api, evaluate
 
-    req = evaluate.Request("paper", 5.0, 0.5, "mujoco", feedback.Switches.parse("all"),
-                           world="workspace")
-    r, _, _ = evaluate.evaluate(req)
+    r = api.walk("paper", 5.0, world="workspace", feedback="all", duration=0.5).result
     assert r["gains_source"] == "feedback_worlds.workspace"
     assert "gains the table entry's for the workspace" in evaluate.report(r)
-    given = dataclasses.replace(req, duration=0.1, gains=feedback.gains(k1=-0.9))
-    r, _, _ = evaluate.evaluate(given)
+    r = api.walk("paper", 5.0, world="workspace", feedback="all", duration=0.1,
+                 gains=feedback.gains(k1=-0.9)).result
     assert r["gains_source"] == "--gains" and r["gains"]["k1"] == pytest.approx(-0.9)
 
 
 def test_a_table_entry_may_carry_its_feedback_gains(tmp_path):
     """evaluate uses a table entry's `feedback` block (tables without one still load), and
     --gains overrides it."""
-    from mjx_cpg import evaluate
-
     entry = tables.paper_table().entry(5.0)
     doc = tables.to_json(tables.ParamTable((entry,)))
     doc["speeds"][0]["feedback"] = feedback.gains_to_json(feedback.gains(k1=-0.9))

@@ -210,7 +210,7 @@ def test_evaluate_json_output(capsys, tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["paper", "--speed", "4"], "no entry for 4 cm/s"),
     (["missing.json", "--speed", "5"], "no such table file"),
-    (["paper", "--speed", "5", "--duration", "0"], "--duration must be positive"),
+    (["paper", "--speed", "5", "--duration", "0"], "duration must be positive"),
     (["paper", "--speed", "5", "--video", "/nonexistent/dir/w.mp4"], "does not exist"),
     (["paper", "--speed", "5", "--strip", "/proc/walk.png"], "cannot write /proc/walk.png"),
     (["paper", "--speed", "5", "--plot", "walk.txt"], "ending in .png or .pdf or .svg"),

@@ -39,7 +39,7 @@ def test_walks_at_the_chosen_k5_turn_the_asked_way_at_about_the_asked_radius():
 
 @pytest.mark.parametrize("args, message", [
     (["--radius", "0.02"], "tighter than this gait turns"),
-    (["--radius", "0.5", "--turn", "0.1"], "drop --turn"),
+    (["--radius", "0.5", "--turn", "0.1"], "drop turn, xi and k_f"),
     (["--radius", "0"], "non-zero number of metres"),
 ])
 def test_evaluate_radius_bad_input_is_one_line_and_exit_2(args, message, capsys):

@@ -1,4 +1,4 @@
-"""Batched population evaluation: vmapped == alone, divergence isolated, chunks, C MuJoCo batch."""
+"""Batched population evaluation: a walk independent of its batch neighbours, divergence isolated, chunks, C MuJoCo batch."""
 
 import os
 import subprocess
@@ -36,18 +36,23 @@ def batch(evaluator, genes):
     return evaluator.evaluate(genes, SPEED)
 
 
-def test_vmapped_result_equals_evaluating_alone(evaluator, genes, batch):
+def test_a_robots_walk_does_not_depend_on_its_batch_neighbours(evaluator, genes, batch):
+    """The population reversed (another slot, other neighbours, the same compiled program):
+    every robot scores as it did."""
     assert (np.asarray(batch.reason[:2]) == 0).all()  # the paper gaits walk
-    for i in (0, 1, 2):
-        alone = evaluator.evaluate(genes[i:i + 1], SPEED)
-        assert int(alone.reason[0]) == int(batch.reason[i])
-        np.testing.assert_allclose(alone.fitness[0], batch.fitness[i], atol=1e-4)
-        # float32 sums vectorise differently for 1 and 8 robots; contacts amplify the last-bit
-        # differences to a fraction of a millimetre over 4 s (another individual: centimetres)
-        np.testing.assert_allclose(alone.metrics.last_pos[0], batch.metrics.last_pos[i], atol=1e-3)
-        if int(batch.reason[i]) == 0:  # a fall (floored) is chaotic: its terms are not scored
-            for name in fitness.TERMS:
-                np.testing.assert_allclose(alone.terms[name][0], batch.terms[name][i], atol=1e-4)
+    flipped = evaluator.evaluate(genes[::-1], SPEED)
+    back = jax.tree.map(lambda a: np.asarray(a)[::-1], (flipped.reason, flipped.fitness,
+                                                        flipped.metrics.last_pos, flipped.terms))
+    reason, fit, last_pos, terms = back
+    np.testing.assert_array_equal(reason, np.asarray(batch.reason))
+    np.testing.assert_allclose(fit, batch.fitness, atol=1e-4)
+    # float32 sums may vectorise differently per slot; contacts amplify the last-bit
+    # differences to a fraction of a millimetre over 4 s (another individual: centimetres)
+    np.testing.assert_allclose(last_pos, batch.metrics.last_pos, atol=1e-3)
+    ok = np.asarray(batch.reason) == 0  # a fall (floored) is chaotic: its terms are not scored
+    for name in fitness.TERMS:
+        np.testing.assert_allclose(terms[name][ok], np.asarray(batch.terms[name])[ok], atol=1e-4)
+    assert np.ptp(np.asarray(batch.metrics.last_pos)[:, 0]) > 1e-2  # and the walks do differ
 
 
 def test_a_compiled_walk_reads_the_model_it_is_given(evaluator, genes, batch):

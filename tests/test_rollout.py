@@ -217,8 +217,22 @@ def test_evaluate_json_output(capsys, tmp_path):
     (["paper", "--speed", "5", "--duration", "1e9"], "at most 3600 s"),
     (["paper", "--speed", "5", "--backend", "gpu"], "invalid choice"),
 ])
-def test_evaluate_bad_input_is_one_line_and_exit_2(args, message):
-    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", *args],
+def test_evaluate_bad_input_is_one_line_and_exit_2(args, message, capsys):
+    """In this process (cli.run is what `python -m` runs; an exception other than the one-line
+    refusal would fail the test); the entry point itself is the test below."""
+    from mjx_cpg import cli, evaluate
+
+    try:
+        code = cli.run(evaluate.main, args)
+    except SystemExit as e:  # argparse's own refusal: usage line, then the error
+        code = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and message in err[-1], err
+    assert len(err) == 1 or err[0].startswith("usage:"), err
+
+
+def test_python_m_evaluate_refuses_in_one_line_without_a_traceback():
+    r = subprocess.run([sys.executable, "-m", "mjx_cpg.evaluate", "paper", "--speed", "4"],
                        capture_output=True, text=True)
     assert r.returncode == 2
-    assert message in r.stderr and "Traceback" not in r.stderr
+    assert r.stderr.strip() == "error: table has no entry for 4 cm/s (it has: 1, 3, 5, 7, 9)"

@@ -20,9 +20,11 @@ GENERATION = textwrap.dedent("""
     from mjx_cpg import campaign, evolution, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection) is not all floor. One device walks the generation with
-    # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
-    # robots), four devices walk it whole and compacted: the same generation.
+    # the fitness (and so selection) is not all floor. One device and four devices walk the
+    # generation whole (the one-device program is also the one test_two_processes' reference
+    # run compiles: the suite's compilation cache has it), four devices walk it with survivor
+    # compaction too (the three random gaits fall within 1 s, so the last second walks 3
+    # robots): the same generation, and the same genes asked after it (selection has run).
     settings = {**evolution.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -31,17 +33,18 @@ GENERATION = textwrap.dedent("""
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
     out = {}
-    for key, n, compaction in (("1", 1, obj.compaction(1.0)), ("4", 4, None),
+    for key, n, compaction in (("1", 1, None), ("4", 4, None),
                                ("4 compacted", 4, obj.compaction(1.0))):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
         genes, inds = ask(jax.random.key(10), state, ev.individuals(state.population, 3.0))
         m, overflow = ev.walk(inds, compaction)
         s, r = tell(state, genes, m, overflow, jax.numpy.float32(3.0))
+        asked, _ = ask(jax.random.key(11), s, ev.individuals(s.population, 3.0))
         out[key] = {"fitness": np.asarray(r.fitness).tolist(),
                   "reason": np.asarray(r.reason).tolist(),
                   "fall_time": np.asarray(m.fall_time).tolist(),
-                  "population": np.asarray(s.population).tolist(),
+                  "walked": np.asarray(genes).tolist(), "asked": np.asarray(asked).tolist(),
                   "simulated": ev.simulated_fraction,
                   "mesh": 1 if ev.mesh is None else ev.mesh.size, "chunk": ev.chunk_used}
     json.dump(out, sys.stdout)
@@ -68,17 +71,18 @@ def test_one_device_and_four_devices_whole_or_compacted_give_the_same_generation
     one, four, four_c = out["1"], out["4"], out["4 compacted"]
     assert (one["mesh"], four["mesh"], four_c["mesh"]) == (1, 4, 4)
     assert four["chunk"] == four_c["chunk"] == 2  # each device walked its own share
-    assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
+    assert four_c["simulated"] == 0.75 and one["simulated"] == four["simulated"] == 1.0
     assert one["reason"] == four["reason"] == four_c["reason"]
-    np.testing.assert_allclose(four_c["fitness"], four["fitness"], atol=1e-4)
-    np.testing.assert_allclose(four_c["population"], four["population"], atol=1e-6)
     assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
-    np.testing.assert_allclose(one["fitness"], four["fitness"], atol=1e-4)
-    np.testing.assert_allclose(one["population"], four["population"], atol=1e-6)
+    for other in (four, four_c):
+        np.testing.assert_allclose(other["fitness"], one["fitness"], atol=1e-4)
+        np.testing.assert_allclose(other["asked"], one["asked"], atol=1e-6)
+    assert np.abs(np.subtract(one["asked"], one["walked"])).max() > 1e-3  # a new generation
     fell = np.isfinite(four["fall_time"])
     assert fell.sum() == 3  # and fell at the same tick
-    np.testing.assert_allclose(np.asarray(one["fall_time"])[fell],
-                               np.asarray(four["fall_time"])[fell], atol=0.011)
+    for other in (one, four_c):
+        np.testing.assert_allclose(np.asarray(other["fall_time"])[fell],
+                                   np.asarray(four["fall_time"])[fell], atol=0.011)
 
 
 def free_port() -> int:
@@ -127,9 +131,9 @@ def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tm
     assert single.returncode == 0, single.stderr[-3000:]
     assert json.loads((tmp_path / "run" / "config.json").read_text())["devices"] == 1
     reference = genes_of(tmp_path / "run")
-    log = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
-    assert len(log) == 2 and log[0]["compile_s"] > 0  # the MJX path: one compiled generation
-    assert all(np.isfinite(r["best"]) for r in log)
+    log_ref = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert len(log_ref) == 2 and log_ref[0]["compile_s"] > 0  # MJX: one compiled generation
+    assert all(np.isfinite(r["best"]) for r in log_ref)
 
     # The run killed after its first generation (its second checkpoint, log line and results
     # gone), resumed by two processes of two devices each: process 0 reads the checkpoint and
@@ -145,7 +149,14 @@ def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tm
     (killed / "log.jsonl").write_text(log[0] + "\n")
     p0, p1 = evolve_distributed(tmp_path, ["--resume", "run", "--quiet"], "resumed")
     assert genes_of(p0 / "run") == pytest.approx(reference, abs=1e-5)
-    assert len((p0 / "run" / "log.jsonl").read_text().splitlines()) == 2
+    resumed = [json.loads(x) for x in (p0 / "run" / "log.jsonl").read_text().splitlines()]
+    assert len(resumed) == 2
+    for mine, ref in zip(resumed, log_ref):  # every line; the second walked by two processes
+        for k in ("generation", "reasons"):
+            assert mine[k] == ref[k], k
+        for k in ("best", "mean", "median", "best_so_far"):
+            assert mine[k] == pytest.approx(ref[k], abs=1e-4), k
+        assert mine["genes_of_best"] == pytest.approx(ref["genes_of_best"], abs=1e-5)
     assert not (p1 / "run").exists()
 
 

@@ -24,8 +24,9 @@ def parser() -> argparse.ArgumentParser:
         description="Walk one simulated NAO with the gait a parameter table gives for a speed, "
                     "and report what it did.")
     p.add_argument("table", metavar="TABLE",
-                   help="parameter table: a .json or .csv file (see README), or 'paper' for the "
-                        "paper's Tables IV and VII")
+                   help="parameter table: a .json or .csv file (docs/guide.md, Parameter "
+                        "tables), or a built-in one: 'paper' (the paper's Tables IV and VII), "
+                        "'fitted' or 'closed-loop'")
     p.add_argument("--speed", type=float, required=True,
                    help="walking speed in cm/s; the table must have an entry for it (a "
                         "speed fit, such as 'fitted', takes any speed in its range)")

@@ -139,7 +139,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     d = p.add_argument_group(
         "several hosts", "one process per host, each seeing its own GPUs; process 0 writes the "
-        "run folder (give every process the same arguments, see README)")
+        "run folder (give every process the same arguments, see docs/guide.md)")
     d.add_argument("--distributed", action="store_true",
                    help="start jax.distributed (implied by --coordinator); under SLURM or Open "
                         "MPI the three options below are found automatically")

@@ -159,7 +159,8 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
     paper's GA over its values at the knots (unit box), each candidate scored by the mean
     fitness (eq. (3)) of its gaits walked 30 s (WALK_S) at every fit speed. Seeded with the
     least-squares curve, each passing run's genes held flat over the range, and the
-    least-squares curve jittered. `report(generation, best)` after every generation."""
+    least-squares curve jittered. `report(generation, its best, the best so far)` after every
+    generation."""
     import jax
     import jax.numpy as jnp
 
@@ -198,7 +199,7 @@ def search_curve(doc: dict, speeds, genes, generations: int, population: int, im
         if float(state.best_fitness) > best_before:
             per_speed = fit[int(np.argmax(fit.mean(1)))]
         if report:
-            report(g + 1, float(state.best_fitness))
+            report(g + 1, float(fit.mean(1).max()), float(state.best_fitness))
         if ga.should_stop(state, cfg)[0]:
             break
     best = coef_from_knots(np.asarray(state.best_genes).reshape(len(GENES), len(ks)), ks)
@@ -342,8 +343,9 @@ def main(argv=None) -> int:
               f"{len(doc['fit_speeds_cm_s'])} speeds x 30 s a generation", file=sys.stderr)
         found = search_curve(doc, speeds[~held], genes[~held], args.search,
                              args.search_population, impl, args.seed,
-                             lambda g, best: print(f"  search generation {g}: best mean "
-                                                   f"fitness {best:.3f}", file=sys.stderr))
+                             lambda g, now, best: print(
+                                 f"  search generation {g}: best mean fitness {now:.3f} (so "
+                                 f"far {best:.3f})", file=sys.stderr))
         coef = found.pop("coefficients_unit_box")
         doc["least_squares_coefficients_unit_box"] = doc["coefficients_unit_box"]
         doc["coefficients_unit_box"] = {g: c.tolist() for g, c in zip(GENES, coef)}

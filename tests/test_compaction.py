@@ -4,6 +4,8 @@ rounding): test_sharding.py, against the whole walk on four devices. MJX-Warp (s
 buffers taken from each bucket's initial data): bit for bit on Warp's CPU device here, and on a
 GPU with benchmarks/generations.py --check."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -123,3 +125,41 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     fewer = ev.evaluate(g[:-1], SPEED, compaction=ladder)
     assert ev.compile_s == 0 and [s["bucket"] for s in ev.segments] == [b for _, _, b in log]
     np.testing.assert_array_equal(np.asarray(fewer.fitness), np.asarray(comp.fitness)[:-1])
+
+
+def test_the_feedback_search_compacted_scores_like_the_whole_walk_bit_for_bit():
+    """`--evolve feedback`'s walks (gain sets x world cases, every controller on) dropped at
+    segment boundaries when decided: the same robust score, reasons and metrics as walked whole.
+    Gain sets: the neutral ones, the entry's, and two that throw the robot (k1 at either end of
+    its box), so that walks stop at different boundaries."""
+    import jax.numpy as jnp
+
+    from mjx_cpg import campaign, evolution, feedback, ga, objectives
+
+    s = {**evolution.DEFAULTS, "evolve": "feedback", "population": 4, "duration": 2.0,
+         "speed": [5.0], "worlds": ["flat", "slope:-6", "push:40,0.1,90,0.6"]}
+    obj = campaign.objective_of(s)
+    cfg = campaign.ga_config(s, obj)
+    ask, tell = objectives.steps(obj, cfg)
+    state = obj.first(ga.init(jax.random.key(3), cfg), 5.0)
+    wild = [feedback.genes_from_gains(feedback.gains(k1=k1, k2=k2))
+            for k1, k2 in ((-1.5, -0.1), (1.5, 0.1))]
+    state = dataclasses.replace(state, population=state.population.at[2:].set(jnp.stack(wild)))
+    ev = population.PopulationEvaluator(obj.scenario(), impl="mujoco", threads=2)
+    genes_, inds = ask(jax.random.key(4), state, obj.template(ev, state, 5.0))
+    walks = {}
+    for name, comp in (("whole", None), ("compacted", obj.compaction(0.5))):
+        m, overflow = ev.walk(inds, comp)
+        scored = tell(state, genes_, m, overflow, jnp.float32(5.0))[1]
+        walks[name] = (scored, ev.simulated_fraction)
+    (whole, f_whole), (comp, f_comp) = walks["whole"], walks["compacted"]
+    assert f_whole == 1.0 and f_comp < 1.0  # some walks stopped at a boundary, others crossed it
+    np.testing.assert_array_equal(np.asarray(whole.fitness), np.asarray(comp.fitness))
+    np.testing.assert_array_equal(np.asarray(whole.reason), np.asarray(comp.reason))
+    fell = np.isfinite(np.asarray(comp.metrics.fall_time))
+    assert fell.any() and not fell.all()
+    np.testing.assert_array_equal(np.asarray(whole.metrics.fall_time)[fell],
+                                  np.asarray(comp.metrics.fall_time)[fell])
+    stood = ~fell & (np.asarray(comp.reason) == 0)
+    for a, b in zip(jax.tree.leaves(whole.metrics), jax.tree.leaves(comp.metrics)):
+        np.testing.assert_array_equal(np.asarray(a)[stood], np.asarray(b)[stood])

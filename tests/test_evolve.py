@@ -64,8 +64,9 @@ def test_run_folder_holds_config_log_checkpoints_table_and_plot(uninterrupted):
             assert r["best"] >= r["median"] and sum(r["reasons"].values()) == 12
             assert r["seconds"] > 0 and r["robot_seconds_per_second"] > 0
             assert r["runs_together"] >= 1 and 0 < r["simulated_fraction"] <= 1
-        best = [r["best_so_far"] for r in log]
-        assert best == sorted(best)  # elitism
+        best = [r["best"] for r in log]  # each generation's own walks
+        assert best == sorted(best)  # elitism: the elite walks again the same (C MuJoCo)
+        assert [r["best_so_far"] for r in log] == list(np.maximum.accumulate(best))
         assert (d / "checkpoints" / f"v{v:g}_r{rep}" / str(len(log))).is_dir()
     assert runs[(3.0, 0)][0]["runs_together"] == 4  # the first generation: all four at once
     assert runs[(3.0, 0)][0]["simulated_fraction"] < 0.9  # the fallen stopped early

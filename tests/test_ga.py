@@ -143,9 +143,10 @@ def test_ga_climbs_a_known_landscape():
         return ga.tell(s, genes, f(genes), cfg)
 
     s = ga.init(jax.random.key(0), cfg)
+    walked = []  # each generation's own best (not the running best_fitness)
     for g in range(15):
         s = generation(jax.random.fold_in(jax.random.key(1), g), s)
-    hist = np.asarray(s.history)
+        walked.append(float(s.fitness.max()))
     first = float(f(ga.init(jax.random.key(0), cfg).population).max())
-    assert float(s.best_fitness) > 0.1 * first  # gap shrunk tenfold
-    assert (np.diff(hist[np.isfinite(hist)]) >= 0).all()  # elitism: never worse
+    assert walked[-1] > 0.1 * first  # gap shrunk tenfold
+    assert (np.diff(walked) >= 0).all()  # elitism: the elite is asked again, never lost

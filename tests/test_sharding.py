@@ -20,11 +20,10 @@ GENERATION = textwrap.dedent("""
     from mjx_cpg import campaign, evolution, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection) is not all floor. One device and four devices walk the
-    # generation whole (the one-device program is also the one test_two_processes' reference
-    # run compiles: the suite's compilation cache has it), four devices walk it with survivor
-    # compaction too (the three random gaits fall within 1 s, so the last second walks 3
-    # robots): the same generation, and the same genes asked after it (selection has run).
+    # the fitness (and so selection) is not all floor. One device walks the generation with
+    # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
+    # robots), four devices walk it whole and compacted: the same generation, and the same genes
+    # asked after it (selection has run).
     settings = {**evolution.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -33,7 +32,7 @@ GENERATION = textwrap.dedent("""
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
     out = {}
-    for key, n, compaction in (("1", 1, None), ("4", 4, None),
+    for key, n, compaction in (("1", 1, obj.compaction(1.0)), ("4", 4, None),
                                ("4 compacted", 4, obj.compaction(1.0))):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
@@ -71,7 +70,7 @@ def test_one_device_and_four_devices_whole_or_compacted_give_the_same_generation
     one, four, four_c = out["1"], out["4"], out["4 compacted"]
     assert (one["mesh"], four["mesh"], four_c["mesh"]) == (1, 4, 4)
     assert four["chunk"] == four_c["chunk"] == 2  # each device walked its own share
-    assert four_c["simulated"] == 0.75 and one["simulated"] == four["simulated"] == 1.0
+    assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
     assert one["reason"] == four["reason"] == four_c["reason"]
     assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
     for other in (four, four_c):

@@ -1,6 +1,7 @@
 """The speed fit: genes as smooth functions of speed, a table with an entry for any speed."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -156,12 +157,18 @@ def test_the_curve_search_keeps_the_best_curve_and_the_table_uses_it(tmp_path, c
     assert cli.run(speedfit.main, [str(folder), "--search", "2", "--search-population", "4",
                                    "--backend", "mujoco", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    best = [float(line.split()[-1]) for line in err.splitlines() if "search generation" in line]
-    assert len(best) == 2 and best[1] >= best[0]
+    gens = [re.search(r"best mean fitness (\S+) \(so far (\S+)\)", line).groups()
+            for line in err.splitlines() if "search generation" in line]
+    now, so_far = np.asarray(gens, float).T
+    assert len(now) == 2
+    # elitism, on each generation's own walks (C MuJoCo: the elite walks again the same)
+    assert now[1] >= now[0] - 1e-3
     written = json.loads(out.read_text())
     found = written["curve_search"]
-    assert found["mean_fitness"] >= found["least_squares_mean_fitness"] - 1e-6
-    assert found["mean_fitness"] == pytest.approx(best[-1], abs=1e-3)
+    # the first generation walks the least-squares curve itself among its candidates
+    assert now[0] >= found["least_squares_mean_fitness"] - 1e-3
+    assert found["mean_fitness"] == pytest.approx(so_far[-1], abs=1e-3)
+    assert so_far[-1] == pytest.approx(now.max(), abs=1e-3)
     assert found["mean_fitness"] == pytest.approx(np.mean(found["fitness_per_speed"]), abs=1e-3)
     assert found["speeds_cm_s"] == written["fit_speeds_cm_s"] == [1.0, 3.0, 5.0, 7.0, 9.0]
     lsq = speedfit.fit_document([folder])["coefficients_unit_box"]

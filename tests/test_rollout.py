@@ -1,7 +1,6 @@
-"""Rollouts: MJX against C MuJoCo (oracle), metrics, and the evaluate command."""
+"""Rollouts: the tick, metrics and the evaluate command (MJX against C MuJoCo: test_world)."""
 
 import dataclasses
-import functools
 import json
 import subprocess
 import sys
@@ -11,7 +10,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from mjx_cpg import controller, evaluate, fitness, metrics, robot, rollout, tables, world
 
@@ -22,33 +20,6 @@ def setup():
     idx = robot.RobotIndex.resolve(m)
     e = tables.paper_table().entry(5.0)
     return m, idx, controller.Individual.build(e.genes, e.xi, e.K_f)
-
-
-def mjx_walk(m, idx, ind, scenario):
-    walk = jax.jit(functools.partial(rollout.rollout_mjx, idx=idx, scenario=scenario,
-                                     n_substeps=scenario.n_substeps(m), record=True))
-    return jax.device_get(walk(mjx.put_model(m), rollout.mjx_initial_data(m, idx), ind=ind))
-
-
-def test_mjx_matches_c_mujoco_for_one_second(setup):
-    """Same controller tick, both physics engines: the walks agree to 0.1 mm / 1e-4 rad.
-
-    MJX runs in float32 and C MuJoCo in float64; on this model the two trajectories differ by
-    about 2e-6 after 1 s of walking (200 steps with contacts making and breaking), so 1e-4 leaves
-    a 50x margin while still catching any real modelling difference (a changed contact, solver
-    option or sensor moves the torso by millimetres within 1 s).
-    """
-    m, idx, ind = setup
-    scenario = rollout.Scenario(duration=1.0)
-    acc_j, _, rec_j = mjx_walk(m, idx, ind, scenario)
-    acc_c, rec_c = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
-    q_j, q_c = np.asarray(rec_j.qpos), rec_c.qpos
-    assert q_j.shape == q_c.shape == (100, m.nq)
-    assert np.abs(q_c - q_c[0]).max() > 0.1  # the robot really moved (the gait ramped in)
-    np.testing.assert_allclose(q_j[:, :3], q_c[:, :3], atol=1e-4)  # torso position, m
-    np.testing.assert_allclose(q_j[:, 3:], q_c[:, 3:], atol=1e-4)  # orientation, joint angles
-    sj, sc = metrics.summary(acc_j, 1.0), metrics.summary(acc_c, 1.0)
-    assert sj["distance_m"] == pytest.approx(sc["distance_m"], abs=1e-4)
 
 
 def test_open_loop_controls_are_the_open_loop_walk_bit_for_bit(setup):

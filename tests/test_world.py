@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_cpg import controller, feedback, metrics, population, robot, rollout, tables, world
+from mjx_cpg import controller, metrics, robot, rollout, tables, world
 
 PAPER5 = tables.paper_table().entry(5.0)
 
@@ -114,6 +114,23 @@ def test_a_batched_slope_sweep_equals_the_walks_one_by_one(batch):
         np.testing.assert_allclose(acc_j.last_pos[i], alone.last_pos, atol=2e-3)
     x = np.asarray(acc_c.last_pos[:3, 0] - acc_c.start_pos[:3, 0])
     assert x[0] > x[1] > x[2]  # downhill goes farther than flat, uphill less
+
+
+def test_mjx_follows_c_mujoco_for_the_first_second(batch):
+    """Same controller tick, both physics engines: the nominal flat walk of the batch (robot 1:
+    the paper's 5 cm/s gait) agrees to 0.1 mm / 1e-4 rad over the first second. MJX runs in
+    float32 and C MuJoCo in float64; on this model the trajectories differ by about 2e-6 after
+    1 s of walking (200 steps with contacts making and breaking), so 1e-4 leaves a 50x margin
+    while still catching any real modelling difference (a changed contact, solver option or
+    sensor moves the torso by millimetres within 1 s)."""
+    _, (acc_c, rec_c), (acc_j, rec_j) = batch
+    q_c, q_j = np.asarray(rec_c.qpos[1])[:100], np.asarray(rec_j.qpos[1])[:100]
+    assert np.abs(q_c - q_c[0]).max() > 0.1  # the robot really moved (the gait ramped in)
+    np.testing.assert_allclose(q_j[:, :3], q_c[:, :3], atol=1e-4)  # torso position, m
+    np.testing.assert_allclose(q_j[:, 3:], q_c[:, 3:], atol=1e-4)  # orientation, joint angles
+    one = [metrics.summary(jax.tree.map(lambda a: np.asarray(a)[1], acc), 2.0)
+           for acc in (acc_j, acc_c)]
+    assert one[0]["distance_m"] == pytest.approx(one[1]["distance_m"], abs=2e-4)
 
 
 def test_a_perturbed_body_walks_alike_in_mjx_and_c_mujoco(batch):

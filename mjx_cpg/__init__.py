@@ -1,8 +1,8 @@
 """mjx_cpg: CPG walking gaits for a simulated NAO, evolved with batched MuJoCo-MJX rollouts.
 
 The Python API (api.py), importable from here: `load_table`, `walk` (-> `Walk`), `walk_many`,
-`run_evolution` (-> `Evolution`). Each command (`python -m mjx_cpg.evaluate`, `evolve`, ...) is a thin
-shell over it. The modules' layers, each importing only from the layers below it
+`run_evolution` (-> `Evolution`). Each command (`python -m mjx_cpg.evaluate`, `evolve`, ...) is
+a thin shell over it. The modules' layers, each importing only from the layers below it
 (tests/test_layers.py checks it): the pure bottom (standalone, gait, cpg, stability, terrain,
 cli, plots, markdown, provenance); the model and tables (robot, tables); the world, the
 controllers and what is measured (world, feedback, controller, metrics, fitness); the batched

@@ -1,15 +1,16 @@
-"""The measured relation between the turning gain k5 (HipYawPitch = k5 (y1 - y3), section
-II.D) and the curvature of the path a gait walks.
+"""The measured relation between the turning gain k5 (HipYawPitch = k5 (y1 - y3), section II.D) and
+the curvature of the path a gait walks.
 
 One batched walk of the gait with the omnidirectional controller alone (`turn`), one robot per
 k5 of `K5_GRID` (both signs), 30 s each: per k5 the heading change and the radius of the circle
 walked (metrics.path_radius: through the chord up to 300 degrees of turn, Kasa's fit past it),
 signed (+ = counterclockwise), and the curvature 1 / radius (0 for a walk that turned by 10
-degrees or less). Heading change over path length would count the sideways sway of every step
-(a 1.05 m walk has a 1.47 m smoothed path). `k5_for_radius` inverts the curve by linear interpolation over the k5 range, from 0 outwards, where the walks stood
-and the curvature grows monotonically; `evaluate --radius R` uses it. The paper table's 5 cm/s
-entry ships its curve (a `turning` block, data/paper-turning-v5.json); for other entries
-`evaluate --radius` measures it first (`python -m mjx_cpg.turning` draws it).
+degrees or less). Heading change over path length would count the sideways sway of every step (a
+1.05 m walk has a 1.47 m smoothed path). `k5_for_radius` inverts the curve by linear
+interpolation over the k5 range, from 0 outwards, where the walks stood and the curvature grows
+monotonically; `evaluate --radius R` uses it. The paper table's 5 cm/s entry ships its curve (a
+`turning` block, data/paper-turning-v5.json); for other entries `evaluate --radius` measures it
+first (`python -m mjx_cpg.turning` draws it).
 """
 
 from __future__ import annotations

@@ -40,7 +40,6 @@ SEARCH_DEFAULTS = {  # --evolve kinds that walk a world set with feedback, and t
 SEARCHES = tuple(SEARCH_DEFAULTS)
 
 
-
 def settings(given: dict) -> dict:
     """A run's settings: `given` (RUN_OPTIONS names) over DEFAULTS and the search kind's
     SEARCH_DEFAULTS, checked (cli.UserError / TableError: one line)."""

@@ -60,7 +60,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--population", type=int,
                    help=f"individuals per generation (default 12000 gaits, "
                         f"{evolution.FEEDBACK_POPULATION} gain sets with --evolve feedback, "
-                        f"{evolution.CLOSED_LOOP_POPULATION} genomes with --evolve closed-loop; >= 4)")
+                        f"{evolution.CLOSED_LOOP_POPULATION} genomes with --evolve closed-loop; "
+                        ">= 4)")
     p.add_argument("--generations", type=int,
                    help="generation limit per GA run (default 8, the paper's)")
     p.add_argument("--patience", type=int,
@@ -79,8 +80,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=float,
                    help="best fitness a run must reach to count for the table (default 2.4, of a "
                         "best possible 3.0; with --evolve feedback of 4.0; with --evolve "
-                        f"closed-loop {evolution.CLOSED_LOOP_THRESHOLD:g} of 5.0: eq. (3) on flat ground "
-                        "plus survival and progress elsewhere)")
+                        f"closed-loop {evolution.CLOSED_LOOP_THRESHOLD:g} of 5.0: eq. (3) on flat "
+                        "ground plus survival and progress elsewhere)")
     p.add_argument("--seed", type=int, help="random seed; same seed and library versions on a CPU: "
                                             "same table (on a GPU float rounding can differ "
                                             "from run to run) (default 0)")

@@ -1,8 +1,9 @@
 import mjx_cpg  # noqa: F401  (chooses the headless OpenGL backend before any test imports mujoco)
 
 # The files that take longest first: pytest-xdist hands whole files (--dist loadfile) to the
-# workers in collection order, so a long file collected last runs alone while the other workers
-# idle. Measured on a 2-core CPU (seconds of test time each: test_sharding about 225, the others
+# workers in collection order (--no-loadscope-reorder: by default it puts the files with the most
+# tests first, and test_sharding's three long ones came last), so that no long file runs alone
+# at the end while the other worker idles. Measured on a 2-core CPU (seconds of test time each: test_sharding about 225, the others
 # 80-150); the rest keep their order after these.
 LONGEST_FIRST = ("test_sharding.py", "test_population.py", "test_feedback.py",
                  "test_gains_search.py", "test_compaction.py", "test_closed_loop.py",

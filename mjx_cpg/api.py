@@ -348,7 +348,9 @@ def run_evolution(speeds: Sequence[float] | None = None, *, out=None, resume=Non
     if devices is not None and not 1 <= devices <= jax.device_count():
         raise cli.UserError(f"--devices must be within 1..{jax.device_count()} (the devices jax "
                             "sees)")
-    s = None if resume is not None else evolution.settings({**options, "speed": list(speeds or [])})
+    if resume is None and not speeds:
+        raise cli.UserError("give the speeds to evolve (cm/s), or resume=RUN_DIR")
+    s = None if resume is not None else evolution.settings({**options, "speed": list(speeds)})
 
     def refuse_c_mujoco(backend):
         if distributed and backend == "mujoco":

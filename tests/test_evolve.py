@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import re
 import pathlib
 import signal
 import subprocess
@@ -281,3 +282,19 @@ def test_config_names_the_device_the_walks_run_on(backend, device, tmp_path, mon
     config = config_handed_to_campaign(monkeypatch, backend,
                                        ["--speed", "5", "--out", str(tmp_path / "run"), "--quiet"])
     assert config["device"] == device
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({}, "give the speeds"),
+    ({"speeds": [3.0], "popul": 8}, "unknown setting(s) popul"),
+    ({"speeds": [3.0], "population": 2}, "--population must be at least 4"),
+    ({"speeds": [3.0], "evolve": "legs"}, "evolve must be one of gait"),
+    ({"speeds": [3.0], "resume": "elsewhere"}, "takes its settings from the run folder"),
+])
+def test_run_evolution_refuses_bad_settings_before_making_a_folder(kwargs, words, tmp_path):
+    from mjx_cpg import api
+
+    out = None if "resume" in kwargs else tmp_path / "run"
+    with pytest.raises(cli.UserError, match=re.escape(words)):
+        api.run_evolution(out=out, **kwargs)
+    assert not (tmp_path / "run").exists()

@@ -75,15 +75,6 @@ def switches_of(feedback) -> fb.Switches:
         raise cli.UserError(f"feedback: {e}") from None
 
 
-def _checked_world(world: str, pushes: Sequence[str]) -> None:
-    try:
-        worlds.parse_world(world)
-        for text in pushes:
-            worlds.parse_push(text)
-    except ValueError as e:
-        raise cli.UserError(str(e)) from None
-
-
 def _k5(entry: TableEntry, turn, radius, xi, k_f) -> float:
     """The omnidirectional controller's K5: `turn` itself (checked against HipYawPitch's
     range) or the one the gait's measured curve gives for a circle of `radius` m."""
@@ -217,15 +208,18 @@ def walk(table="paper", speed: float | None = None, *, world: str = "flat",
     if k_f is not None and not k_f > 0:
         raise cli.UserError(f"k_f must be positive, got {k_f:g}")
     pushes = tuple(pushes)
-    _checked_world(world, pushes)
-    terrain, slope = worlds.parse_world(world)
+    try:
+        terrain, slope = worlds.parse_world(world)
+        parsed = [worlds.parse_push(text) for text in pushes]
+    except ValueError as e:
+        raise cli.UserError(str(e)) from None
     k5 = _k5(entry, turn, radius, xi, k_f)
     if turn is not None or radius is not None:
         switches = dataclasses.replace(switches, turn=True)
     g, source = gains_of(gains, entry, world)
     xi = entry.xi if xi is None else xi
     k_f = entry.K_f if k_f is None else k_f
-    push = worlds.pushes(*map(worlds.parse_push, pushes)) if pushes else None
+    push = worlds.pushes(*parsed) if parsed else None
     ind = controller.Individual.build(entry.genes, xi, k_f, k5, gains=g, push=push,
                                       slope_deg=slope)
     m = robot.load_model(terrain=terrain)

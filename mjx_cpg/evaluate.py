@@ -142,7 +142,7 @@ def report(r: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(cli.attach_negative_values(argv, ("--push",)))
     w = walk(args)
-    result = dict(w.result, table=args.table)
+    result = dict(w.result)  # the outputs' paths are added below
     if args.trace:
         w.save_trace(args.trace)
         result["trace"] = args.trace

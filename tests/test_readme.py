@@ -1,5 +1,6 @@
 """The README's Python API example runs as written, and its commands' modules exist."""
 
+import ast
 import pathlib
 import re
 
@@ -18,7 +19,7 @@ def test_the_python_api_example_runs_as_written(tmp_path, monkeypatch, capsys):
     exec(compile(example, "README.md", "exec"), {})
     out = capsys.readouterr().out.splitlines()
     assert re.match(r"-?\d+\.\d\d cm/s, fell: (True|False), fitness -?\d+\.\d{3}$", out[0]), out
-    walked = eval(out[1])  # {case name: fell}
+    walked = ast.literal_eval(out[1])  # {case name: fell}
     assert list(walked) == ["flat", "slope -8 deg", "slope +8 deg", "push paper"]
     assert (tmp_path / "walk.png").stat().st_size > 10_000
     run = tmp_path / "runs" / "api-example"

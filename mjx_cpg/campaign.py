@@ -1,10 +1,14 @@
 """The GA runs of an evolve run folder (every --speed x --repeats), walked together.
 
-Each generation round, every live GA run asks for its next population; the populations of
-several runs are walked in one batched call (up to `batch_robots` robots a call, so that
-memory stays bounded), with survivor compaction; each run then scores and tells its own part.
-A run keeps its own GA state, key, stop rule, checkpoints and log lines; a run that has
-stopped leaves the batch. A run's walks do not depend on which runs it is walked with (up to
+Each round, the live GA runs ask for their next populations, which are walked in one batched
+call (up to `batch_robots` robots a call, so that memory stays bounded), with survivor
+compaction; each run then scores and tells its own part. The live runs are a rolling window:
+the first runs (in --speed, then repeat order) that have not finished, as many as one call
+walks; a run that stops leaves it and the next run starts in its place. So every call walks a
+full batch until the last runs, runs finish one after another rather than all at the end, and
+a killed campaign has only the window's checkpoints to carry to its resume. A run keeps its
+own GA state, key, stop rule, checkpoints and log lines. A run's walks do not depend on which
+runs it is walked with (up to
 the float rounding that batch composition causes: XLA may vectorise a batch of one size
 otherwise than another), and a resumed campaign walks the batches it would have (C MuJoCo: bit
 for bit), so it ends with the tables of an uninterrupted one: `table` (the paper's medians)
@@ -97,9 +101,15 @@ class Campaign:
         """Every GA run to its end; the TABLES, by name."""
         done = {(d["speed_cm_s"], d["repeat"]): d
                 for d in multihost.share(lambda: self.folder.read_lines("runs.jsonl"))}
-        live = [self.start(v, r) for v, r in self.tasks() if (v, r) not in done]
+        pending = [t for t in self.tasks() if t not in done]
+        # the window a killed campaign had, and any run an older folder left a checkpoint of
+        kept = set(pending[:self.runs_per_walk()]) | {tuple(t) for t in multihost.share(
+            lambda: [t for t in pending if self.folder.checkpoints(*t).is_dir()])}
+        live = [self.start(*t) for t in pending if t in kept]
+        pending = [t for t in pending if t not in kept]
         self._trim(done, live)
-        with _progress(len(self.tasks()) * self.cfg.generations, self.quiet) as bar:
+        gens = self.cfg.generations
+        with _progress(len(self.tasks()) * gens, self.quiet) as bar:
             bar.update(sum(d["generations"] for d in done.values())
                        + sum(int(run.state.generation) for run in live))
             rounds = []
@@ -112,15 +122,17 @@ class Campaign:
                     self.plot()
                     for name, table in self.tables(done).items():
                         write_table(self.folder, table, name)
+                while pending and len(live) < self.runs_per_walk():
+                    live.append(self.start(*pending.pop(0)))
                 if not live:
                     break
                 t0 = time.perf_counter()
-                for group in self.groups(live):
-                    self.generation(group, bar)
+                self.generation(live[:self.runs_per_walk()], bar)
                 rounds.append(time.perf_counter() - t0)
-                left = max(self.cfg.generations - int(r.state.generation) for r in live)
-                bar.set_description(f"{len(live)} GA runs, ETA <= "
-                                    f"{_hms(left * float(np.median(rounds)))}")
+                left = (sum(gens - int(r.state.generation) for r in live)
+                        + gens * len(pending))  # run-generations, if no run stops early
+                eta = -(-left // self.runs_per_walk()) * float(np.median(rounds))
+                bar.set_description(f"{len(live) + len(pending)} GA runs, ETA ~{_hms(eta)}")
         return self.tables(done)
 
     def start(self, speed: float, repeat: int) -> GARun:
@@ -134,11 +146,6 @@ class Campaign:
     def runs_per_walk(self) -> int:
         """GA runs walked in one call: at most `batch_robots` robots, at least one run."""
         return max(1, self.s["batch_robots"] // self.robots)
-
-    def groups(self, live: list[GARun]) -> list[list[GARun]]:
-        """The live runs in walks of `runs_per_walk`."""
-        per = self.runs_per_walk()
-        return [live[i:i + per] for i in range(0, len(live), per)]
 
     def generation(self, group: list[GARun], bar) -> None:
         """One generation of every run of `group`: each asks, all walk in one call, each

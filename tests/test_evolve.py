@@ -109,23 +109,52 @@ def test_compaction_changes_no_score(uninterrupted, tmp_path):
     assert sorted(map(key, lines(out))) == sorted(map(key, lines(uninterrupted)))
 
 
+def test_runs_walk_in_a_rolling_window_of_one_batch(uninterrupted, tmp_path):
+    """--batch-robots of two runs: never more than two runs live, each next run starting only
+    when one has finished, every walk full until the last; the same generations and tables as
+    the four walked together (C MuJoCo)."""
+    out = tmp_path / "window"
+    assert cli.run(evolve.main, SMALL + ["--out", str(out), "--batch-robots", "24"]) == 0
+    log, finished = lines(out), [(r["speed_cm_s"], r["repeat"]) for r in lines(out, "runs.jsonl")]
+    last = {(r["speed_cm_s"], r["repeat"]): i for i, r in enumerate(log)}
+    first = {}
+    for i, r in enumerate(log):
+        first.setdefault((r["speed_cm_s"], r["repeat"]), i)
+        assert sum(first[t] <= i <= last[t] for t in first) <= 2
+    order = sorted(first, key=first.get)
+    assert order == [(3.0, 0), (3.0, 1), (5.0, 0), (5.0, 1)]
+    for k, t in enumerate(order[2:]):  # a run starts right after the k-th run to finish
+        assert first[t] > last[finished[k]]
+    assert {r["runs_together"] for r in log[:last[finished[-2]]]} == {2}
+    key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
+    assert sorted(map(key, log)) == sorted(map(key, lines(uninterrupted)))
+    for name in campaign.TABLES:
+        a, b = (tables.load_table(str(d / f"{name}.json")) for d in (out, uninterrupted))
+        assert [a.entry(v).genes for v in (3.0, 5.0)] == [b.entry(v).genes for v in (3.0, 5.0)]
+
+
 def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsys):
+    """Killed once its first GA run has finished, in a window of two runs (--batch-robots 24:
+    the window's runs resume from their checkpoints, the rest start afresh)."""
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "mjx_cpg.evolve", *SMALL, "--out", str(out)]
+    cmd = [sys.executable, "-m", "mjx_cpg.evolve", *SMALL, "--batch-robots", "24",
+           "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    first = out / "checkpoints" / "v3_r0" / "1"
+    later = out / "checkpoints" / "v5_r0" / "1"  # a run that started when one had finished
     deadline = time.time() + 300
-    while not first.is_dir() and proc.poll() is None and time.time() < deadline:
+    while not later.is_dir() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert not (out / "runs.jsonl").exists(), "the run finished before it could be killed"
+    done = {(r["speed_cm_s"], r["repeat"]) for r in lines(out, "runs.jsonl")}
+    assert 1 <= len(done) < 4 and (5.0, 0) not in done, "killed too early or too late"
+    live = "v5_r0"
 
-    damaged = tmp_path / "damaged"  # a copy whose newest checkpoint is garbled
+    damaged = tmp_path / "damaged"  # a copy whose live run's newest checkpoint is garbled
     subprocess.run(["cp", "-a", str(out), str(damaged)], check=True)
-    steps = sorted(int(p.name) for p in (damaged / "checkpoints" / "v3_r0").iterdir()
+    steps = sorted(int(p.name) for p in (damaged / "checkpoints" / live).iterdir()
                    if p.name.isdigit())
-    for f in (damaged / "checkpoints" / "v3_r0" / str(steps[-1])).rglob("*"):
+    for f in (damaged / "checkpoints" / live / str(steps[-1])).rglob("*"):
         if f.is_file():
             f.write_bytes(b"\x00garbage")
     before = snapshot(damaged)

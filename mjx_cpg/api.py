@@ -297,12 +297,14 @@ def walk_many(table, speed: float | None, cases: Sequence[str], *, feedback="non
 class Evolution:
     """An evolve run's result: its folder (config.json, log.jsonl, runs.jsonl, checkpoints, the
     tables as .json and .csv, fitness.png, videos) and its tables, each entry checked in C
-    MuJoCo: `table` (the medians of the passing runs, the paper's Table VII) and `best_table`
+    MuJoCo: `median_run_table` (each speed's passing run nearest the median of the passing
+    runs: a gait a run walked), `table` (the medians, the paper's Table VII) and `best_table`
     (each speed's best run). None on a process other than 0 of a run over several hosts."""
 
     folder: object
-    table: ParamTable | None
-    best_table: ParamTable | None
+    median_run_table: ParamTable | None = None
+    table: ParamTable | None = None
+    best_table: ParamTable | None = None
     summary: str = ""
 
     def log(self) -> list[dict]:
@@ -375,7 +377,8 @@ def run_evolution(speeds: Sequence[float] | None = None, *, out=None, resume=Non
         print(f"run folder: {folder.path} ({where})", file=sys.stderr)
     made = Campaign(folder, config, quiet=quiet or not folder.writer, devices=devices).run()
     if not folder.writer:
-        return Evolution(folder.path, None, None)
+        return Evolution(folder.path)
     checked = evolution.finish(folder, made, config["settings"])
-    return Evolution(folder.path, checked["table"], checked["best-table"],
+    return Evolution(folder.path, checked["median-run-table"], checked["table"],
+                     checked["best-table"],
                      evolution.summary_text(checked, folder, config["settings"]))

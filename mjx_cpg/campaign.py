@@ -12,7 +12,8 @@ runs it is walked with (up to
 the float rounding that batch composition causes: XLA may vectorise a batch of one size
 otherwise than another), and a resumed campaign walks the batches it would have (C MuJoCo: bit
 for bit), so it ends with the tables of an uninterrupted one: `table` (the paper's medians)
-and `best-table` (each speed's best run), TABLES.
+`median-run-table` (the passing run nearest them) and `best-table` (each speed's best run),
+TABLES.
 """
 
 from __future__ import annotations
@@ -30,9 +31,11 @@ from mjx_cpg import fitness, ga, multihost, objectives, tables
 from mjx_cpg.runfolder import Checkpoints, RunFolder
 
 
-# the run folder's tables, by file stem: does an entry take its speed's best run (else the median
-# of the passing runs, Table VII)? A component-wise median of different gaits need not walk
-TABLES = {"table": False, "best-table": True}
+# the run folder's tables, by file stem, and how each summarises a speed's runs (table_entry),
+# the one evolve reports first first: the passing run nearest the passing runs' median (a gait
+# a run walked: a component-wise median of different gaits need not walk), the median itself
+# (the paper's Table VII), the best run
+TABLES = {"median-run-table": "median-run", "table": "median", "best-table": "best"}
 
 
 def world_of(s: dict) -> tuple[str, float]:
@@ -248,10 +251,10 @@ class Campaign:
     # -- outputs ----------------------------------------------------------------------------
 
     def tables(self, done: dict) -> dict[str, tables.ParamTable]:
-        return {name: self.table(done, best) for name, best in TABLES.items()}
+        return {name: self.table(done, how) for name, how in TABLES.items()}
 
-    def table(self, done: dict, best: bool) -> tables.ParamTable:
-        """The evolved entries (`best`: table_entry's); a feedback search: the whole input
+    def table(self, done: dict, how: str) -> tables.ParamTable:
+        """The evolved entries (`how`: table_entry's); a feedback search: the whole input
         table, the searched entries given their gains."""
         entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
                    if self.obj.name == "feedback" else {})
@@ -259,10 +262,12 @@ class Campaign:
             runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
             if len(runs) < self.s["repeats"]:
                 continue
-            entries[v] = table_entry(v, runs, self.s, self.obj, best)
+            entries[v] = table_entry(v, runs, self.s, self.obj, how)
         return tables.ParamTable(tuple(sorted(entries.values(), key=lambda e: e.speed_cm_s)),
                                  source=f"mjx_cpg.evolve {self.folder.path}"
-                                 + (" (each speed's best run)" if best else ""))
+                                 + {"median": "", "best": " (each speed's best run)",
+                                    "median-run": " (each speed's passing run nearest the "
+                                                  "median)"}[how])
 
     def plot(self) -> None:
         if not self.folder.writer:
@@ -273,20 +278,32 @@ class Campaign:
                            self.folder.path / "fitness.png")
 
 
-def table_entry(speed: float, runs: list[dict], s: dict, obj, best: bool = False
+def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median"
                 ) -> tables.TableEntry:
-    """Median parameters of the runs that passed the threshold (the paper's Table VII); if none
-    did, or with `best`, the parameters of the run with the highest best fitness (`passed`:
-    whether any run passed). Gait runs give the genes; feedback runs the table's entry with
-    those gains as its `feedback` block, in place of any gains the entry had for single worlds
-    (`feedback_worlds`)."""
+    """A speed's runs summarised `how`: 'median', the median parameters of the runs that passed
+    the threshold (the paper's Table VII); 'median-run', the parameters of the passing run
+    nearest that median (distance in the search box's units, each gene over its range);
+    'best', the run with the highest best fitness, which the others fall back to where no run
+    passed (`passed`: whether any did). Gait runs give the genes; feedback runs the table's
+    entry with those gains as its `feedback` block, in place of any gains the entry had for
+    single worlds (`feedback_worlds`)."""
     passed = [r for r in runs if r["passed"]]
     top = max(runs, key=lambda r: r["best_fitness"])
-    chosen = [top] if best or not passed else passed
-    genes = np.median([[r["best_genes"][g] for g in obj.gene_names] for r in chosen], axis=0)
+    genes_of = lambda rs: np.array([[r["best_genes"][g] for g in obj.gene_names]  # noqa: E731
+                                    for r in rs])
+    if how == "best" or len(passed) <= 1:  # a single passing run is the best
+        genes, gait_is = genes_of([top])[0], f"the best run's (repeat {top['repeat']})"
+    else:
+        x = genes_of(passed)
+        genes, gait_is = np.median(x, axis=0), f"the median of {len(passed)} passing runs'"
+        if how == "median-run":
+            low, high = map(np.asarray, obj.box())
+            near = int(np.argmin((((x - genes) / (high - low)) ** 2).sum(axis=1)))
+            genes = x[near]
+            gait_is = (f"the passing run's nearest the median of {len(passed)} (repeat "
+                       f"{passed[near]['repeat']})")
     extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
-             "gait": f"the best run's (repeat {top['repeat']})" if len(chosen) == 1
-             else f"the median of {len(chosen)} passing runs'",
+             "gait": gait_is,
              "best_fitness": max(r["best_fitness"] for r in runs),
              "median_fitness_of_passed": (float(np.median([r["best_fitness"] for r in passed]))
                                           if passed else None)}

@@ -12,7 +12,7 @@ import pathlib
 import sys
 
 from mjx_cpg import cli, fitness, provenance, tables
-from mjx_cpg.campaign import ga_config, objective_of, world_of, write_table
+from mjx_cpg.campaign import TABLES, ga_config, objective_of, world_of, write_table
 from mjx_cpg.runfolder import SCHEMA, RunFolder
 
 # Settings a run folder records; --resume takes them from there.
@@ -175,8 +175,8 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     """Walk each evolved entry of each table (campaign.TABLES, by name) once in C MuJoCo for
     the evaluation duration (what `evaluate` measures; a feedback search's entries in closed
     loop with their gains, on flat ground), record the result in the table, and render the
-    first `video_seconds` of it (`table`'s walk of a speed in `walk_v<speed>.mp4`,
-    `best-table`'s in `best-walk_v<speed>.mp4`). A gait in both tables is walked once."""
+    first `video_seconds` of it (`table`'s walk of a speed in `walk_v<speed>.mp4`, `best-table`'s
+    in `best-walk_v<speed>.mp4`, and so on). A gait in several tables is walked once."""
     from mjx_cpg import controller, feedback, metrics, robot, rollout, video
 
     terrain, slope = world_of(s)
@@ -219,23 +219,25 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
 
 
 def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: dict) -> str:
-    """The run's result: per speed, the runs and the C MuJoCo check of each table's gait."""
+    """The run's result: per speed, the runs and the C MuJoCo check of each table's gait
+    (campaign.TABLES, in its order)."""
     def check(e):
         x = e.extra
         return (f"{x['check_velocity_cm_s_c_mujoco']:5.2f}, {x['check_fitness_c_mujoco']:6.3f} "
                 f"({x['check_reason_c_mujoco']})")
 
+    names = [n for n in TABLES if n in checked]
     lines = [f"run folder: {folder.path}",
              "speed (cm/s) | best fitness | passed | runs passed | C MuJoCo check (cm/s, "
-             "fitness): table | best-table"]
-    median, best = checked["table"], checked["best-table"]
+             f"fitness): {' | '.join(names)}"]
+    median = checked["table"]
     failing, unpassed = [], False
     for v in (v for v in median.speeds if v in s["speed"]):
         e = median.entry(v)
         x = {**e.extra, **e.extra.get("feedback_search", {})}
         lines.append(f"{v:12g} | {x['best_fitness']:12.3f} | {'yes' if x['passed'] else 'NO':6} "
-                     f"| {x['runs_passed']:>4}/{x['runs']:<6} | {check(e):27} | "
-                     f"{check(best.entry(v))}")
+                     f"| {x['runs_passed']:>4}/{x['runs']:<6} | "
+                     + " | ".join(f"{check(checked[n].entry(v)):27}" for n in names).rstrip())
         unpassed |= not x["passed"]
         if e.extra["check_reason_c_mujoco"] != "ok" and x["runs_passed"] > 1:
             failing.append(f"{v:g}")
@@ -244,10 +246,11 @@ def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: di
                      "marked NO; their entries are the best run's parameters")
     if failing:
         lines.append(f"note: the median gait of {', '.join(failing)} cm/s fails its check (a "
-                     "median of different runs' gaits need not walk); best-table's check is "
-                     "beside it")
-    lines.append(f"tables: {folder.path / 'table.json'} (the paper's Table VII: medians of the "
-                 "passing runs) and best-table.json (each speed's best run), with .csv")
+                     "median of different runs' gaits need not walk)")
+    lines.append(f"tables in {folder.path}, with .csv: median-run-table.json (each speed's "
+                 "passing run nearest the median of the passing runs: a gait a run walked), "
+                 "table.json (the paper's Table VII: the medians), best-table.json (each "
+                 "speed's best run)")
     return "\n".join(lines)
 
 

@@ -6,8 +6,9 @@ paper's stop rule. Every generation, the populations of all live runs (every spe
 are walked in one batched rollout (campaign.py), and robots whose score is decided stop being
 simulated (survivor compaction, `--segment`). `--paper` is the paper's whole protocol. Then
 the runs whose best fitness passes `--threshold` give the table entry as the median of their
-parameters (the paper's Table VII procedure), and best-table holds each speed's best run's
-(a median of different gaits need not walk). If no run passes, the best run's parameters are
+parameters (the paper's Table VII procedure); median-run-table holds the passing run nearest
+that median (a median of different gaits need not walk: it is reported first) and best-table
+each speed's best run. If no run passes, the best run's parameters are
 written with `"passed": false`.
 `--evolve feedback` searches a table gait's feedback gains instead, each gain set scored over the
 scenario set `--worlds` in the same batched walk (objectives.py); the table written is the input
@@ -19,8 +20,8 @@ holds each speed's gait with its `feedback` block, one set of gains for every wo
 Everything goes into a run folder, written as it happens so a killed run loses at most the
 generation in flight (runfolder.py): config.json, log.jsonl (one line per generation of each GA
 run), checkpoints/ (orbax, after every generation), runs.jsonl (one line per finished GA run),
-table.json, table.csv, best-table.json and best-table.csv (whenever a GA run finishes),
-fitness.png, and walk_v<speed>.mp4 (best-walk_v<speed>.mp4) of each table's gait when offscreen
+the three tables as .json and .csv (whenever a GA run finishes), fitness.png, and
+walk_v<speed>.mp4 (median-run-walk_, best-walk_v<speed>.mp4) of each table's gait when offscreen
 rendering works. `--resume RUN_DIR` continues a killed run from its
 last checkpoints, with its own settings; the table is that of an uninterrupted run on the same
 device (C MuJoCo: bit for bit; MJX: up to the rounding of another batch composition).

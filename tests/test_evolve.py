@@ -169,10 +169,10 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
         b = json.loads((uninterrupted / f"{name}.json").read_text())["speeds"][0]
         assert [a[g] for g in gait.GENES] == [b[g] for g in gait.GENES]
         assert a["best_fitness"] == b["best_fitness"]
-    # one line a speed with both checks, as the tables hold them
+    # one line a speed with every table's check, as the tables hold them
     best = tables.load_table(str(out / "best-table.json")).entry(5.0).extra
     row = next(x for x in summary.splitlines() if x.split("|")[0].strip() == "5")
-    assert row.count("(") == 2 and row.rstrip().endswith(
+    assert row.count("(") == len(campaign.TABLES) and row.rstrip().endswith(
         f"{best['check_fitness_c_mujoco']:6.3f} ({best['check_reason_c_mujoco']})")
     assert "best-table.json" in summary
     key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
@@ -251,11 +251,34 @@ def test_table_entry_is_the_median_of_passing_runs_or_the_best_run():
     assert e.extra["passed"] and e.extra["runs_passed"] == 3 and e.extra["runs"] == 4
     assert e.extra["gait"] == "the median of 3 passing runs'"
     runs[2]["best_genes"]["a"] = 3.0  # the best run's genes, not the median's
-    best = campaign.table_entry(5.0, runs, s, obj, best=True)
+    best = campaign.table_entry(5.0, runs, s, obj, "best")
     assert best.genes == pytest.approx([3.0] + [2.5] * 9)
     assert best.extra["gait"] == "the best run's (repeat 2)" and best.extra["runs_passed"] == 3
-    none = campaign.table_entry(5.0, [run_(1.0, 1.0, 0), run_(2.0, 3.0, 1)], s, obj)
-    assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
+    for how in ("median", "median-run", "best"):
+        none = campaign.table_entry(5.0, [run_(1.0, 1.0, 0), run_(2.0, 3.0, 1)], s, obj, how)
+        assert not none.extra["passed"] and none.genes == pytest.approx([3.0] * 10)
+
+
+def test_median_run_is_the_passing_run_nearest_the_median_in_the_box_units():
+    """Genes at fractions u of the search box: the median is u = 0.4 except a = 0.6, which no
+    run has; the run with one outlying gene is nearest it (0.35^2 against 9 x 0.2^2 and
+    0.4^2 + 9 x 0.2^2), in box units though its gene a is far off in its own."""
+    s = {"extrapolate": False}
+    obj = objectives.Gait(s, "flat", 0.0)
+
+    def run_(fit, u, repeat, u_a=None):
+        x = tables.GENE_LOW + np.where(np.arange(10) == 0, u if u_a is None else u_a, u) * (
+            tables.GENE_HIGH - tables.GENE_LOW)
+        return {"best_fitness": fit, "passed": fit >= 2.4, "repeat": repeat,
+                "best_genes": dict(zip(gait.GENES, map(float, x)))}
+
+    runs = [run_(2.5, 0.2, 0), run_(2.9, 0.6, 1), run_(2.6, 0.4, 2, u_a=0.95), run_(1.0, 0.4, 3)]
+    e = campaign.table_entry(5.0, runs, s, obj, "median-run")
+    assert e.genes == pytest.approx(tuple(runs[2]["best_genes"].values()))
+    assert e.extra["gait"] == "the passing run's nearest the median of 3 (repeat 2)"
+    median = campaign.table_entry(5.0, runs, s, obj, "median")
+    assert median.genes[0] == pytest.approx(runs[1]["best_genes"]["a"])  # a: u = 0.6
+    assert median.genes[1] == pytest.approx(runs[2]["best_genes"]["b"])  # the rest: u = 0.4
 
 
 def test_summary_names_the_speeds_whose_median_gait_fails_its_check(tmp_path):
@@ -269,10 +292,15 @@ def test_summary_names_the_speeds_whose_median_gait_fails_its_check(tmp_path):
     checked = {"table": tables.ParamTable((entry(1.0, "swing_foot", 4), entry(3.0, "ok", 4),
                                            entry(5.0, "fell", 1))),
                "best-table": tables.ParamTable((entry(1.0, "ok", 4), entry(3.0, "ok", 4),
-                                                entry(5.0, "fell", 1)))}
+                                                entry(5.0, "fell", 1))),
+               "median-run-table": tables.ParamTable((entry(1.0, "torso_inclination", 4),
+                                                      entry(3.0, "ok", 4),
+                                                      entry(5.0, "fell", 1)))}
     text = evolution.summary_text(checked, RunFolder(tmp_path), s)
+    assert text.splitlines()[1].endswith("median-run-table | table | best-table")
     rows = [x for x in text.splitlines() if x.split("|")[0].strip() in ("1", "3", "5")]
-    assert "(swing_foot)" in rows[0] and rows[0].rstrip().endswith("(ok)")
+    checks = [c.strip() for c in rows[0].split("|")[4:]]
+    assert [c.split()[-1] for c in checks] == ["(torso_inclination)", "(swing_foot)", "(ok)"]
     # 5 cm/s: one passing run, so its median is that run's gait: no note for it
     assert "note: the median gait of 1 cm/s fails its check" in text
 

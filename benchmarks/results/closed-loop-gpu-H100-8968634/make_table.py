@@ -22,7 +22,7 @@ for v in s["speed"]:
     best = max((r for r in lines if r["speed_cm_s"] == v), key=lambda r: r["best"])
     run = {"speed_cm_s": v, "repeat": 0, "best_fitness": best["best"],
            "passed": best["best"] >= s["threshold"], "best_genes": best["genes_of_best"]}
-    e = campaign.table_entry(v, [run], s, obj, best=True)
+    e = campaign.table_entry(v, [run], s, obj, "best")
     gens = max(r["generation"] for r in lines if r["speed_cm_s"] == v)
     e.extra["closed_loop_search"].update(
         generations_walked=gens, best_generation=best["generation"], device=config["device"],

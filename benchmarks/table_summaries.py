@@ -1,7 +1,7 @@
 """Which summary of a speed's GA runs gives a gait that walks? For each run folder given, each of
-evolve's tables (campaign.TABLES: the passing run nearest the median, the median, the best run)
-is remade from runs.jsonl and walked 30 s in C MuJoCo (evaluate's check), and so is each passing
-run's own best gait. Writes a markdown table (--out) and prints it.
+evolve's tables (campaign.TABLES: the passing run nearest the median that walks, the median,
+the best run) is remade from runs.jsonl and checked as evolve checks it at the end (C MuJoCo, the
+run's duration: evolution.check_and_render), and so is each passing run's own best gait. Writes a markdown table (--out) and prints it.
 
     python benchmarks/table_summaries.py benchmarks/results/evolve-proto-H200-952d9d0 ... \
         --out benchmarks/results/table-summaries.md
@@ -12,15 +12,15 @@ import collections
 import json
 import pathlib
 
-from mjx_cpg import api, campaign, cli, tables
+from mjx_cpg import campaign, cli, evolution, tables
+from mjx_cpg.runfolder import RunFolder
 
 
-def check(entry: tables.TableEntry) -> tuple[bool, str]:
-    """(walks, 'fitness (reason, cm/s)') of a 30 s C MuJoCo walk of the entry."""
-    r = api.walk(tables.ParamTable((entry,), source="summary"), entry.speed_cm_s).result
-    ok = r["fitness_reason"] == "ok" and r["fitness"] >= 2.4 and (
-        abs(r["velocity_cm_s"] - entry.speed_cm_s) <= 0.1 * entry.speed_cm_s)
-    return ok, f"{r['fitness']:.3f} ({r['fitness_reason']}, {r['velocity_cm_s']:.2f})"
+def cell(extra: dict, speed: float) -> tuple[bool, str]:
+    """(walks, 'fitness (reason, cm/s)') of an entry's C MuJoCo check."""
+    ok = evolution.walks(extra, speed)
+    return ok, (("" if ok else "**fails** ") + f"{extra['check_fitness_c_mujoco']:.3f} "
+                f"({extra['check_reason_c_mujoco']}, {extra['check_velocity_cm_s_c_mujoco']:.2f})")
 
 
 def main(argv=None) -> int:
@@ -35,15 +35,26 @@ def main(argv=None) -> int:
         config = json.loads((folder / "config.json").read_text())
         s, obj = config["settings"], campaign.objective_of(config["settings"])
         runs = [json.loads(x) for x in (folder / "runs.jsonl").read_text().splitlines()]
-        for v in sorted({r["speed_cm_s"] for r in runs}):
+        speeds = sorted({r["speed_cm_s"] for r in runs})
+        of = lambda rs, how: tables.ParamTable(tuple(  # noqa: E731
+            campaign.table_entry(v, [r for r in rs if r["speed_cm_s"] == v], s, obj, how)
+            for v in sorted({r["speed_cm_s"] for r in rs})))
+        made = {name: of(runs, how) for name, how in campaign.TABLES.items()}
+        # each passing run's own gait, as a one-run table per run
+        made.update({f"run{i}": of([r], "best") for i, r in enumerate(runs) if r["passed"]})
+        checked = evolution.check_and_render(RunFolder(folder, writer=False), made,
+                                             {**s, "speed": speeds, "video_seconds": 0})
+        for v in speeds:
             mine = [r for r in runs if r["speed_cm_s"] == v]
             cells = []
-            for name, how in campaign.TABLES.items():
-                ok, text = check(campaign.table_entry(v, mine, s, obj, how))
+            for name in campaign.TABLES:
+                e = checked[name].entry(v)
+                ok, text = cell(e.extra, v)
                 walked[name] += ok
-                cells.append(("" if ok else "**fails** ") + text)
-            own = [check(campaign.table_entry(v, [r], s, obj, "best"))[0]
-                   for r in mine if r["passed"]]
+                cells.append(text + (f" [{e.extra['gait']}]" if name == "median-run-table"
+                                     else ""))
+            own = [cell(t.entries[0].extra, v)[0] for name, t in checked.items()
+                   if name.startswith("run") and t.entries[0].speed_cm_s == v]
             walked["own"] += sum(own)
             walked["own of"] += len(own)
             rows.append(f"| {folder.name} | {v:g} | {len(own)}/{len(mine)} | "

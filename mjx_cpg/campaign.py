@@ -278,11 +278,12 @@ class Campaign:
                            self.folder.path / "fitness.png")
 
 
-def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median"
-                ) -> tables.TableEntry:
+def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median",
+                nearest: int = 0) -> tables.TableEntry:
     """A speed's runs summarised `how`: 'median', the median parameters of the runs that passed
     the threshold (the paper's Table VII); 'median-run', the parameters of the passing run
-    nearest that median (distance in the search box's units, each gene over its range);
+    nearest that median (distance in the search box's units, each gene over its range; the
+    `nearest`-th next, from 0);
     'best', the run with the highest best fitness, which the others fall back to where no run
     passed (`passed`: whether any did). Gait runs give the genes; feedback runs the table's
     entry with those gains as its `feedback` block, in place of any gains the entry had for
@@ -298,7 +299,8 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median
         genes, gait_is = np.median(x, axis=0), f"the median of {len(passed)} passing runs'"
         if how == "median-run":
             low, high = map(np.asarray, obj.box())
-            near = int(np.argmin((((x - genes) / (high - low)) ** 2).sum(axis=1)))
+            near = int(np.argsort((((x - genes) / (high - low)) ** 2).sum(axis=1),
+                                  kind="stable")[nearest])
             genes = x[near]
             gait_is = (f"the passing run's nearest the median of {len(passed)} (repeat "
                        f"{passed[near]['repeat']})")

@@ -12,7 +12,8 @@ import pathlib
 import sys
 
 from mjx_cpg import cli, fitness, provenance, tables
-from mjx_cpg.campaign import TABLES, ga_config, objective_of, world_of, write_table
+from mjx_cpg.campaign import (TABLES, ga_config, objective_of, table_entry, world_of,
+                              write_table)
 from mjx_cpg.runfolder import SCHEMA, RunFolder
 
 # Settings a run folder records; --resume takes them from there.
@@ -176,7 +177,10 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     the evaluation duration (what `evaluate` measures; a feedback search's entries in closed
     loop with their gains, on flat ground), record the result in the table, and render the
     first `video_seconds` of it (`table`'s walk of a speed in `walk_v<speed>.mp4`, `best-table`'s
-    in `best-walk_v<speed>.mp4`, and so on). A gait in several tables is walked once."""
+    in `best-walk_v<speed>.mp4`, and so on). A gait in several tables is walked once. Where the
+    median run's gait does not walk in C MuJoCo (a run's MJX fitness need not carry over), the
+    next passing runs nearest the median are walked, up to MEDIAN_RUN_TRIES, and the first that
+    walks takes its place (`walking_median_run`)."""
     from mjx_cpg import controller, feedback, metrics, robot, rollout, video
 
     terrain, slope = world_of(s)
@@ -185,37 +189,75 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     m = robot.load_model(terrain=terrain, imu=switches.needs_imu)
     idx = robot.RobotIndex.resolve(m)
     scenario = rollout.Scenario(duration=s["duration"], terrain=terrain, feedback=switches)
-    done = {}  # the checks made, by gait
+    done = {}  # the checks made, by gait: (result, the walk's qpos)
 
-    def check(e: tables.TableEntry, prefix: str) -> dict:
+    def check(e: tables.TableEntry, prefix: str | None) -> dict:
+        """The check of `e`, its video rendered under `prefix` (None: none) unless it has one."""
         key = json.dumps([e.speed_cm_s, e.K_f, e.xi, e.genes, e.extra.get("feedback")],
                          sort_keys=True)
-        if key in done:
-            return done[key]
-        ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope,
-                                          gains=feedback.entry_gains(e))
-        acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
-        fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
-        q = metrics.summary(acc, s["duration"])
-        out = done[key] = {"check_fitness_c_mujoco": float(fit),
-                           "check_reason_c_mujoco": fitness.REASONS[int(code)],
-                           "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
-                           "check_fell_c_mujoco": q["fell"]}
-        if s["video_seconds"] > 0:
+        if key not in done:
+            ind = controller.Individual.build(e.genes, e.xi, e.K_f, slope_deg=slope,
+                                              gains=feedback.entry_gains(e))
+            acc, rec = rollout.rollout_mujoco(m, idx, ind, scenario, record=True)
+            fit, code, _ = fitness.score(acc, e.speed_cm_s, s["duration"])
+            q = metrics.summary(acc, s["duration"])
+            done[key] = ({"check_fitness_c_mujoco": float(fit),
+                          "check_reason_c_mujoco": fitness.REASONS[int(code)],
+                          "check_velocity_cm_s_c_mujoco": q["velocity_cm_s"],
+                          "check_fell_c_mujoco": q["fell"]}, rec.qpos)
+        out, qpos = done[key]
+        if s["video_seconds"] > 0 and prefix is not None and "video" not in out:
             mp4 = f"{prefix}walk_v{e.speed_cm_s:g}.mp4"
             n = int(round(min(s["video_seconds"], s["duration"]) / scenario.control_dt))
             try:
-                video.write_video(m, rec.qpos[:n], scenario.control_dt, folder.path / mp4,
+                video.write_video(m, qpos[:n], scenario.control_dt, folder.path / mp4,
                                   slope_deg=slope)
                 out["video"] = mp4
             except cli.UserError as err:  # no OpenGL here: the table is what matters
                 print(f"note: no video ({err})", file=sys.stderr)
         return out
 
+    made = dict(made)
+    if "median-run-table" in made:
+        made["median-run-table"] = walking_median_run(folder, made["median-run-table"], s,
+                                                      lambda e: check(e, None))
     return {name: dataclasses.replace(table, entries=tuple(
                 dataclasses.replace(e, extra={**e.extra, **check(e, name.removesuffix("table"))})
                 if e.speed_cm_s in s["speed"] else e for e in table.entries))
             for name, table in made.items()}
+
+
+MEDIAN_RUN_TRIES = 10  # passing runs walked in C MuJoCo, nearest the median first
+
+
+def walks(check: dict, speed: float) -> bool:
+    """A C MuJoCo check the paper would accept: eq. (3) at least 2.4 with both restrictions
+    met, the speed within 10 % of the asked."""
+    return (check["check_reason_c_mujoco"] == "ok"
+            and check["check_fitness_c_mujoco"] >= DEFAULTS["threshold"]
+            and abs(check["check_velocity_cm_s_c_mujoco"] - speed) <= 0.1 * speed)
+
+
+def walking_median_run(folder: RunFolder, table: tables.ParamTable, s: dict, check
+                       ) -> tables.ParamTable:
+    """The median-run table with each entry whose gait fails `check` (`walks`) replaced by the
+    next passing run nearest the median that walks, if one of MEDIAN_RUN_TRIES does."""
+    runs = folder.read_lines("runs.jsonl")
+    obj = objective_of(s)
+    entries = []
+    for e in table.entries:
+        mine = [r for r in runs if r["speed_cm_s"] == e.speed_cm_s]
+        n = sum(r["passed"] for r in mine)
+        if e.speed_cm_s in s["speed"] and n > 1 and not walks(check(e), e.speed_cm_s):
+            for k in range(1, min(n, MEDIAN_RUN_TRIES)):
+                other = table_entry(e.speed_cm_s, mine, s, obj, "median-run", nearest=k)
+                if walks(check(other), e.speed_cm_s):
+                    e = dataclasses.replace(other, extra={
+                        **other.extra, "gait": other.extra["gait"] + f", the {k} nearer "
+                        "failing their C MuJoCo check"})
+                    break
+        entries.append(e)
+    return dataclasses.replace(table, entries=tuple(entries))
 
 
 def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: dict) -> str:

@@ -281,6 +281,50 @@ def test_median_run_is_the_passing_run_nearest_the_median_in_the_box_units():
     assert median.genes[1] == pytest.approx(runs[2]["best_genes"]["b"])  # the rest: u = 0.4
 
 
+def test_a_median_run_that_does_not_walk_in_c_mujoco_gives_way_to_the_next_nearest(tmp_path):
+    """The nearest run's check fails, the second's too, the third walks: the third is the entry.
+    A speed where no tried run walks keeps the nearest; one with a single passing run is not
+    walked again."""
+    s = {**evolution.DEFAULTS, "speed": [3.0, 5.0, 7.0], "evolve": "gait"}
+    obj = campaign.objective_of(s)
+    folder = RunFolder(tmp_path)
+
+    def run_(v, u, repeat, fit=2.6):
+        x = tables.GENE_LOW + u * (tables.GENE_HIGH - tables.GENE_LOW)
+        return {"speed_cm_s": v, "repeat": repeat, "best_fitness": fit, "passed": fit >= 2.4,
+                "best_genes": dict(zip(gait.GENES, map(float, x)))}
+
+    runs = [run_(3.0, u, i) for i, u in enumerate((0.5, 0.44, 0.7, 0.2, 0.57))]
+    runs += [run_(5.0, u, i) for i, u in enumerate((0.5, 0.6, 0.3))]
+    runs += [run_(7.0, 0.3, 0), run_(7.0, 0.9, 1, fit=1.0)]
+    for r in runs:
+        folder.append_line("runs.jsonl", r)
+    walking = {3.0: 0.7}  # the one gait that walks, as u
+
+    def check(e):
+        u = (e.genes[0] - tables.GENE_LOW[0]) / (tables.GENE_HIGH[0] - tables.GENE_LOW[0])
+        checked.append((e.speed_cm_s, round(float(u), 3)))
+        ok = walking.get(e.speed_cm_s) == round(float(u), 3)
+        return {"check_reason_c_mujoco": "ok" if ok else "swing_foot",
+                "check_fitness_c_mujoco": 2.9 if ok else -2.0,
+                "check_velocity_cm_s_c_mujoco": e.speed_cm_s}
+
+    checked = []
+    table = tables.ParamTable(tuple(campaign.table_entry(v, [r for r in runs if r["speed_cm_s"]
+                                                             == v], s, obj, "median-run")
+                                    for v in (3.0, 5.0, 7.0)))
+    out = evolution.walking_median_run(folder, table, s, check)
+    # 3 cm/s: the median is u = 0.5; 0.5, 0.44 and 0.57 fail, 0.7 walks; 5 cm/s: none does
+    assert checked == [(3.0, 0.5), (3.0, 0.44), (3.0, 0.57), (3.0, 0.7),
+                       (5.0, 0.5), (5.0, 0.6), (5.0, 0.3)]
+    assert out.entry(3.0).genes == pytest.approx(
+        tuple(runs[2]["best_genes"].values()))
+    assert out.entry(3.0).extra["gait"].endswith("(repeat 2), the 3 nearer failing their "
+                                                 "C MuJoCo check")
+    assert out.entry(5.0) == table.entry(5.0)  # none walks: the nearest stays
+    assert out.entry(7.0) == table.entry(7.0) and (7.0, 0.3) not in checked  # one passing run
+
+
 def test_summary_names_the_speeds_whose_median_gait_fails_its_check(tmp_path):
     def entry(v, reason, runs_passed):
         check = {"check_velocity_cm_s_c_mujoco": v, "check_fitness_c_mujoco":

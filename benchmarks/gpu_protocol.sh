@@ -4,21 +4,22 @@
 # After staging (benchmarks/gpu_stage.sh), from the project root:
 #   MJX_CPG_COMMIT=<hash> bash benchmarks/gpu_protocol.sh BUDGET
 # The first call on a machine starts `evolve --paper --batch-robots ${BATCH:-600000}` (a window
-# of 50 GA runs of 12,000 walked a call) in /root/paper, or resumes the run folder carried in
-# .protocol/paper (the last call's, unpacked here with `cat paper.tgz.* | tar -xz -C .protocol`).
+# of 50 GA runs of 12,000 walked a call) in /root/paper, or resumes the run folder $FROM
+# (default .protocol/paper, carried: the last call's, unpacked here with `cat paper.tgz.* | tar
+# -xz -C .protocol`; or a committed one, such as benchmarks/results/protocol-H100-99fead3/run).
 # Every call waits up to BUDGET seconds, prints the log's tail and the runs finished per speed,
 # and brings back $OUT/paper.tgz.NN (under 15 MiB each): the run folder with the newest
 # checkpoint of each unfinished run (the window's, about 24 MB), taken with the process paused
 # so that the copy is one the campaign could have been killed at.
-BUDGET=${1:-560}; RUN=/root/paper; EVOLVE="python3 -m mjx_cpg.evolve"
+BUDGET=${1:-560}; RUN=/root/paper; EVOLVE="python3 -m mjx_cpg.evolve"; FROM=${FROM:-.protocol/paper}
 T0=$(date +%s)
 source benchmarks/gpu_env.sh || { echo "staging failed"; exit 3; }
 if [ ! -f /root/paper.started ]; then
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   python3 -c "import sys, jax, mujoco, warp, numpy; print(sys.version.split()[0], 'jax', jax.__version__, 'mujoco', mujoco.__version__, 'warp', warp.__version__, 'numpy', numpy.__version__)" 2>&1 | tail -1
-  if [ -f .protocol/paper/config.json ]; then
-    rm -rf "$RUN" && cp -a .protocol/paper "$RUN" && args=(--resume "$RUN")
-    cat .protocol/paper.log >> /root/paper.log 2>/dev/null
+  if [ -f "$FROM/config.json" ]; then
+    rm -rf "$RUN" && cp -a "$FROM" "$RUN" && args=(--resume "$RUN")
+    cat "$FROM/../paper.log" >> /root/paper.log 2>/dev/null
   else
     args=(--paper --batch-robots "${BATCH:-600000}" --video-seconds 0 --out "$RUN")
   fi

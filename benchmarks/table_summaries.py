@@ -1,7 +1,8 @@
 """Which summary of a speed's GA runs gives a gait that walks? For each run folder given, each of
 evolve's tables (campaign.TABLES: the passing run nearest the median that walks, the median,
 the best run) is remade from runs.jsonl and checked as evolve checks it at the end (C MuJoCo, the
-run's duration: evolution.check_and_render), and so is each passing run's own best gait. Writes a markdown table (--out) and prints it.
+run's duration: evolution.check_and_render), and so is each passing run's own best gait.
+Writes a markdown table (--out) and prints it.
 
     python benchmarks/table_summaries.py benchmarks/results/evolve-proto-H200-952d9d0 ... \
         --out benchmarks/results/table-summaries.md

@@ -8,12 +8,11 @@ walks; a run that stops leaves it and the next run starts in its place. So every
 full batch until the last runs, runs finish one after another rather than all at the end, and
 a killed campaign has only the window's checkpoints to carry to its resume. A run keeps its
 own GA state, key, stop rule, checkpoints and log lines. A run's walks do not depend on which
-runs it is walked with (up to
-the float rounding that batch composition causes: XLA may vectorise a batch of one size
-otherwise than another), and a resumed campaign walks the batches it would have (C MuJoCo: bit
-for bit), so it ends with the tables of an uninterrupted one: `table` (the paper's medians)
-`median-run-table` (the passing run nearest them) and `best-table` (each speed's best run),
-TABLES.
+runs it is walked with (up to the float rounding that batch composition causes: XLA may
+vectorise a batch of one size otherwise than another), and a resumed campaign walks the
+batches it would have (C MuJoCo: bit for bit), so it ends with the tables of an uninterrupted
+one (TABLES): `table` (the paper's medians), `median-run-table` (the passing run nearest them)
+and `best-table` (each speed's best run).
 """
 
 from __future__ import annotations
@@ -282,12 +281,11 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median
                 nearest: int = 0) -> tables.TableEntry:
     """A speed's runs summarised `how`: 'median', the median parameters of the runs that passed
     the threshold (the paper's Table VII); 'median-run', the parameters of the passing run
-    nearest that median (distance in the search box's units, each gene over its range; the
-    `nearest`-th next, from 0);
-    'best', the run with the highest best fitness, which the others fall back to where no run
-    passed (`passed`: whether any did). Gait runs give the genes; feedback runs the table's
-    entry with those gains as its `feedback` block, in place of any gains the entry had for
-    single worlds (`feedback_worlds`)."""
+    nearest that median (each gene in units of its search range; `nearest` = k: the k-th next
+    instead); 'best', the run with the highest best fitness, which the others fall back to
+    where at most one run passed (`passed`: whether any did). Gait runs give the genes;
+    feedback runs the table's entry with those gains as its `feedback` block, in place of any
+    gains the entry had for single worlds (`feedback_worlds`)."""
     passed = [r for r in runs if r["passed"]]
     top = max(runs, key=lambda r: r["best_fitness"])
     genes_of = lambda rs: np.array([[r["best_genes"][g] for g in obj.gene_names]  # noqa: E731

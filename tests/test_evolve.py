@@ -109,13 +109,11 @@ def test_compaction_changes_no_score(uninterrupted, tmp_path):
     assert sorted(map(key, lines(out))) == sorted(map(key, lines(uninterrupted)))
 
 
-def test_runs_walk_in_a_rolling_window_of_one_batch(uninterrupted, tmp_path):
-    """--batch-robots of two runs: never more than two runs live, each next run starting only
-    when one has finished, every walk full until the last; the same generations and tables as
-    the four walked together (C MuJoCo)."""
-    out = tmp_path / "window"
-    assert cli.run(evolve.main, SMALL + ["--out", str(out), "--batch-robots", "24"]) == 0
-    log, finished = lines(out), [(r["speed_cm_s"], r["repeat"]) for r in lines(out, "runs.jsonl")]
+def assert_a_rolling_window_of_two(folder: pathlib.Path) -> None:
+    """Never more than two runs live, each next run starting only when one has finished, every
+    walk full until the last."""
+    log, finished = lines(folder), [(r["speed_cm_s"], r["repeat"])
+                                    for r in lines(folder, "runs.jsonl")]
     last = {(r["speed_cm_s"], r["repeat"]): i for i, r in enumerate(log)}
     first = {}
     for i, r in enumerate(log):
@@ -126,16 +124,12 @@ def test_runs_walk_in_a_rolling_window_of_one_batch(uninterrupted, tmp_path):
     for k, t in enumerate(order[2:]):  # a run starts right after the k-th run to finish
         assert first[t] > last[finished[k]]
     assert {r["runs_together"] for r in log[:last[finished[-2]]]} == {2}
-    key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
-    assert sorted(map(key, log)) == sorted(map(key, lines(uninterrupted)))
-    for name in campaign.TABLES:
-        a, b = (tables.load_table(str(d / f"{name}.json")) for d in (out, uninterrupted))
-        assert [a.entry(v).genes for v in (3.0, 5.0)] == [b.entry(v).genes for v in (3.0, 5.0)]
 
 
 def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsys):
-    """Killed once its first GA run has finished, in a window of two runs (--batch-robots 24:
-    the window's runs resume from their checkpoints, the rest start afresh)."""
+    """Killed once its first GA run has finished, in a rolling window of two runs
+    (--batch-robots 24: the window's runs resume from their checkpoints, the rest start
+    afresh): the same generations and tables as the four runs walked together (C MuJoCo)."""
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "mjx_cpg.evolve", *SMALL, "--batch-robots", "24",
            "--out", str(out)]
@@ -165,10 +159,12 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     code, summary, _ = run(["--resume", str(out)], capsys)
     assert code == 0
     for name in campaign.TABLES:
-        a = json.loads((out / f"{name}.json").read_text())["speeds"][0]
-        b = json.loads((uninterrupted / f"{name}.json").read_text())["speeds"][0]
-        assert [a[g] for g in gait.GENES] == [b[g] for g in gait.GENES]
-        assert a["best_fitness"] == b["best_fitness"]
+        a, b = (json.loads((d / f"{name}.json").read_text())["speeds"]
+                for d in (out, uninterrupted))
+        assert len(a) == len(b) == 2
+        for x, y in zip(a, b):
+            assert [x[g] for g in gait.GENES] == [y[g] for g in gait.GENES]
+            assert x["best_fitness"] == y["best_fitness"]
     # one line a speed with every table's check, as the tables hold them
     best = tables.load_table(str(out / "best-table.json")).entry(5.0).extra
     row = next(x for x in summary.splitlines() if x.split("|")[0].strip() == "5")
@@ -177,6 +173,7 @@ def test_resume_after_kill_9_gives_the_same_table(uninterrupted, tmp_path, capsy
     assert "best-table.json" in summary
     key = lambda r: (r["speed_cm_s"], r["repeat"], r["generation"], r["best"])  # noqa: E731
     assert sorted(map(key, lines(out))) == sorted(map(key, lines(uninterrupted)))
+    assert_a_rolling_window_of_two(out)
 
 
 @pytest.mark.parametrize("argv, message", [

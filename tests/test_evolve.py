@@ -396,3 +396,22 @@ def test_run_evolution_refuses_bad_settings_before_making_a_folder(kwargs, words
     with pytest.raises(cli.UserError, match=re.escape(words)):
         api.run_evolution(out=out, **kwargs)
     assert not (tmp_path / "run").exists()
+
+
+def test_table_summaries_remakes_and_checks_each_table_as_evolve_did(uninterrupted, tmp_path):
+    """benchmarks/table_summaries.py on a run folder: each table remade from runs.jsonl and
+    checked again gives the check evolve wrote into it."""
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
+    import table_summaries
+
+    out = tmp_path / "summaries.md"
+    assert table_summaries.main([str(uninterrupted), "--out", str(out)]) == 0
+    rows = [r.split(" | ") for r in out.read_text().splitlines()[2:]]
+    assert [r[1] for r in rows[:-1]] == ["3", "5"] and rows[-1][0].startswith("| walked")
+    for row in rows[:-1]:
+        v = float(row[1])
+        for name, text in zip(campaign.TABLES, row[3:]):
+            x = tables.load_table(str(uninterrupted / f"{name}.json")).entry(v).extra
+            assert text.removeprefix("**fails** ").startswith(
+                f"{x['check_fitness_c_mujoco']:.3f} ({x['check_reason_c_mujoco']}, "
+                f"{x['check_velocity_cm_s_c_mujoco']:.2f})")

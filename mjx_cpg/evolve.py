@@ -2,9 +2,10 @@
 
 For each requested speed: K_f and xi from Table IV; `--repeats` independent GA runs, each of at
 most `--generations` generations of `--population` robots walked for `--duration` s, until the
-paper's stop rule. Every generation, the populations of all live runs (every speed and repeat)
-are walked in one batched rollout (campaign.py), and robots whose score is decided stop being
-simulated (survivor compaction, `--segment`). `--paper` is the paper's whole protocol. Then
+paper's stop rule. Each round, the populations of the live runs (a rolling window of as many
+runs as `--batch-robots` holds, in speed and repeat order) are walked in one batched rollout
+(campaign.py), and robots whose score is decided stop being simulated (survivor compaction,
+`--segment`). `--paper` is the paper's whole protocol. Then
 the runs whose best fitness passes `--threshold` give the table entry as the median of their
 parameters (the paper's Table VII procedure); median-run-table holds the passing run nearest
 that median (a median of different gaits need not walk: it is reported first) and best-table
@@ -71,8 +72,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float,
                    help="simulated seconds per evaluation (default 30, the paper's)")
     p.add_argument("--repeats", type=int,
-                   help="independent GA runs per speed (default 1; the paper runs 50); the "
-                        "populations of all live runs are walked together (--batch-robots)")
+                   help="independent GA runs per speed (default 1; the paper runs 50); as "
+                        "many runs as --batch-robots holds are walked together, the next "
+                        "starting as one finishes")
     p.add_argument("--paper", action="store_true",
                    help="the paper's whole protocol: speeds 1 3 5 7 9, 50 GA runs each, 12,000 "
                         "robots x 30 s, at most 8 generations, threshold 2.4, the median table "
@@ -105,8 +107,8 @@ def parser() -> argparse.ArgumentParser:
                         "benchmarks/generations.py --check measures it on a GPU)")
     p.add_argument("--batch-robots", type=int, metavar="N",
                    help="at most N robots walked in one batched call (default 240000: 20 GA runs "
-                        "of 12,000); the runs of --repeats and --speed beyond it walk in further "
-                        "calls of the same generation")
+                        "of 12,000); the runs of --speed and --repeats beyond it wait, each "
+                        "starting when a walked run finishes (a rolling window)")
     p.add_argument("--world", metavar="WORLD",
                    help="evolve on this world: flat (default), slope:DEG (a uniform slope, + = "
                         "ascent, within +/-30 degrees) or workspace (the paper's Fig. 3)")

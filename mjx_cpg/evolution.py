@@ -176,8 +176,9 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     """Walk each evolved entry of each table (campaign.TABLES, by name) once in C MuJoCo for
     the evaluation duration (what `evaluate` measures; a feedback search's entries in closed
     loop with their gains, on flat ground), record the result in the table, and render the
-    first `video_seconds` of it (`table`'s walk of a speed in `walk_v<speed>.mp4`, `best-table`'s
-    in `best-walk_v<speed>.mp4`, and so on). A gait in several tables is walked once. Where the
+    first `video_seconds` of it (VIDEOS: the median run's walk of a speed in
+    `walk_v<speed>.mp4`, the median's in `median-walk_v<speed>.mp4`, ...). A gait in several
+    tables is walked and rendered once. Where the
     median run's gait does not walk in C MuJoCo (a run's MJX fitness need not carry over), the
     next passing runs nearest the median are walked, up to MEDIAN_RUN_TRIES, and the first that
     walks takes its place (`walking_median_run`)."""
@@ -222,12 +223,13 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
         made["median-run-table"] = walking_median_run(folder, made["median-run-table"], s,
                                                       lambda e: check(e, None))
     return {name: dataclasses.replace(table, entries=tuple(
-                dataclasses.replace(e, extra={**e.extra, **check(e, name.removesuffix("table"))})
+                dataclasses.replace(e, extra={**e.extra, **check(e, VIDEOS.get(name, f"{name}-"))})
                 if e.speed_cm_s in s["speed"] else e for e in table.entries))
             for name, table in made.items()}
 
 
 MEDIAN_RUN_TRIES = 10  # passing runs walked in C MuJoCo, nearest the median first
+VIDEOS = {"median-run-table": "", "table": "median-", "best-table": "best-"}  # file name prefixes
 
 
 def walks(check: dict, speed: float) -> bool:

@@ -22,7 +22,7 @@ Everything goes into a run folder, written as it happens so a killed run loses a
 generation in flight (runfolder.py): config.json, log.jsonl (one line per generation of each GA
 run), checkpoints/ (orbax, after every generation), runs.jsonl (one line per finished GA run),
 the three tables as .json and .csv (whenever a GA run finishes), fitness.png, and
-walk_v<speed>.mp4 (median-run-walk_, best-walk_v<speed>.mp4) of each table's gait when offscreen
+walk_v<speed>.mp4 (median-walk_, best-walk_v<speed>.mp4) of each table's gait when offscreen
 rendering works. `--resume RUN_DIR` continues a killed run from its
 last checkpoints, with its own settings; the table is that of an uninterrupted run on the same
 device (C MuJoCo: bit for bit; MJX: up to the rounding of another batch composition).

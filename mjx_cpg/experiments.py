@@ -76,7 +76,7 @@ def sweep(ctx: Context, xi=None, k_f=None, k5=None, duration: float = 30.0):
     entry's): metrics.derived of every walk, as numpy."""
     import jax
 
-    from mjx_cpg import controller, feedback, metrics, population, rollout
+    from mjx_cpg import api, controller, feedback, metrics, rollout
 
     n = len(next(a for a in (xi, k_f, k5) if a is not None))
     e = ctx.entry
@@ -87,7 +87,7 @@ def sweep(ctx: Context, xi=None, k_f=None, k5=None, duration: float = 30.0):
         0.0 if k5 is None else np.asarray(k5, np.float32))
     sw = feedback.Switches(turn=k5 is not None)
     sc = rollout.Scenario(duration=duration, feedback=sw)
-    ev = population.PopulationEvaluator(sc, impl=ctx.impl)
+    ev = api.evaluator(sc, ctx.impl)  # one per scenario: the xi and K_f sweeps share it
     return jax.tree.map(np.asarray, metrics.derived(ev.evaluate(inds, e.speed_cm_s).metrics,
                                                     duration))
 
@@ -493,7 +493,7 @@ def table_vii(ctx: Context) -> dict:
     in one batch for 30 s (10 with --quick): measured speed and fitness beside the genes."""
     import jax
 
-    from mjx_cpg import controller, fitness, gait, metrics, population, rollout
+    from mjx_cpg import api, controller, fitness, gait, metrics, rollout
 
     duration = 10.0 if ctx.quick else 30.0
     sets = {"table": tables.load_table(ctx.table).entries, "paper": tables.paper_table().entries}
@@ -503,8 +503,7 @@ def table_vii(ctx: Context) -> dict:
     inds = controller.Individual.build(arr(lambda e: e.genes), arr(lambda e: e.xi),
                                        arr(lambda e: e.K_f))
     speeds = arr(lambda e: e.speed_cm_s)
-    ev = population.PopulationEvaluator(rollout.Scenario(duration=duration), impl=ctx.impl)
-    r = ev.evaluate(inds, speeds)
+    r = api.evaluator(rollout.Scenario(duration=duration), ctx.impl).evaluate(inds, speeds)
     q = jax.tree.map(np.asarray, metrics.derived(r.metrics, duration))
     rows = [{"from": k, "speed_cm_s": e.speed_cm_s, "K_f": e.K_f, "xi": e.xi,
              **dict(zip(gait.GENES, map(float, e.genes))),

@@ -40,9 +40,9 @@ def main(argv=None) -> int:
         of = lambda rs, how: tables.ParamTable(tuple(  # noqa: E731
             campaign.table_entry(v, [r for r in rs if r["speed_cm_s"] == v], s, obj, how)
             for v in sorted({r["speed_cm_s"] for r in rs})))
-        made = {name: of(runs, how) for name, how in campaign.TABLES.items()}
-        # each passing run's own gait, as a one-run table per run
-        made.update({f"run{i}": of([r], "best") for i, r in enumerate(runs) if r["passed"]})
+        made = {name: of(runs, summary.how) for name, summary in campaign.TABLES.items()}
+        own = {f"run{i}": of([r], "best") for i, r in enumerate(runs) if r["passed"]}
+        made.update(own)  # each passing run's own gait, as a one-run table per run
         checked = evolution.check_and_render(RunFolder(folder, writer=False), made,
                                              {**s, "speed": speeds, "video_seconds": 0})
         for v in speeds:
@@ -54,12 +54,12 @@ def main(argv=None) -> int:
                 walked[name] += ok
                 cells.append(text + (f" [{e.extra['gait']}]" if name == "median-run-table"
                                      else ""))
-            own = [cell(t.entries[0].extra, v)[0] for name, t in checked.items()
-                   if name.startswith("run") and t.entries[0].speed_cm_s == v]
-            walked["own"] += sum(own)
-            walked["own of"] += len(own)
-            rows.append(f"| {folder.name} | {v:g} | {len(own)}/{len(mine)} | "
-                        + " | ".join(cells) + f" | {sum(own)}/{len(own)} |")
+            ok = [cell(checked[name].entries[0].extra, v)[0] for name, t in own.items()
+                  if t.entries[0].speed_cm_s == v]
+            walked["own"] += sum(ok)
+            walked["own of"] += len(ok)
+            rows.append(f"| {folder.name} | {v:g} | {len(ok)}/{len(mine)} | "
+                        + " | ".join(cells) + f" | {sum(ok)}/{len(ok)} |")
             print(rows[-1], flush=True)
     n = len(rows) - 2
     rows.append("| walked (fitness >= 2.4, ok, speed within 10 %) | | | "

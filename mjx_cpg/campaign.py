@@ -30,11 +30,25 @@ from mjx_cpg import fitness, ga, multihost, objectives, tables
 from mjx_cpg.runfolder import Checkpoints, RunFolder
 
 
-# the run folder's tables, by file stem, and how each summarises a speed's runs (table_entry),
-# the one evolve reports first first: the passing run nearest the passing runs' median (a gait
-# a run walked: a component-wise median of different gaits need not walk), the median itself
-# (the paper's Table VII), the best run
-TABLES = {"median-run-table": "median-run", "table": "median", "best-table": "best"}
+@dataclasses.dataclass(frozen=True)
+class Summary:
+    """How a run folder's table summarises each speed's runs: `how` (table_entry's), the
+    prefix of its gaits' videos (`<video>walk_v<speed>.mp4`) and what it holds, in words."""
+
+    how: str
+    video: str
+    holds: str
+
+
+# the run folder's tables, by file stem, the one evolve reports first first: the passing run
+# nearest the passing runs' median (a gait a run walked: a component-wise median of different
+# gaits need not walk), the median itself (the paper's Table VII), the best run
+TABLES = {
+    "median-run-table": Summary("median-run", "", "each speed's passing run nearest the median "
+                                "of the passing runs: a gait a run walked"),
+    "table": Summary("median", "median-", "the paper's Table VII: the medians"),
+    "best-table": Summary("best", "best-", "each speed's best run"),
+}
 
 
 def world_of(s: dict) -> tuple[str, float]:
@@ -250,23 +264,20 @@ class Campaign:
     # -- outputs ----------------------------------------------------------------------------
 
     def tables(self, done: dict) -> dict[str, tables.ParamTable]:
-        return {name: self.table(done, how) for name, how in TABLES.items()}
+        return {name: self.table(done, summary) for name, summary in TABLES.items()}
 
-    def table(self, done: dict, how: str) -> tables.ParamTable:
-        """The evolved entries (`how`: table_entry's); a feedback search: the whole input
-        table, the searched entries given their gains."""
+    def table(self, done: dict, summary: Summary) -> tables.ParamTable:
+        """The evolved entries, summarised as `summary` says; a feedback search: the whole
+        input table, the searched entries given their gains."""
         entries = ({e.speed_cm_s: e for e in self.obj.table.entries}
                    if self.obj.name == "feedback" else {})
         for v in self.s["speed"]:
             runs = [done[(v, r)] for r in range(self.s["repeats"]) if (v, r) in done]
             if len(runs) < self.s["repeats"]:
                 continue
-            entries[v] = table_entry(v, runs, self.s, self.obj, how)
+            entries[v] = table_entry(v, runs, self.s, self.obj, summary.how)
         return tables.ParamTable(tuple(sorted(entries.values(), key=lambda e: e.speed_cm_s)),
-                                 source=f"mjx_cpg.evolve {self.folder.path}"
-                                 + {"median": "", "best": " (each speed's best run)",
-                                    "median-run": " (each speed's passing run nearest the "
-                                                  "median)"}[how])
+                                 source=f"mjx_cpg.evolve {self.folder.path} ({summary.holds})")
 
     def plot(self) -> None:
         if not self.folder.writer:

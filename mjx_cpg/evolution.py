@@ -176,9 +176,10 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     """Walk each evolved entry of each table (campaign.TABLES, by name) once in C MuJoCo for
     the evaluation duration (what `evaluate` measures; a feedback search's entries in closed
     loop with their gains, on flat ground), record the result in the table, and render the
-    first `video_seconds` of it (VIDEOS: the median run's walk of a speed in
-    `walk_v<speed>.mp4`, the median's in `median-walk_v<speed>.mp4`, ...). A gait in several
-    tables is walked and rendered once. Where the
+    first `video_seconds` of it (campaign.Summary.video: the median run's walk of a speed in
+    `walk_v<speed>.mp4`, the median's in `median-walk_v<speed>.mp4`, ...; another table's, a
+    caller's, in `<name>-walk_v<speed>.mp4`). A gait in several tables is walked and rendered
+    once. Where the
     median run's gait does not walk in C MuJoCo (a run's MJX fitness need not carry over), the
     next passing runs nearest the median are walked, up to MEDIAN_RUN_TRIES, and the first that
     walks takes its place (`walking_median_run`)."""
@@ -222,14 +223,14 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     if "median-run-table" in made:
         made["median-run-table"] = walking_median_run(folder, made["median-run-table"], s,
                                                       lambda e: check(e, None))
+    video = {name: TABLES[name].video if name in TABLES else f"{name}-" for name in made}
     return {name: dataclasses.replace(table, entries=tuple(
-                dataclasses.replace(e, extra={**e.extra, **check(e, VIDEOS.get(name, f"{name}-"))})
+                dataclasses.replace(e, extra={**e.extra, **check(e, video[name])})
                 if e.speed_cm_s in s["speed"] else e for e in table.entries))
             for name, table in made.items()}
 
 
 MEDIAN_RUN_TRIES = 10  # passing runs walked in C MuJoCo, nearest the median first
-VIDEOS = {"median-run-table": "", "table": "median-", "best-table": "best-"}  # file name prefixes
 
 
 def walks(check: dict, speed: float) -> bool:
@@ -291,10 +292,8 @@ def summary_text(checked: dict[str, tables.ParamTable], folder: RunFolder, s: di
     if failing:
         lines.append(f"note: the median gait of {', '.join(failing)} cm/s fails its check (a "
                      "median of different runs' gaits need not walk)")
-    lines.append(f"tables in {folder.path}, with .csv: median-run-table.json (each speed's "
-                 "passing run nearest the median of the passing runs: a gait a run walked), "
-                 "table.json (the paper's Table VII: the medians), best-table.json (each "
-                 "speed's best run)")
+    lines.append(f"tables in {folder.path}, with .csv: "
+                 + ", ".join(f"{n}.json ({TABLES[n].holds})" for n in names))
     return "\n".join(lines)
 
 

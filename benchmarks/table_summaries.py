@@ -10,7 +10,6 @@ Writes a markdown table (--out) and prints it.
 
 import argparse
 import collections
-import json
 import pathlib
 
 from mjx_cpg import campaign, cli, evolution, tables
@@ -33,9 +32,12 @@ def main(argv=None) -> int:
             + " | passing runs' own gaits that walk |", "|" + "---|" * (4 + len(campaign.TABLES))]
     walked = collections.Counter()
     for folder in map(pathlib.Path, args.folders):
-        config = json.loads((folder / "config.json").read_text())
-        s, obj = config["settings"], campaign.objective_of(config["settings"])
-        runs = [json.loads(x) for x in (folder / "runs.jsonl").read_text().splitlines()]
+        if not ((folder / "config.json").is_file() and (folder / "runs.jsonl").is_file()):
+            raise cli.UserError(f"{folder}: not an evolve run folder with finished runs (no "
+                                "config.json or runs.jsonl)")
+        rf = RunFolder(folder, writer=False)
+        s = rf.read_config(evolution.RUN_OPTIONS, evolution.OLDER_RUNS)["settings"]
+        obj, runs = campaign.objective_of(s), rf.read_lines("runs.jsonl")
         speeds = sorted({r["speed_cm_s"] for r in runs})
         of = lambda rs, how: tables.ParamTable(tuple(  # noqa: E731
             campaign.table_entry(v, [r for r in rs if r["speed_cm_s"] == v], s, obj, how)
@@ -43,7 +45,7 @@ def main(argv=None) -> int:
         made = {name: of(runs, summary.how) for name, summary in campaign.TABLES.items()}
         own = {f"run{i}": of([r], "best") for i, r in enumerate(runs) if r["passed"]}
         made.update(own)  # each passing run's own gait, as a one-run table per run
-        checked = evolution.check_and_render(RunFolder(folder, writer=False), made,
+        checked = evolution.check_and_render(rf, made,
                                              {**s, "speed": speeds, "video_seconds": 0})
         for v in speeds:
             mine = [r for r in runs if r["speed_cm_s"] == v]

@@ -405,6 +405,8 @@ def test_table_summaries_remakes_and_checks_each_table_as_evolve_did(uninterrupt
     import table_summaries
 
     out = tmp_path / "summaries.md"
+    assert cli.run(table_summaries.main, [str(tmp_path), "--out", str(out)]) == 2  # no run
+    assert not out.exists()
     assert table_summaries.main([str(uninterrupted), "--out", str(out)]) == 0
     rows = [r.split(" | ") for r in out.read_text().splitlines()[2:]]
     assert [r[1] for r in rows[:-1]] == ["3", "5"] and rows[-1][0].startswith("| walked")

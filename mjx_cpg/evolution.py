@@ -223,9 +223,9 @@ def check_and_render(folder: RunFolder, made: dict[str, tables.ParamTable], s: d
     if "median-run-table" in made:
         made["median-run-table"] = walking_median_run(folder, made["median-run-table"], s,
                                                       lambda e: check(e, None))
-    video = {name: TABLES[name].video if name in TABLES else f"{name}-" for name in made}
+    prefix = {name: TABLES[name].video if name in TABLES else f"{name}-" for name in made}
     return {name: dataclasses.replace(table, entries=tuple(
-                dataclasses.replace(e, extra={**e.extra, **check(e, video[name])})
+                dataclasses.replace(e, extra={**e.extra, **check(e, prefix[name])})
                 if e.speed_cm_s in s["speed"] else e for e in table.entries))
             for name, table in made.items()}
 

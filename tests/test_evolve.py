@@ -417,3 +417,20 @@ def test_table_summaries_remakes_and_checks_each_table_as_evolve_did(uninterrupt
             assert text.removeprefix("**fails** ").startswith(
                 f"{x['check_fitness_c_mujoco']:.3f} ({x['check_reason_c_mujoco']}, "
                 f"{x['check_velocity_cm_s_c_mujoco']:.2f})")
+
+
+def test_each_tables_gait_is_rendered_once_under_its_tables_name(uninterrupted, tmp_path):
+    """The end-of-run check with videos on: a gait in several tables is walked and rendered
+    once, under the name of the first table that holds it (the median run's: walk_v3.mp4); a
+    different gait in best-table gets best-walk_v3.mp4."""
+    config = json.loads((uninterrupted / "config.json").read_text())
+    s = {**config["settings"], "speed": [3.0], "video_seconds": 0.3}
+    made = {name: tables.load_table(str(uninterrupted / f"{name}.json"))
+            for name in campaign.TABLES}
+    other = tables.paper_table().entry(3.0)
+    made["best-table"] = tables.ParamTable((other,))
+    checked = evolution.check_and_render(RunFolder(tmp_path), made, s)
+    assert [checked[n].entry(3.0).extra["video"] for n in campaign.TABLES] == [
+        "walk_v3.mp4", "walk_v3.mp4", "best-walk_v3.mp4"]
+    assert sorted(p.name for p in tmp_path.glob("*.mp4")) == ["best-walk_v3.mp4", "walk_v3.mp4"]
+    assert all(p.stat().st_size > 1000 for p in tmp_path.glob("*.mp4"))

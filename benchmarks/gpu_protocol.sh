@@ -6,7 +6,7 @@
 # The first call on a machine starts `evolve --paper --batch-robots ${BATCH:-600000}` (a window
 # of 50 GA runs of 12,000 walked a call) in /root/paper, or resumes the run folder $FROM
 # (default .protocol/paper, carried: the last call's, unpacked here with `cat paper.tgz.* | tar
-# -xz -C .protocol`; or a committed one, such as benchmarks/results/protocol-H100-99fead3/run).
+# -xz -C .protocol`; or a committed one, such as benchmarks/results/protocol-H100/run).
 # Every call waits up to BUDGET seconds, prints the log's tail and the runs finished per speed,
 # and brings back $OUT/paper.tgz.NN (under 15 MiB each): the run folder with the newest
 # checkpoint of each unfinished run (the window's, about 24 MB), taken with the process paused

@@ -1,6 +1,7 @@
 """The Python API: what the commands do, as calls (`import mjx_cpg`).
 
-* `load_table(name_or_path)`: a parameter table (`paper`, `fitted`, `closed-loop` or a file).
+* `load_table(name_or_path)`: a parameter table (`paper`, `fitted`, `protocol`, `closed-loop`
+  or a file).
 * `walk(table, speed, world=..., pushes=..., feedback=..., ...) -> Walk`: one recorded walk,
   measured (metrics, the eq. (3) fitness with its reason and terms), with methods that write its
   trace, plot, video and snapshot strip. `python -m mjx_cpg.evaluate` is this call.

@@ -311,7 +311,7 @@ def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median
             near = int(np.argsort((((x - genes) / (high - low)) ** 2).sum(axis=1),
                                   kind="stable")[nearest])
             genes = x[near]
-            gait_is = (f"the passing run's nearest the median of {len(passed)} (repeat "
+            gait_is = (f"the passing run nearest the median of {len(passed)} (repeat "
                        f"{passed[near]['repeat']})")
     extra = {"passed": bool(passed), "runs": len(runs), "runs_passed": len(passed),
              "gait": gait_is,

@@ -45,8 +45,8 @@ def add_table_speed(p) -> None:
     """The positional TABLE and the required --speed of the commands that take one table gait."""
     p.add_argument("table", help="parameter table: a .json/.csv file, a run folder's "
                                  "table.json (or median-run-table.json, best-table.json), "
-                                 "'paper', 'fitted' or "
-                                 "'closed-loop' (gaits with their feedback gains)")
+                                 "'paper', 'fitted', 'protocol' (the paper's protocol run "
+                                 "on a GPU) or 'closed-loop' (gaits with their feedback gains)")
     p.add_argument("--speed", type=float, required=True, help="the table entry (cm/s)")
 
 

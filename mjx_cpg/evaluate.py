@@ -26,7 +26,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("table", metavar="TABLE",
                    help="parameter table: a .json or .csv file (docs/guide.md, Parameter "
                         "tables), or a built-in one: 'paper' (the paper's Tables IV and VII), "
-                        "'fitted' or 'closed-loop'")
+                        "'fitted', 'protocol' or 'closed-loop'")
     p.add_argument("--speed", type=float, required=True,
                    help="walking speed in cm/s; the table must have an entry for it (a "
                         "speed fit, such as 'fitted', takes any speed in its range)")

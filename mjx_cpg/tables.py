@@ -248,21 +248,24 @@ def load_fit(path) -> FittedTable:
     return FittedTable(doc, f"speed fit {pathlib.Path(path).name}")
 
 
-FITTED = "fitted.json"  # data/: the built-in speed fit (speedfit.py)
-CLOSED_LOOP = "closed-loop.json"  # data/: gait and feedback gains evolved together (evolve
-#                                   --closed-loop), one set of gains a speed for every world
-NAMES = ("paper", "fitted", "closed-loop")  # the built-in tables load_table knows by name
+BUILTIN = {  # the built-in tables load_table knows by name, beside "paper": their data/ files
+    "fitted": "fitted.json",  # the speed fit (speedfit.py)
+    "protocol": "protocol.json",  # the paper's protocol run on a GPU (evolve --paper): each
+    #                               speed's passing run nearest the median of its 50 runs
+    "closed-loop": "closed-loop.json",  # gait and feedback gains evolved together (evolve
+    #                                     --closed-loop), one set of gains a speed for every world
+}
+NAMES = ("paper", *BUILTIN)
 
 
 def load_table(name_or_path: str) -> ParamTable:
-    """`paper`, `fitted` (a gait for any speed in the fitted range, speedfit.py), `closed-loop`
-    (gaits with their feedback gains), or a .json / .csv parameter-table file (a speed fit's
-    file too)."""
+    """`paper`, `fitted` (a gait for any speed in the fitted range, speedfit.py), `protocol`
+    (the paper's protocol run to its end on a GPU), `closed-loop` (gaits with their feedback
+    gains), or a .json / .csv parameter-table file (a speed fit's file too)."""
     if name_or_path == "paper":
         return paper_table()
-    if name_or_path in ("fitted", "closed-loop"):
-        path = pathlib.Path(__file__).resolve().parent / "data" / (
-            FITTED if name_or_path == "fitted" else CLOSED_LOOP)
+    if name_or_path in BUILTIN:
+        path = pathlib.Path(__file__).resolve().parent / "data" / BUILTIN[name_or_path]
         if not path.is_file():
             raise TableError(f"this install ships no {name_or_path} table (data/{path.name})")
     else:

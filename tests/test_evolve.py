@@ -272,7 +272,7 @@ def test_median_run_is_the_passing_run_nearest_the_median_in_the_box_units():
     runs = [run_(2.5, 0.2, 0), run_(2.9, 0.6, 1), run_(2.6, 0.4, 2, u_a=0.95), run_(1.0, 0.4, 3)]
     e = campaign.table_entry(5.0, runs, s, obj, "median-run")
     assert e.genes == pytest.approx(tuple(runs[2]["best_genes"].values()))
-    assert e.extra["gait"] == "the passing run's nearest the median of 3 (repeat 2)"
+    assert e.extra["gait"] == "the passing run nearest the median of 3 (repeat 2)"
     median = campaign.table_entry(5.0, runs, s, obj, "median")
     assert median.genes[0] == pytest.approx(runs[1]["best_genes"]["a"])  # a: u = 0.6
     assert median.genes[1] == pytest.approx(runs[2]["best_genes"]["b"])  # the rest: u = 0.4

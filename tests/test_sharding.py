@@ -22,8 +22,9 @@ GENERATION = textwrap.dedent("""
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
     # the fitness (and so selection) is not all floor. One device walks the generation with
     # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
-    # robots), four devices walk it whole and compacted: the same generation, and the same genes
-    # asked after it (selection has run).
+    # robots); four devices walk it with the same ladder, whose buckets are whole shares, so no
+    # robot is dropped there (a whole walk on a mesh without segments is the two-process test's):
+    # the same generation, and the same genes asked after it (selection has run).
     settings = {**evolution.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -32,12 +33,11 @@ GENERATION = textwrap.dedent("""
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
     out = {}
-    for key, n, compaction in (("1", 1, obj.compaction(1.0)), ("4", 4, None),
-                               ("4 compacted", 4, obj.compaction(1.0))):
+    for key, n in (("1", 1), ("4", 4)):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
         genes, inds = ask(jax.random.key(10), state, ev.individuals(state.population, 3.0))
-        m, overflow = ev.walk(inds, compaction)
+        m, overflow = ev.walk(inds, obj.compaction(1.0))
         s, r = tell(state, genes, m, overflow, jax.numpy.float32(3.0))
         asked, _ = ask(jax.random.key(11), s, ev.individuals(s.population, 3.0))
         out[key] = {"fitness": np.asarray(r.fitness).tolist(),
@@ -60,28 +60,26 @@ def cpu_env(devices: int) -> dict:
                          "--xla_backend_optimization_level=0"}
 
 
-def test_one_device_and_four_devices_whole_or_compacted_give_the_same_generation():
+def test_one_device_and_four_devices_compacted_give_the_same_generation():
     """Sharding changes no result, nor does survivor compaction on MJX-JAX beyond the rounding
     of another batch composition (float32 sums vectorised over 6 and 3 robots)."""
     done = subprocess.run([sys.executable, "-c", GENERATION], env=cpu_env(4), capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     out = json.loads(done.stdout)
-    one, four, four_c = out["1"], out["4"], out["4 compacted"]
-    assert (one["mesh"], four["mesh"], four_c["mesh"]) == (1, 4, 4)
-    assert four["chunk"] == four_c["chunk"] == 2  # each device walked its own share
+    one, four = out["1"], out["4"]
+    assert (one["mesh"], four["mesh"]) == (1, 4)
+    assert four["chunk"] == 2  # each device walked its own share
     assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
-    assert one["reason"] == four["reason"] == four_c["reason"]
+    assert one["reason"] == four["reason"]
     assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
-    for other in (four, four_c):
-        np.testing.assert_allclose(other["fitness"], one["fitness"], atol=1e-4)
-        np.testing.assert_allclose(other["asked"], one["asked"], atol=1e-6)
+    np.testing.assert_allclose(four["fitness"], one["fitness"], atol=1e-4)
+    np.testing.assert_allclose(four["asked"], one["asked"], atol=1e-6)
     assert np.abs(np.subtract(one["asked"], one["walked"])).max() > 1e-3  # a new generation
     fell = np.isfinite(four["fall_time"])
     assert fell.sum() == 3  # and fell at the same tick
-    for other in (one, four_c):
-        np.testing.assert_allclose(np.asarray(other["fall_time"])[fell],
-                                   np.asarray(four["fall_time"])[fell], atol=0.011)
+    np.testing.assert_allclose(np.asarray(one["fall_time"])[fell],
+                               np.asarray(four["fall_time"])[fell], atol=0.011)
 
 
 def free_port() -> int:

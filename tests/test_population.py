@@ -1,6 +1,5 @@
 """Batched population evaluation: a walk independent of its batch neighbours, divergence isolated, chunks, C MuJoCo batch."""
 
-import os
 import subprocess
 import sys
 import types
@@ -187,10 +186,7 @@ def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
             "r = ev.evaluate(g, 3.0); x = np.asarray(r.metrics.last_pos).reshape(10, 6, 3);"
             "print(ev.chunk_used, np.asarray(r.fitness).shape, float(np.abs(x - x[0]).max()),"
             " float(np.abs(x[0, 1:] - x[0, :1]).max()))")
-    # compiled with XLA's CPU optimisation off: the walk is compile-bound (test_sharding.py)
-    env = {**os.environ, "XLA_FLAGS": "--xla_backend_optimization_level=0"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=400,
-                         env=env)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=400)
     assert out.returncode == 0, out.stderr[-2000:]
     chunk, shape, spread, between = out.stdout.split()
     assert (int(chunk), shape) == (population.CPU_CHUNK, "(60,)")

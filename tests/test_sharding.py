@@ -20,11 +20,12 @@ GENERATION = textwrap.dedent("""
     from mjx_cpg import campaign, evolution, ga, objectives, population, rollout, tables
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
-    # the fitness (and so selection) is not all floor. One device walks the generation with
-    # survivor compaction (the three random gaits fall within 1 s, so the last second walks 3
-    # robots); four devices walk it with the same ladder, whose buckets are whole shares, so no
-    # robot is dropped there (a whole walk on a mesh without segments is the two-process test's):
-    # the same generation, and the same genes asked after it (selection has run).
+    # the fitness (and so selection) is not all floor. One device walks the generation whole;
+    # four devices walk it in segments with survivor compaction's ladder, gathering the
+    # walking robots onto the mesh at each boundary (its buckets are whole shares: 8, so the
+    # three random gaits that fall within 1 s stay in it): the same generation, and the same
+    # genes asked after it (selection has run). Compaction that drops robots is
+    # test_compaction.py's (MJX-Warp: the same segment walk with another physics call).
     settings = {**evolution.DEFAULTS, "population": 6, "duration": 2.0, "speed": [3.0]}
     obj = campaign.objective_of(settings)
     cfg = campaign.ga_config(settings, obj)
@@ -33,11 +34,11 @@ GENERATION = textwrap.dedent("""
     paper = np.array([tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0)], np.float32)
     state = dataclasses.replace(state, population=state.population.at[:3].set(paper))
     out = {}
-    for key, n in (("1", 1), ("4", 4)):
+    for key, n, compaction in (("1", 1, None), ("4", 4, obj.compaction(1.0))):
         ev = population.PopulationEvaluator(rollout.Scenario(duration=2.0), impl="jax",
                                             devices=jax.devices()[:n])
         genes, inds = ask(jax.random.key(10), state, ev.individuals(state.population, 3.0))
-        m, overflow = ev.walk(inds, obj.compaction(1.0))
+        m, overflow = ev.walk(inds, compaction)
         s, r = tell(state, genes, m, overflow, jax.numpy.float32(3.0))
         asked, _ = ask(jax.random.key(11), s, ev.individuals(s.population, 3.0))
         out[key] = {"fitness": np.asarray(r.fitness).tolist(),
@@ -45,24 +46,23 @@ GENERATION = textwrap.dedent("""
                   "fall_time": np.asarray(m.fall_time).tolist(),
                   "walked": np.asarray(genes).tolist(), "asked": np.asarray(asked).tolist(),
                   "simulated": ev.simulated_fraction,
-                  "mesh": 1 if ev.mesh is None else ev.mesh.size, "chunk": ev.chunk_used}
+                  "mesh": 1 if ev.mesh is None else ev.mesh.size, "chunk": ev.chunk_used,
+                  "segments": len(ev.segments)}
     json.dump(out, sys.stdout)
 """)
 
 
 def cpu_env(devices: int) -> dict:
-    """CPU devices; XLA's backend optimisation off, which makes these compile-bound walks
-    compile in two thirds of the time. Every case of a test compiles with the same flags, and
-    they compare within tolerances (at this level vectorised and single walks no longer round
-    alike, so the suite's bit-for-bit tests keep XLA's default)."""
+    """`devices` CPU devices, XLA's backend optimisation off as in the whole suite (conftest.py:
+    these walks are compile-bound)."""
     return {**os.environ, "JAX_PLATFORMS": "cpu",
             "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices} "
                          "--xla_backend_optimization_level=0"}
 
 
-def test_one_device_and_four_devices_compacted_give_the_same_generation():
-    """Sharding changes no result, nor does survivor compaction on MJX-JAX beyond the rounding
-    of another batch composition (float32 sums vectorised over 6 and 3 robots)."""
+def test_one_device_whole_and_four_devices_in_segments_give_the_same_generation():
+    """Sharding changes no result, nor does walking in compaction's segments on a mesh, beyond
+    the rounding of another batch composition (float32 sums vectorised over 6 and 2 robots)."""
     done = subprocess.run([sys.executable, "-c", GENERATION], env=cpu_env(4), capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -70,7 +70,8 @@ def test_one_device_and_four_devices_compacted_give_the_same_generation():
     one, four = out["1"], out["4"]
     assert (one["mesh"], four["mesh"]) == (1, 4)
     assert four["chunk"] == 2  # each device walked its own share
-    assert one["simulated"] == 0.75 and four["simulated"] == 1.0  # the fallen stopped after 1 s
+    assert one["segments"] == 0 and four["segments"] > 1  # whole, and in segments
+    assert one["simulated"] == four["simulated"] == 1.0  # nobody dropped
     assert one["reason"] == four["reason"]
     assert max(one["fitness"]) > -2.0  # some accepted walks: selection had something to do
     np.testing.assert_allclose(four["fitness"], one["fitness"], atol=1e-4)

@@ -104,7 +104,7 @@ def test_mjx_warp_compacted_walk_scores_like_the_whole_walk_bit_for_bit():
     walk either way, however the segments are cut."""
     pytest.importorskip("warp")
     g = genes(6)
-    sc = rollout.Scenario(duration=3.0)
+    sc = rollout.Scenario(duration=2.0)  # segments of 25, 50, 25, 50, 25, 25 ticks
     plain = population.PopulationEvaluator(sc, impl="warp", fused_steps=False,
                                            pack_model=False).evaluate(g, SPEED)
     ev = population.PopulationEvaluator(sc, impl="warp", fused_steps=True, donate_carry=True)

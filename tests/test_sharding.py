@@ -17,7 +17,12 @@ import pytest
 GENERATION = textwrap.dedent("""
     import dataclasses, json, sys
     import jax, numpy as np
+    import mjx_cpg
     from mjx_cpg import campaign, evolution, ga, objectives, population, rollout, tables
+
+    # programs compiled here are kept on disk (sys.argv[1]) for the reference run below, whose
+    # one-device walk is this one-device walk's program
+    jax.config.update("jax_compilation_cache_dir", sys.argv[1])
 
     # 6 robots on 4 devices: per-device shares 2, 2, 2 and 0 (padded). Paper gaits first so that
     # the fitness (and so selection) is not all floor. One device walks the generation whole;
@@ -48,7 +53,12 @@ GENERATION = textwrap.dedent("""
                   "simulated": ev.simulated_fraction,
                   "mesh": 1 if ev.mesh is None else ev.mesh.size, "chunk": ev.chunk_used,
                   "segments": len(ev.segments)}
-    json.dump(out, sys.stdout)
+    # the two-process test's reference: an evolve run on one of the four devices, whole walks
+    # (a distributed run walks every robot the whole time)
+    mjx_cpg.run_evolution([3.0], population=6, generations=2, duration=2.0, backend="jax",
+                          seed=5, video_seconds=0, out=sys.argv[2], devices=1, segment=0,
+                          quiet=True)
+    print(json.dumps(out))
 """)
 
 
@@ -60,13 +70,21 @@ def cpu_env(devices: int) -> dict:
                          "--xla_backend_optimization_level=0"}
 
 
-def test_one_device_whole_and_four_devices_in_segments_give_the_same_generation():
+@pytest.fixture(scope="module")
+def generation(tmp_path_factory):
+    """One process of four CPU devices: GENERATION's walks (their results) and the reference
+    run folder it wrote."""
+    tmp = tmp_path_factory.mktemp("generation")
+    done = subprocess.run([sys.executable, "-c", GENERATION, str(tmp / "cache"), str(tmp / "run")],
+                          env=cpu_env(4), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1]), tmp / "run"
+
+
+def test_one_device_whole_and_four_devices_in_segments_give_the_same_generation(generation):
     """Sharding changes no result, nor does walking in compaction's segments on a mesh, beyond
     the rounding of another batch composition (float32 sums vectorised over 6 and 2 robots)."""
-    done = subprocess.run([sys.executable, "-c", GENERATION], env=cpu_env(4), capture_output=True,
-                          text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    out = json.loads(done.stdout)
+    out = generation[0]
     one, four = out["1"], out["4"]
     assert (one["mesh"], four["mesh"]) == (1, 4)
     assert four["chunk"] == 2  # each device walked its own share
@@ -87,10 +105,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("localhost", 0))
         return s.getsockname()[1]
-
-
-ARGS = ["--speed", "3", "--population", "6", "--generations", "2", "--duration", "2",
-        "--backend", "jax", "--seed", "5", "--video-seconds", "0", "--quiet"]
 
 
 def evolve_distributed(tmp_path, extra: list[str], tag: str) -> list[pathlib.Path]:
@@ -120,17 +134,14 @@ def genes_of(folder) -> dict:
                               "best_fitness")}
 
 
-def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tmp_path):
-    # the reference: one process on one of its four devices
-    # (no compaction: a distributed run walks every robot the whole time)
-    single = subprocess.run([sys.executable, "-m", "mjx_cpg.evolve", *ARGS, "--out", "run",
-                             "--devices", "1", "--segment", "0"], cwd=tmp_path, env=cpu_env(4),
-                            capture_output=True, text=True, timeout=600)
-    assert single.returncode == 0, single.stderr[-3000:]
-    assert json.loads((tmp_path / "run" / "config.json").read_text())["devices"] == 1
-    reference = genes_of(tmp_path / "run")
-    log_ref = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
-    assert len(log_ref) == 2 and log_ref[0]["compile_s"] > 0  # MJX: one compiled generation
+def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(generation,
+                                                                              tmp_path):
+    # the reference: an evolve run in one process on one of its four devices (the fixture's)
+    single = generation[1]
+    assert json.loads((single / "config.json").read_text())["devices"] == 1
+    reference = genes_of(single)
+    log_ref = [json.loads(x) for x in (single / "log.jsonl").read_text().splitlines()]
+    assert len(log_ref) == 2 and log_ref[1]["compile_s"] == 0  # MJX: one compiled generation
     assert all(np.isfinite(r["best"]) for r in log_ref)
 
     # The run killed after its first generation (its second checkpoint, log line and results
@@ -139,7 +150,7 @@ def test_two_processes_give_the_table_of_one_device_and_only_process_0_writes(tm
     # process 0 writes. (A fresh two-process run was dropped for the suite's time: the resumed
     # one walks its second generation the same way.)
     killed = tmp_path / "killed"
-    shutil.copytree(tmp_path / "run", killed)
+    shutil.copytree(single, killed)
     for name in ("runs.jsonl", "table.json", "table.csv"):
         (killed / name).unlink()
     shutil.rmtree(killed / "checkpoints" / "v3_r0" / "2")

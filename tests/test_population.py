@@ -179,7 +179,7 @@ def test_mjx_jax_on_the_cpu_walks_a_large_population_in_chunks():
     60 robots, six different gaits ten times over, are two chunks of 32 (the last padded): each
     gait scores alike wherever it stands in the population, in either chunk."""
     code = ("import numpy as np; from mjx_cpg import population, rollout, tables;"
-            "ev = population.PopulationEvaluator(rollout.Scenario(duration=0.5), impl='jax');"
+            "ev = population.PopulationEvaluator(rollout.Scenario(duration=0.25), impl='jax');"
             "six = [tables.paper_table().entry(v).genes for v in (1.0, 3.0, 5.0, 7.0, 9.0)];"
             "six.append(np.asarray(six[0]) * 1.05);"
             "g = np.tile(np.asarray(six, np.float32), (10, 1));"

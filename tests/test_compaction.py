@@ -1,8 +1,9 @@
 """Survivor compaction: robots whose score is decided stop being walked, and every score is the
-one the whole walk gives (C MuJoCo: bit for bit). MJX-JAX (within batch composition's
-rounding): test_sharding.py, against the whole walk on four devices. MJX-Warp (shared contact
-buffers taken from each bucket's initial data): bit for bit on Warp's CPU device here, and on a
-GPU with benchmarks/generations.py --check."""
+one the whole walk gives (C MuJoCo: bit for bit). MJX-Warp (shared contact buffers taken from
+each bucket's initial data): bit for bit on Warp's CPU device here (its scores; its metrics
+within 1 ulp at the suite's XLA level), and on a GPU with benchmarks/generations.py --check.
+MJX-JAX walks the same segments with another physics call: on a four-device mesh in
+test_sharding.py."""
 
 import dataclasses
 

@@ -4,9 +4,10 @@
 #   MJX_CPG_COMMIT=<hash> bash benchmarks/gpu_closed_loop.sh BUDGET [RUN_DIR]
 # RUN_DIR (default runs/closed-loop-gpu; carry it in with the call) is resumed when it holds a
 # run, else started: `evolve --closed-loop` at 1 3 5 7 9 cm/s seeded from the shipped closed-loop
-# table's gaits and gains (SEEDS=TABLE for others), 40 generations with patience 40 (patience 4
-# stopped every run on its seeds: NOTES 44), no video (the GPU image has no OpenGL: the
-# check after a failed render aborted once). The evolve is stopped before BUDGET seconds (the
+# table's gaits and gains (SEEDS=TABLE for others; WORLDS="ITEM ..." for another world set, e.g.
+# "closed-loop workspace workspace workspace": NOTES 46), 40 generations with patience 40
+# (patience 4 stopped every run on its seeds: NOTES 44), no video (the GPU image has no OpenGL:
+# the check after a failed render aborted once). The evolve is stopped before BUDGET seconds (the
 # generation in flight is walked again on resume); the run folder comes back packed as
 # $OUT/run.tgz (checkpoints too: a later call carries it back in), the log summarised on stdout.
 BUDGET=${1:-560}; RUN=${2:-runs/closed-loop-gpu}
@@ -21,6 +22,7 @@ if [ -f "$RUN/config.json" ]; then
 else
   args=(--closed-loop --speed 1 3 5 7 9 --generations "${GENERATIONS:-40}"
         --patience "${PATIENCE:-40}" --video-seconds 0 --table "${SEEDS:-closed-loop}" --out "$RUN")
+  [ -n "${WORLDS:-}" ] && args+=(--worlds $WORLDS)
 fi
 echo "python -m mjx_cpg.evolve ${args[*]}"
 timeout $(( $(left) - 40 )) python3 -m mjx_cpg.evolve "${args[@]}" --quiet 2>&1 | grep -v Warning | tail -25

@@ -106,28 +106,25 @@ def test_the_shipped_protocol_table_walks_at_every_speed_in_c_mujoco():
     """`protocol` (built in): the GPU protocol's median-run table, with its provenance; each of
     its five gaits, walked together in C MuJoCo for 30 s, passes eq. (3) with both restrictions
     (>= 2.4) within 10 % of its speed, as `evaluate protocol --speed V` does."""
-    import jax
-
-    from mjx_cpg import controller, evolution, fitness, metrics, robot, rollout
+    from mjx_cpg import api, controller, evolution, fitness, metrics, rollout
 
     t = tables.load_table("protocol")
     assert t.speeds == tables.TABLE_IV_SPEEDS
-    doc = json.loads((pathlib.Path(tables.__file__).parent / "data" / "protocol.json").read_text())
-    assert doc["provenance"]["device"].startswith("NVIDIA") and doc["provenance"]["command"]
+    path = pathlib.Path(tables.__file__).parent / "data" / tables.BUILTIN["protocol"]
+    provenance = json.loads(path.read_text())["provenance"]
+    assert provenance["device"].startswith("NVIDIA") and provenance["command"]
     for e in t.entries:
         assert e.extra["runs"] == 50 and e.extra["runs_passed"] >= 1
-        paper = tables.paper_table().entry(e.speed_cm_s)
-        assert (e.K_f, e.xi) == (paper.K_f, paper.xi)  # Table IV's, as the protocol walks them
-    m = robot.load_model()
-    idx = robot.RobotIndex.resolve(m)
-    inds = controller.Individual.build(
-        np.asarray([e.genes for e in t.entries], np.float32),
-        np.asarray([e.xi for e in t.entries]), np.asarray([e.K_f for e in t.entries]))
-    acc, _ = rollout.walk_mujoco(m, idx, inds, rollout.Scenario(duration=30.0))
+        # Table IV's K_f and xi, as the protocol walks them
+        assert (e.K_f, e.xi) == tables.kf_xi_for_speed(e.speed_cm_s)
+    arr = lambda f: np.asarray([f(e) for e in t.entries], np.float32)  # noqa: E731
+    inds = controller.Individual.build(arr(lambda e: e.genes), arr(lambda e: e.xi),
+                                       arr(lambda e: e.K_f))
+    r = api.evaluator(rollout.Scenario(duration=30.0), "mujoco").evaluate(
+        inds, arr(lambda e: e.speed_cm_s))
+    velocity = np.asarray(metrics.derived(r.metrics, 30.0)["velocity_cm_s"])
     for k, e in enumerate(t.entries):
-        one = jax.tree.map(lambda a: np.asarray(a)[k], acc)
-        f, code, _ = fitness.score(one, e.speed_cm_s, 30.0)
-        v = float(metrics.derived(one, 30.0)["velocity_cm_s"])
-        assert evolution.walks({"check_reason_c_mujoco": fitness.REASONS[int(code)],
-                                "check_fitness_c_mujoco": float(f),
-                                "check_velocity_cm_s_c_mujoco": v}, e.speed_cm_s), (e.speed_cm_s, f, v)
+        check = {"check_reason_c_mujoco": fitness.REASONS[int(r.reason[k])],
+                 "check_fitness_c_mujoco": float(r.fitness[k]),
+                 "check_velocity_cm_s_c_mujoco": float(velocity[k])}
+        assert evolution.walks(check, e.speed_cm_s), (e.speed_cm_s, check)

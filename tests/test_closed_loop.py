@@ -233,7 +233,8 @@ def test_the_shipped_closed_loop_table_walks_flat_ground_at_every_speed():
     assert t.speeds == (1.0, 3.0, 5.0, 7.0, 9.0)
     gains = [feedback.entry_gains(e) for e in t.entries]
     for e, g in zip(t.entries, gains):
-        assert e.extra["closed_loop_search"]["cases"] == 28
+        search = e.extra["closed_loop_search"]
+        assert search["cases"] == len(scenarios.parse(search["worlds"], 4).cases)
         assert float(g.theta_ref) == pytest.approx(
             objectives.measured_lean(tuple(e.genes), e.xi, e.K_f), abs=1e-6)
     m = robot.load_model(imu=True)

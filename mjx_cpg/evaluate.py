@@ -122,7 +122,8 @@ def report(r: dict) -> str:
         f"  lowest torso height {r['min_torso_height_m']:8.3f} m",
         f"  max inclination     {r['max_torso_inclination_deg']:8.2f} deg",
         f"  max sustained lean  {r['max_posture_inclination_deg']:8.2f} deg  (moving average; "
-        f"the fitness rejects over {fitness.MAX_INCLINATION_DEG:g})",
+        f"the fitness rejects over {fitness.MAX_INCLINATION_DEG:g}), "
+        f"{r['max_posture_inclination_to_ground_deg']:.2f} to the ground's normal",
         f"  fell                {fell}",
         f"  fitness (eq. 3)     {r['fitness']:8.3f}  ("
         + ("accepted" if r["fitness_reason"] == "ok" else f"rejected: {r['fitness_reason']}")

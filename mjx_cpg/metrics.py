@@ -25,6 +25,9 @@ Definitions (the paper leaves them open; fitness.py explains how they are scored
 * torso inclination: the angle of the torso's z axis from vertical. `max_tilt` is its largest
   instantaneous value; `max_posture_tilt` is the largest value of its exponential moving average
   (time constant POSTURE_TAU_S), the sustained lean that the paper's 16-degree restriction is about.
+  The restriction reads it against gravity, as the robot's IMU does; `max_ground_posture_tilt`
+  is the same moving average of the angle to the ground's normal under the torso (on flat
+  ground the two agree; on a ramp or a slope they differ by its angle), reported beside it.
 * swing foot: a foot carrying under SUPPORT_FORCE_N in all. A swing sample is good when the sole
   (its centre) is at least SWING_CLEARANCE_M above the floor and the sole is within
   SWING_PARALLEL_DEG of level (the paper: "parallel to the floor and with the sole's height
@@ -66,6 +69,8 @@ class Metrics:
     max_tilt: jax.Array  # largest instantaneous torso inclination (rad)
     posture_tilt: jax.Array  # moving average of the inclination (rad)
     max_posture_tilt: jax.Array  # its largest value (rad)
+    ground_posture_tilt: jax.Array  # moving average of the inclination to the ground's normal
+    max_ground_posture_tilt: jax.Array  # its largest value (rad)
     fall_time: jax.Array  # first time a fall was seen (s), +inf if none
     diverged: jax.Array  # a non-finite state seen before any fall (a fall fixes the score)
     n: jax.Array  # samples seen
@@ -92,6 +97,11 @@ class Metrics:
 def torso_tilt(obs: Observation, gv: world.GroundView) -> jax.Array:
     """Angle between the torso's z axis and the vertical, against gravity (rad)."""
     return jnp.arccos(jnp.clip(obs.truth.torso_mat[:, 2] @ gv.up, -1.0, 1.0))
+
+
+def torso_ground_tilt(obs: Observation, gv: world.GroundView) -> jax.Array:
+    """Angle between the torso's z axis and the ground's normal under the torso (rad)."""
+    return jnp.arccos(jnp.clip(obs.truth.torso_mat[:, 2] @ gv.torso_normal, -1.0, 1.0))
 
 
 def torso_pitch(obs: Observation, gv: world.GroundView) -> jax.Array:
@@ -131,9 +141,10 @@ def init(obs: Observation, gv: world.GroundView, pushes: world.PushState) -> Met
     z = gv.torso_height
     zero = jnp.zeros((), z.dtype)
     count = jnp.zeros((), jnp.int32)
-    tilt = torso_tilt(obs, gv)
+    tilt, ground_tilt = torso_tilt(obs, gv), torso_ground_tilt(obs, gv)
     return Metrics(start_pos=pos, last_pos=pos, min_height=z, max_tilt=tilt,
-                   posture_tilt=tilt, max_posture_tilt=tilt,
+                   posture_tilt=tilt, max_posture_tilt=tilt, ground_posture_tilt=ground_tilt,
+                   max_ground_posture_tilt=ground_tilt,
                    fall_time=jnp.asarray(jnp.inf, z.dtype), diverged=jnp.asarray(False),
                    n=count, n_margin_ok=count, sum_margin=zero,
                    min_margin=jnp.asarray(jnp.inf, z.dtype), sum_sagittal_margin=zero,
@@ -157,6 +168,8 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
     smooth = m.smooth_xy + (dt / PATH_TAU_S) * (tr.torso_pos[:2] - m.smooth_xy)
     n_swing, n_good = swing_samples(obs, gv)
     posture = m.posture_tilt + (dt / POSTURE_TAU_S) * (tilt - m.posture_tilt)
+    ground = m.ground_posture_tilt + (dt / POSTURE_TAU_S) * (torso_ground_tilt(obs, gv)
+                                                             - m.ground_posture_tilt)
     leaning = finite & (t >= LEAN_FROM_S - 1e-6) & jnp.isinf(m.fall_time) & ~fell_now
 
     def keep(new, old):  # a non-finite sample leaves every running value as it was
@@ -169,6 +182,9 @@ def update(m: Metrics, obs: Observation, gv: world.GroundView, pushes: world.Pus
         max_tilt=keep(jnp.maximum(m.max_tilt, tilt), m.max_tilt),
         posture_tilt=keep(posture, m.posture_tilt),
         max_posture_tilt=keep(jnp.maximum(m.max_posture_tilt, posture), m.max_posture_tilt),
+        ground_posture_tilt=keep(ground, m.ground_posture_tilt),
+        max_ground_posture_tilt=keep(jnp.maximum(m.max_ground_posture_tilt, ground),
+                                     m.max_ground_posture_tilt),
         fall_time=jnp.where(jnp.isinf(m.fall_time) & fell_now, jnp.asarray(t, z.dtype),
                             m.fall_time),
         diverged=m.diverged | (~finite & jnp.isinf(m.fall_time)),
@@ -227,6 +243,7 @@ def derived(m: Metrics, duration: float) -> dict[str, jax.Array]:
         "min_torso_height_m": m.min_height,
         "max_torso_inclination_deg": jnp.rad2deg(m.max_tilt),
         "max_posture_inclination_deg": jnp.rad2deg(m.max_posture_tilt),
+        "max_posture_inclination_to_ground_deg": jnp.rad2deg(m.max_ground_posture_tilt),
         "zmp_margin_ok_fraction": m.n_margin_ok / n,
         "mean_zmp_margin_m": m.sum_margin / n,
         "min_zmp_margin_m": m.min_margin,

@@ -109,6 +109,7 @@ class GroundView:
     torso_height: jax.Array  # torso origin above the ground under it, along gravity (m)
     sole_height: jax.Array  # (2,) left, right sole centres above the ground under them (m)
     sole_level_cos: jax.Array  # (2,) cosine of each sole's angle to the ground under it
+    torso_normal: jax.Array  # (3,) the ground's normal under the torso
 
 
 def view(terrain: str, g: Ground, truth: Truth) -> GroundView:
@@ -122,7 +123,8 @@ def view(terrain: str, g: Ground, truth: Truth) -> GroundView:
     normals = jnp.stack([surface_normal(terrain, soles[i, 0], g.terrain_on) for i in range(2)])
     level = jnp.einsum("fi,fi->f", truth.sole_mat[:, :, 2], normals)
     return GroundView(up=up(g), torso_height=height(torso), sole_height=height(soles),
-                      sole_level_cos=level)
+                      sole_level_cos=level,
+                      torso_normal=surface_normal(terrain, torso[0], g.terrain_on))
 
 
 def parse_world(text: str) -> tuple[str, float]:

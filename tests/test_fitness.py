@@ -20,7 +20,8 @@ def walk(v_cm_s=5.0, drift_m=0.0, margin_ok=1.0, fell=False, lean_deg=10.0, swin
     return metrics.Metrics(
         start_pos=jnp.array([0.0, 0.0, 0.27]), last_pos=last, min_height=jnp.array(0.26),
         max_tilt=jnp.deg2rad(lean_deg + 2), posture_tilt=jnp.deg2rad(lean_deg),
-        max_posture_tilt=jnp.deg2rad(lean_deg),
+        max_posture_tilt=jnp.deg2rad(lean_deg), ground_posture_tilt=jnp.deg2rad(lean_deg),
+        max_ground_posture_tilt=jnp.deg2rad(lean_deg),
         fall_time=jnp.array(12.0 if fell else jnp.inf), diverged=jnp.array(nan),
         n=jnp.array(n), n_margin_ok=jnp.array(int(margin_ok * n)), sum_margin=jnp.array(0.02 * n),
         min_margin=jnp.array(0.005), sum_sagittal_margin=jnp.array(0.04 * n),

@@ -28,7 +28,8 @@ def test_standing_on_a_slope_weighs_the_same_and_leans_the_same_against_gravity(
     """The stand pose on a 10-degree ascent (rotated gravity), its ankles turned by the slope so
     that the body stands as it does on flat ground: the FSRs carry the weight (the normal load,
     weight x cos 10: friction carries the rest), and the inclination measured against gravity
-    is the flat ground's (against the slope's normal it would be 10 degrees off)."""
+    is the flat ground's; against the ground's normal (metrics.torso_ground_tilt) it is the same
+    on flat ground and 10 degrees off on the slope."""
     m = robot.load_model()
     idx = robot.RobotIndex.resolve(m)
     weight = m.body_subtreemass[1] * world.GRAVITY
@@ -41,12 +42,16 @@ def test_standing_on_a_slope_weighs_the_same_and_leans_the_same_against_gravity(
             d.ctrl[m.actuator(name).id] -= np.radians(slope)
         mujoco.mj_step(m, d, nstep=300)
         obs = robot.observe_data(idx, d)
-        tilt = metrics.torso_tilt(obs, world.view("flat", g, obs.truth))
-        out[slope] = (float(obs.sensors.fsr.sum()), float(np.degrees(tilt)))
+        gv = world.view("flat", g, obs.truth)
+        tilt, ground = metrics.torso_tilt(obs, gv), metrics.torso_ground_tilt(obs, gv)
+        out[slope] = (float(obs.sensors.fsr.sum()), float(np.degrees(tilt)),
+                      float(np.degrees(ground)))
         # 0.6 %: the load still sways by 0.25 % after 1.5 s; the full weight is 1.5 % off on
         # 10 degrees (1 / cos 10 - 1)
         assert out[slope][0] == pytest.approx(weight * np.cos(np.radians(slope)), rel=0.006)
     assert out[10.0][1] == pytest.approx(out[0.0][1], abs=1.0)
+    assert out[0.0][2] == pytest.approx(out[0.0][1], abs=1e-4)
+    assert abs(out[10.0][2] - 10.0) <= out[10.0][1] + 0.5, out
 
 
 def test_rotated_gravity_is_the_geometric_slope():

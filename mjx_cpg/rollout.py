@@ -92,7 +92,8 @@ def tick(ind: controller.Individual, st: State, obs, k, idx: RobotIndex, scenari
         cs, ctrl, trace = controller.tick(ind, st.controller, obs.sensors, t, idx,
                                           scenario.feedback, dt, scenario.ramp_s)
     with jax.named_scope("pushes"):
-        ps, force = world.push_step(ind.push, st.pushes, obs.truth, obs.sensors.fsr, t, dt)
+        ps, force = world.push_step(ind.push, st.pushes, obs.truth, obs.sensors.fsr, t, dt,
+                                    world.support_wait_s(ind.gait.k_f))
     return State(controller=cs, pushes=ps, metrics=acc), ctrl, force, trace
 
 

@@ -18,7 +18,9 @@ floor plane, pointing at `azimuth_deg` (0 = the torso's current heading, 90 = it
 `duration_s` from their onset, with a half-sine profile (peak `force_n`, impulse 2/pi force x
 duration) or a rectangular one. The onset is `start_s`, or with `at_support` the paper's event:
 the first tick after `start_s` in left single support with the right sole at its highest (from
-the true foot heights and the FSRs: the experimenter's view, never the controller's). The force
+the true foot heights and the FSRs: the experimenter's view, never the controller's), or, where
+that event has not come within `support_wait_s` (a gait whose swing foot never peaks in left
+single support), the tick at that deadline: no gait dodges its push. The force
 is held over each 10 ms tick at its value at the tick's midpoint; the impulse reported is the
 one applied (sum of force x tick). A robot carries K pushes (arrays of shape (K,)).
 """
@@ -259,12 +261,13 @@ def push_init(p: Push, truth: Truth) -> PushState:
                      right_z=jnp.stack([z, z]), impulse=jnp.zeros_like(p.force_n))
 
 
-def support_wait_s(k_f) -> float:
+def support_wait_s(k_f):
     """The longest wait for the support event after its start time: one CPG period (the event
-    comes once a gait cycle), with a 30 % margin."""
+    comes once a gait cycle), with a 30 % margin; the push comes at this deadline if the event
+    has not. A float for a float K_f, an array for an array."""
     from mjx_cpg.standalone import PERIOD_KF1
 
-    return 1.3 * PERIOD_KF1 * float(k_f)
+    return 1.3 * PERIOD_KF1 * k_f
 
 
 def push_end_s(p: Push, k_f) -> float:
@@ -292,9 +295,10 @@ def push_magnitude(p: Push, onset, t) -> jax.Array:
     return jnp.where(inside, p.force_n * shape, 0.0)
 
 
-def push_step(p: Push, st: PushState, truth: Truth, fsr: jax.Array, t, dt: float):
-    """The pushes over the tick [t, t + dt): (new PushState, world-frame head force (3,))."""
-    event = support_event(st, truth, fsr)
+def push_step(p: Push, st: PushState, truth: Truth, fsr: jax.Array, t, dt: float, wait_s):
+    """The pushes over the tick [t, t + dt): (new PushState, world-frame head force (3,)).
+    wait_s: support_wait_s of the robot's gait (the awaited event's deadline after start_s)."""
+    event = support_event(st, truth, fsr) | (t >= p.start_s + wait_s - 1e-6)
     onset = jnp.where(jnp.isinf(st.onset) & (t >= p.start_s) & event, t, st.onset)
     mag = push_magnitude(p, onset, t + dt / 2)  # (K,)
     heading = jnp.arctan2(truth.torso_mat[1, 0], truth.torso_mat[0, 0])

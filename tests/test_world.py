@@ -182,6 +182,30 @@ def test_support_push_comes_in_left_single_support_with_the_right_foot_up():
     assert np.argmax(z) in (28, 29, 30)  # the right sole's highest point, within a tick
 
 
+def test_a_support_push_whose_event_never_comes_comes_at_the_deadline():
+    """A robot standing in double support never meets the paper's event; its push comes at
+    start_s + support_wait_s instead of never (a gait cannot dodge its push), and a timed push
+    is not moved."""
+    m = robot.load_model()
+    idx = robot.RobotIndex.resolve(m)
+    d = robot.stand_data(m, idx)
+    mujoco.mj_step(m, d, nstep=100)
+    obs = robot.observe_data(idx, d)
+    assert float(obs.sensors.fsr.sum()) > 40.0  # standing on both feet
+    wait = world.support_wait_s(PAPER5.K_f)
+    p = world.pushes(world.push(25.0, 0.1, 90.0, 3.0, at_support=True),
+                     world.push(25.0, 0.1, 90.0, 5.0))
+    st = world.push_init(p, obs.truth)
+    for t in (2.0, 3.0, 3.0 + wait - 0.01):
+        st, force = world.push_step(p, st, obs.truth, obs.sensors.fsr, t, 0.01, wait)
+        assert np.isinf(float(st.onset[0])) and not np.any(np.asarray(force)), t
+    t = 3.0 + wait
+    st, _ = world.push_step(p, st, obs.truth, obs.sensors.fsr, t, 0.01, wait)
+    assert float(st.onset[0]) == pytest.approx(t) and float(st.onset[1]) == 5.0
+    _, force = world.push_step(p, st, obs.truth, obs.sensors.fsr, t + 0.045, 0.01, wait)
+    assert float(np.linalg.norm(force)) == pytest.approx(25.0, rel=1e-4)  # the peak, mid-tick
+
+
 def test_workspace_surface_height_is_the_built_terrain():
     m = robot.load_model(terrain="workspace")
     d = mujoco.MjData(m)

@@ -4,8 +4,10 @@
 # and .whl-warp-gpu/{1,2}: warp-lang's wheel unpacked less warp/bin/warp-clang.so (Warp's CPU
 # backend, unused on a GPU), packed with xz -9e (about 82 MB, 5 minutes on 2 cores) and split
 # at 48 MiB. Call 1 carries .whl-warp-gpu/1 and runs `mkdir -p /root/wst && cp
-# .whl-warp-gpu/*/* /root/wst/`; call 2, back to back, carries .whl-warp-gpu/2 and .whl-min and
-# runs `source benchmarks/gpu_env.sh && ...`. Usage, from the project root:
+# .whl-warp-gpu/*/* /root/wst/`; call 2, back to back, carries .whl-warp-gpu/2 and runs `cp
+# .whl-warp-gpu/2/* /root/wst/`; call 3 carries .whl-min and runs `source benchmarks/gpu_env.sh
+# && ...` (the tracked tree, 16 MB, and both together pass the 64 MiB a call; the machine goes
+# back after 30 s idle, so the calls follow each other at once). Usage, from the project root:
 #   ../shared/gpu/wheels.sh && bash benchmarks/gpu_stage.sh
 # MUJOCO_VERSION=X.Y.Z stages that release of mujoco, mujoco-core and mujoco-mjx (downloaded for
 # the GPU image's Python 3.12) in place of wheels.sh's, e.g. the newest one `pip install` takes.

@@ -348,8 +348,9 @@ def workspace(ctx: Context) -> dict:
                           "gains_source": result["gains_source"],
                           "max_sustained_lean_deg": (None if fell is not None else round(
                               result["max_posture_inclination_deg"], 2)),
-                          "max_sustained_lean_to_ground_deg": (None if fell is not None else round(
-                              result["max_posture_inclination_to_ground_deg"], 2)),
+                          "max_sustained_lean_to_ground_deg": (
+                              None if fell is not None
+                              else round(result["max_posture_inclination_to_ground_deg"], 2)),
                           "farthest_x_m": round(float(result["farthest_x_m"]), 3),
                           "time_to_cross_s": (round(float(beyond[0]), 2)
                                               if crossed and len(beyond) else None)}

@@ -69,7 +69,7 @@ class Metrics:
     max_tilt: jax.Array  # largest instantaneous torso inclination (rad)
     posture_tilt: jax.Array  # moving average of the inclination (rad)
     max_posture_tilt: jax.Array  # its largest value (rad)
-    ground_posture_tilt: jax.Array  # moving average of the inclination to the ground's normal
+    ground_posture_tilt: jax.Array  # moving average of the inclination to the ground's normal (rad)
     max_ground_posture_tilt: jax.Array  # its largest value (rad)
     fall_time: jax.Array  # first time a fall was seen (s), +inf if none
     diverged: jax.Array  # a non-finite state seen before any fall (a fall fixes the score)

@@ -45,7 +45,8 @@ def parser() -> argparse.ArgumentParser:
                         "(the direction it points in the floor plane: 0 = the robot's forward, "
                         "90 = its left, -90 = its right), WHEN "
                         "(seconds, or 'support': the paper's event, left single support with the "
-                        "right foot highest, after 10 s); half-sine, or add ',rectangular'. "
+                        "right foot highest, after 10 s, or 1.3 CPG periods later if it has not "
+                        "come); half-sine, or add ',rectangular'. "
                         "'paper': the paper's experiment (25 N, 0.1 s, to the left, at the event). "
                         "Repeatable")
     p.add_argument("--feedback", default="none", metavar="LIST",

@@ -9,8 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_cpg import (cli, controller, evolution, evolve, feedback, gait, metrics, objectives, robot,
+from mjx_cpg import (cli, controller, evolution, evolve, feedback, gait, objectives, robot,
                      rollout, scenarios, tables)
+
+from table_checks import c_mujoco_checks
 
 SMALL_SET = ["flat", "slope:6", "push:20,0.1,90,1.5"]
 
@@ -237,20 +239,8 @@ def test_the_shipped_closed_loop_table_walks_flat_ground_at_every_speed():
         assert search["cases"] == len(scenarios.parse(search["worlds"], 4).cases)
         assert float(g.theta_ref) == pytest.approx(
             objectives.measured_lean(tuple(e.genes), e.xi, e.K_f), abs=1e-6)
-    m = robot.load_model(imu=True)
-    idx = robot.RobotIndex.resolve(m)
-    inds = controller.Individual.build(
-        np.asarray([e.genes for e in t.entries], np.float32), np.asarray([e.xi for e in t.entries]),
-        np.asarray([e.K_f for e in t.entries]),
-        gains=jax.tree.map(lambda *a: jnp.stack(a), *gains))
-    sc = rollout.Scenario(duration=30.0, feedback=feedback.Switches.parse("all"))
-    acc, _ = rollout.walk_mujoco(m, idx, inds, sc)
-    for k, e in enumerate(t.entries):
-        one = jax.tree.map(lambda a: np.asarray(a)[k], acc)
-        f, code, _ = objectives.fitness.score(one, e.speed_cm_s, 30.0)
-        v = metrics.derived(one, 30.0)["velocity_cm_s"]
-        assert float(f) >= 2.4 and objectives.fitness.REASONS[int(code)] == "ok", e.speed_cm_s
-        assert abs(float(v) - e.speed_cm_s) <= 0.1 * e.speed_cm_s, (e.speed_cm_s, float(v))
+    for e, check in zip(t.entries, c_mujoco_checks(t, closed_loop=True)):
+        assert evolution.walks(check, e.speed_cm_s), (e.speed_cm_s, check)
 
 
 def test_the_held_out_cases_are_none_of_the_searched_ones():

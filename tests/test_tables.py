@@ -3,7 +3,6 @@
 import json
 import pathlib
 
-import numpy as np
 import pytest
 
 from mjx_cpg import tables
@@ -106,7 +105,8 @@ def test_the_shipped_protocol_table_walks_at_every_speed_in_c_mujoco():
     """`protocol` (built in): the GPU protocol's median-run table, with its provenance; each of
     its five gaits, walked together in C MuJoCo for 30 s, passes eq. (3) with both restrictions
     (>= 2.4) within 10 % of its speed, as `evaluate protocol --speed V` does."""
-    from mjx_cpg import api, controller, evolution, fitness, metrics, rollout
+    from mjx_cpg import evolution
+    from table_checks import c_mujoco_checks
 
     t = tables.load_table("protocol")
     assert t.speeds == tables.TABLE_IV_SPEEDS
@@ -117,14 +117,5 @@ def test_the_shipped_protocol_table_walks_at_every_speed_in_c_mujoco():
         assert e.extra["runs"] == 50 and e.extra["runs_passed"] >= 1
         # Table IV's K_f and xi, as the protocol walks them
         assert (e.K_f, e.xi) == tables.kf_xi_for_speed(e.speed_cm_s)
-    arr = lambda f: np.asarray([f(e) for e in t.entries], np.float32)  # noqa: E731
-    inds = controller.Individual.build(arr(lambda e: e.genes), arr(lambda e: e.xi),
-                                       arr(lambda e: e.K_f))
-    r = api.evaluator(rollout.Scenario(duration=30.0), "mujoco").evaluate(
-        inds, arr(lambda e: e.speed_cm_s))
-    velocity = np.asarray(metrics.derived(r.metrics, 30.0)["velocity_cm_s"])
-    for k, e in enumerate(t.entries):
-        check = {"check_reason_c_mujoco": fitness.REASONS[int(r.reason[k])],
-                 "check_fitness_c_mujoco": float(r.fitness[k]),
-                 "check_velocity_cm_s_c_mujoco": float(velocity[k])}
+    for e, check in zip(t.entries, c_mujoco_checks(t)):
         assert evolution.walks(check, e.speed_cm_s), (e.speed_cm_s, check)

@@ -10,9 +10,22 @@
 
 import json
 import pathlib
+import re
 import sys
 
 PAPER_PUSH_N = 25.0
+SEARCHED_SLOPE_DEG = 12  # scenarios.CLOSED_LOOP_ITEMS' steepest
+
+
+def inside_search(controller: dict, n_held_out: int) -> tuple[int, int]:
+    """(survived, cases) of the held-out walks (the report's last n_held_out) less the slopes
+    steeper than the search's steepest (SEARCHED_SLOPE_DEG): the cases between the searched
+    values, as issue 42 defines held out; the steeper ones are the slope sweep's."""
+    w = controller["walks"]
+    kept = [fell for case, fell in zip(w["case"][-n_held_out:], w["fell"][-n_held_out:])
+            if not ((m := re.fullmatch(r"slope ([-+]?\d+) deg", case))
+                    and abs(int(m.group(1))) > SEARCHED_SLOPE_DEG)]
+    return kept.count(False), len(kept)
 
 
 def row(folder: pathlib.Path, v: int) -> str:
@@ -39,12 +52,14 @@ def row(folder: pathlib.Path, v: int) -> str:
     body = f"{sum(b['survived'] for b in bodies)}/{sum(b['cases'] for b in bodies)}"
     (sc, n_s), (so, _) = share(cs, "closed-loop"), share(os_, "closed-loop")
     (hc, n_h), (ho, _) = share(cs, "held-out"), share(os_, "held-out")
+    inside = (inside_search(closed, n_h), inside_search(open_, n_h))
     allc = closed["walks"]["fell"].count(False)
     allo = open_["walks"]["fell"].count(False)
     return (f"| {v} | {flat['velocity_cm_s']:.2f}, {flat['fitness']:.3f} ({flat['fitness_reason']})"
             f" | {len(walked)} (contiguous {cs['steepest_descent_deg']:+d}..{cs['steepest_ascent_deg']:+d};"
             f" open {os_['steepest_descent_deg']:+d}..{os_['steepest_ascent_deg']:+d}) | {ws_text} | "
             f"{'/'.join(paper)} | {impulses} | {body} | {sc} / {so} of {n_s} | {hc} / {ho} of {n_h}"
+            f" | {inside[0][0]} / {inside[1][0]} of {inside[0][1]}"
             f" | {allc} / {allo} of {len(closed['walks']['fell'])} |")
 
 
@@ -53,8 +68,9 @@ def main(folder: str) -> None:
     print("| speed | flat check (cm/s, fitness) | slopes walked 30 s (of -10..+10: 21) | "
           "workspace 60 s | paper's push survived (front/left/back/right) | largest push "
           "impulse, closed vs open (N s) | bodies survived | search worlds, closed / open | "
-          "held out, closed / open | report cases, closed / open |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "held out, closed / open | held out less the slopes beyond the searched +/-12 deg, "
+          "closed / open | report cases, closed / open |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for v in (1, 3, 5, 7, 9):
         print(row(f, v))
 

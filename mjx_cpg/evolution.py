@@ -19,15 +19,15 @@ from mjx_cpg.runfolder import SCHEMA, RunFolder
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
                "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
-               "worlds", "feedback", "patience", "segment", "batch_robots")
+               "worlds", "feedback", "patience", "segment", "batch_robots", "onset_jitter")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
             "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
             "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
-            "batch_robots": 240_000}
+            "batch_robots": 240_000, "onset_jitter": 0.0}
 PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
 OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", "feedback",
-                                           "patience", "batch_robots")},
+                                           "patience", "batch_robots", "onset_jitter")},
               "segment": 0.0}  # what a run folder from before these options walked with
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
@@ -45,9 +45,9 @@ def settings(given: dict) -> dict:
     """A run's settings: `given` (RUN_OPTIONS names) over DEFAULTS and the search kind's
     SEARCH_DEFAULTS, checked (cli.UserError / TableError: one line)."""
     s = {**DEFAULTS, **given}
-    unused = [k for k in ("table", "worlds", "feedback") if k in given]
+    unused = [k for k in ("table", "worlds", "feedback", "onset_jitter") if k in given]
     if s["evolve"] == "gait" and unused:
-        names = ", ".join("--" + k for k in unused)
+        names = ", ".join("--" + k.replace("_", "-") for k in unused)
         raise cli.UserError(f"{names}: for --evolve feedback or closed-loop only")
     if s["evolve"] not in ("gait", *SEARCHES):
         raise cli.UserError(f"evolve must be one of gait, {', '.join(SEARCHES)}")
@@ -102,6 +102,8 @@ def check_feedback_settings(s: dict) -> None:
     from mjx_cpg import feedback, robot, scenarios, world
 
     table = tables.load_table(s["table"])  # TableError: one line
+    if not (math.isfinite(s["onset_jitter"]) and s["onset_jitter"] >= 0):
+        raise cli.UserError(f"--onset-jitter must be 0 s or more, got {s['onset_jitter']:g}")
     for v in s["speed"]:
         if s["evolve"] == "closed-loop":  # its gaits walk Table IV's K_f and xi
             tables.kf_xi_for_speed(v, bool(s["extrapolate"]))  # TableError if out of range
@@ -124,7 +126,7 @@ def check_feedback_settings(s: dict) -> None:
         k_f = (tables.kf_xi_for_speed(v, bool(s["extrapolate"]))[0]
                if s["evolve"] == "closed-loop" else table.entry(v).K_f)  # what is walked
         for case in cases:
-            end = world.push_end_s(case.push, k_f)
+            end = world.push_end_s(case.push, k_f) + s["onset_jitter"]
             if end >= s["duration"]:
                 raise cli.UserError(f"--duration {s['duration']:g} s ends before the push of "
                                     f"world '{case.name}' can be over ({end:.2f} s for the "

@@ -124,6 +124,12 @@ def parser() -> argparse.ArgumentParser:
                         "friction 0.6-1.2), search (the feedback search's default: 34 cases of "
                         "all of these), closed-loop (the closed-loop search's default: 28 "
                         "cases; it needs flat) or quick (6 cases, CPU-sized)")
+    f.add_argument("--onset-jitter", type=float, metavar="S",
+                   help="each generation, move every timed push of --worlds (not one at the "
+                        "paper's event) by a draw uniform within +/- S seconds, one per world "
+                        "and the same for the whole population, so that the search walks its "
+                        "pushes at other gait phases from generation to generation (default 0: "
+                        "the worlds as given)")
     f.add_argument("--feedback", metavar="LIST",
                    help="controllers that run: 'all' (default) or a comma-separated list of "
                         "posture, stepping, stride, turn, reset")

@@ -125,6 +125,18 @@ class Feedback(Gait):
         n = min(2, state.population.shape[0])
         return dataclasses.replace(state, population=state.population.at[:n].set(start[:n]))
 
+    def jittered(self, template: controller.Individual, key) -> controller.Individual:
+        """The template with every timed push's onset (not a push at the paper's event) moved
+        by one draw per case, uniform within +/- onset_jitter s and the same for every genome:
+        each generation walks the set's pushes at other gait phases, common to the population,
+        so that selection compares genomes on the same worlds."""
+        j, p = float(self.s["onset_jitter"]), template.push
+        shift = jax.random.uniform(key, (self.cases,), minval=-j, maxval=j)
+        per_robot = jnp.tile(shift, p.start_s.shape[0] // self.cases)[:, None]
+        timed = (p.at_support < 0.5) & (p.force_n > 0)
+        start = jnp.where(timed, jnp.maximum(p.start_s + per_robot, 0.0), p.start_s)
+        return dataclasses.replace(template, push=dataclasses.replace(p, start_s=start))
+
     def individuals(self, template: controller.Individual, genes) -> controller.Individual:
         g = feedback.gains_from_genes(genes)
         return template.with_gains(jax.tree.map(lambda a: jnp.repeat(a, self.cases, 0), g))
@@ -257,11 +269,14 @@ def steps(obj: Gait, cfg: ga.GAConfig):
     ask(rng, state, template) -> (genes, individuals to walk); tell(state, genes, metrics,
     overflow, speed) -> (state, Scores). A generation is ask -> PopulationEvaluator.walk ->
     tell, on every backend; several GA runs walk their individuals in one call between."""
-    key = (obj.name, obj.cases, getattr(obj, "flat", None), obj.s["duration"], cfg)  # all
-    #                                                           the steps read of obj
+    jitter = float(obj.s.get("onset_jitter", 0.0))
+    key = (obj.name, obj.cases, getattr(obj, "flat", None), obj.s["duration"], jitter, cfg)
+    #                                                           (all the steps read of obj)
     if key not in _STEPS:
         def ask(rng, state, template):
             genes = ga.ask(rng, state, cfg)
+            if jitter:  # its own stream: the GA's draws are those of a run without it
+                template = obj.jittered(template, jax.random.fold_in(rng, 1))
             return genes, obj.individuals(template, genes)
 
         def tell(state, genes, m, overflow, speed):

@@ -210,7 +210,37 @@ def test_the_closed_loop_search_improves_and_writes_gait_and_gains(tmp_path, cap
     assert len(err) == 1 and "no longer the one it was started with" in err[0], err
 
 
+def test_onset_jitter_moves_each_timed_push_alike_for_the_whole_population():
+    """--onset-jitter S: each generation's key moves every timed push by one draw per world
+    within +/- S s, the same for every genome; pushes at the paper's event, worlds without a
+    push and the GA's own draws stay as they are; another generation, another draw."""
+    nbody = robot.load_model().nbody
+    worlds = ["flat", "push:25,0.1,90,1.5", "push:25,0.1,0,support", "push:20,0.1,180,2.0"]
+    plain = objectives.ClosedLoop(settings(worlds=worlds), nbody)
+    moved = objectives.ClosedLoop(settings(worlds=worlds, onset_jitter=0.3), nbody)
+    cfg = evolution.ga_config(settings(population=5), plain)
+    state = objectives.ga.init(jax.random.key(0), cfg)
+    template = plain.template(None, state, 5.0)
+    given = np.asarray(template.push.start_s)[:, 0].reshape(5, 4)
+    ask0, ask = objectives.steps(plain, cfg)[0], objectives.steps(moved, cfg)[0]
+    starts = []
+    for generation in (1, 2):
+        key = jax.random.fold_in(jax.random.key(1), generation)
+        genes0, inds0 = ask0(key, state, template)
+        genes, inds = ask(key, state, template)
+        np.testing.assert_array_equal(genes, genes0)
+        np.testing.assert_array_equal(np.asarray(inds0.push.start_s)[:, 0].reshape(5, 4), given)
+        start = np.asarray(inds.push.start_s)[:, 0].reshape(5, 4)
+        assert (start == start[0]).all()  # one draw per world for every genome
+        np.testing.assert_array_equal(start[:, [0, 2]], given[:, [0, 2]])
+        shift = start[0, [1, 3]] - given[0, [1, 3]]
+        assert (np.abs(shift) <= 0.3 + 1e-6).all() and (np.abs(shift) > 1e-4).all()
+        starts.append(start[0])
+    assert not np.allclose(starts[0], starts[1])
+
+
 @pytest.mark.parametrize("args, message", [
+    (["--onset-jitter", "-0.2"], "--onset-jitter must be 0 s or more"),
     (["--worlds", "moon"], "unknown world 'moon'"),
     (["--worlds"], "the scenario set is empty"),
     (["--worlds", "slope:5", "workspace"], "needs the flat world and at least one other"),

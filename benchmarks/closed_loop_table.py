@@ -43,6 +43,7 @@ def main(argv=None) -> int:
         copy = pathlib.Path(tmp) / "run"
         shutil.copytree(run, copy)
         config = json.loads((copy / "config.json").read_text())
+        planned = config["settings"]["generations"]
         config["settings"]["generations"], config["backend"] = walked, "mujoco"
         (copy / "config.json").write_text(json.dumps(config, indent=2))
         best = mjx_cpg.run_evolution(resume=str(copy), quiet=True).best_table
@@ -52,7 +53,7 @@ def main(argv=None) -> int:
         e.extra["closed_loop_search"].update(
             seeded_from=a.seeded_from, generations_walked=walked, device=config["device"],
             run=str(run), note=f"the calls' time limit cut the run after this many generations "
-                               f"(of {s['generations']}); resumable")
+                               f"(of {planned}); resumable")
         entries.append(e)
     source = (
         f"evolve --closed-loop --worlds {' '.join(s['worlds'])} on one {config['device']} "

@@ -15,7 +15,8 @@ if [ ! -f /tmp/site/.staged ]; then
       cat /root/wst/part1 /root/wst/part2 /root/wst/part3 > "/root/wst/$(cat /root/wst/NAME)"
     warp="/root/wst/$(cat /root/wst/NAME)"
   else  # a fresh machine (the one staged went back): nothing to install warp-lang from
-    echo "gpu_env.sh: warp-lang is not staged on this machine (/root/wst): carry .whl-warp-gpu/1, then .whl-warp-gpu/2, again" >&2
+    echo "gpu_env.sh: warp-lang is not staged on this machine (/root/wst): carry" \
+      ".whl-warp-gpu/1, then .whl-warp-gpu/2, again" >&2
     return 1
   fi
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \

@@ -126,7 +126,7 @@ def check_feedback_settings(s: dict) -> None:
         k_f = (tables.kf_xi_for_speed(v, bool(s["extrapolate"]))[0]
                if s["evolve"] == "closed-loop" else table.entry(v).K_f)  # what is walked
         for case in cases:
-            end = world.push_end_s(case.push, k_f) + s["onset_jitter"]
+            end = world.push_end_s(case.push, k_f, s["onset_jitter"])
             if end >= s["duration"]:
                 raise cli.UserError(f"--duration {s['duration']:g} s ends before the push of "
                                     f"world '{case.name}' can be over ({end:.2f} s for the "

@@ -237,6 +237,11 @@ def test_onset_jitter_moves_each_timed_push_alike_for_the_whole_population():
         assert (np.abs(shift) <= 0.3 + 1e-6).all() and (np.abs(shift) > 1e-4).all()
         starts.append(start[0])
     assert not np.allclose(starts[0], starts[1])
+    # the duration must hold a timed push moved S later; worlds without one take any S
+    evolution.settings(settings(worlds=["flat", "push:25,0.1,0,support"], duration=30.0,
+                                onset_jitter=40.0))
+    with pytest.raises(cli.UserError, match="ends before the push of world 'push 25,0.1,90,1.5'"):
+        evolution.settings(settings(worlds=worlds, duration=3.0, onset_jitter=1.5))
 
 
 @pytest.mark.parametrize("args, message", [

@@ -37,6 +37,11 @@ def main(argv=None) -> int:
     if not (run / "config.json").is_file() or not (run / "log.jsonl").is_file():
         print(f"error: {run} holds no run folder (config.json and log.jsonl)", file=sys.stderr)
         return 2
+    try:
+        old = tables.load_table(a.out) if a.speeds else None  # before the resume, not after
+    except tables.TableError as e:
+        print(f"error: --speeds merges into --out: {e}", file=sys.stderr)
+        return 2
     log = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
     walked = max(r["generation"] for r in log)
     with tempfile.TemporaryDirectory() as tmp:
@@ -66,7 +71,6 @@ def main(argv=None) -> int:
         if len(entries) != len(a.speeds):
             print(f"error: the run has no entry for some of {a.speeds}", file=sys.stderr)
             return 2
-        old = tables.load_table(a.out)
         new = {e.speed_cm_s for e in entries}
         kept = [e for e in old.entries if e.speed_cm_s not in new]
         source = (f"{', '.join(f'{e.speed_cm_s:g}' for e in kept)} cm/s: {old.source}; "

@@ -3,7 +3,7 @@
 # ../shared/gpu/wheels.sh fetched: .whl-min/ (the MuJoCo, MJX, glfw, PyOpenGL and trimesh wheels)
 # and .whl-warp-gpu/{1,2}: warp-lang's wheel unpacked less warp/bin/warp-clang.so (Warp's CPU
 # backend, unused on a GPU), packed with xz -9e (about 82 MB, 5 minutes on 2 cores) and split
-# at 40 MiB (each part with the tracked tree, 17 MB, must pass the 64 MiB a call). Call 1
+# at 40 MiB (each part with the tracked tree, 19 MB, must pass the 64 MiB a call). Call 1
 # carries .whl-warp-gpu/1 and runs `mkdir -p /root/wst && cp .whl-warp-gpu/*/* /root/wst/`;
 # call 2, back to back, carries .whl-warp-gpu/2 and runs `cp .whl-warp-gpu/2/* /root/wst/`;
 # call 3 carries .whl-min and runs `source benchmarks/gpu_env.sh && ...` (the machine goes

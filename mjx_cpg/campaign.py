@@ -173,6 +173,7 @@ class Campaign:
         if self.calibrator is not None:
             asked, leans = self.calibrate(group, asked)
             compile_s = self.calibrator.compile_s
+        onsets = [self.walked_onsets(inds) for _, inds in asked]
         inds = jax.tree.map(lambda *a: jnp.concatenate(a), *[a[1] for a in asked])
         acc, overflow = self.ev.walk(inds, self.compaction)
         walk = {"seconds": None, "compile_s": compile_s + self.ev.compile_s,
@@ -185,8 +186,8 @@ class Campaign:
             told.append(scores)
         jax.block_until_ready([r.state for r in group])
         walk["seconds"] = time.perf_counter() - t0
-        for run, scores, lean in zip(group, told, leans):
-            record = self.log_record(run, scores, walk, lean)
+        for run, scores, lean, onset in zip(group, told, leans, onsets):
+            record = self.log_record(run, scores, walk, lean, onset)
             self.folder.append_line("log.jsonl", record)
             run.checkpoints.save(run.state)
             bar.set_postfix_str(f"best {record['best_so_far']:.3f} ({run.speed:g} cm/s), "
@@ -219,7 +220,16 @@ class Campaign:
         self.folder.append_line("runs.jsonl", out)
         return out
 
-    def log_record(self, run: GARun, scores, walk: dict, lean=None) -> dict:
+    def walked_onsets(self, inds) -> dict | None:
+        """Under --onset-jitter, the onset each timed push of the set was walked at this
+        generation (one for the whole population: its first genome's), by case name."""
+        if not self.s["onset_jitter"]:
+            return None
+        start = np.asarray(inds.push.start_s)[:self.obj.cases, 0]
+        return {c.name: float(t) for c, t in zip(self.obj.set.cases, start)
+                if float(c.push.force_n[0]) > 0 and float(c.push.at_support[0]) < 0.5}
+
+    def log_record(self, run: GARun, scores, walk: dict, lean=None, onsets=None) -> dict:
         from mjx_cpg import metrics
 
         f = np.asarray(scores.fitness)
@@ -243,6 +253,7 @@ class Campaign:
                                       map(float, np.asarray(state.population)[i]))),
             "reasons": {name: int(n) for name, n in zip(fitness.REASONS, reasons)},
             **({} if lean is None else {"theta_ref_of_best": float(lean[i])}),
+            **({} if onsets is None else {"push_onsets_s": onsets}),
             **walk,
             "robot_seconds_per_second": (walk["runs_together"] * self.robots
                                          * self.s["duration"] / walked),

@@ -244,6 +244,22 @@ def test_onset_jitter_moves_each_timed_push_alike_for_the_whole_population():
         evolution.settings(settings(worlds=worlds, duration=3.0, onset_jitter=1.5))
 
 
+def test_the_log_names_the_onsets_each_generation_walked_under_onset_jitter(tmp_path):
+    """`evolve --closed-loop --onset-jitter 0.4` in C MuJoCo: each log line has the onset the
+    generation walked each timed push at (within 0.4 s of the given one, another each
+    generation); the flat world has none."""
+    out = tmp_path / "run"
+    assert evolve.main(["--closed-loop", "--speed", "5", "--population", "4", "--generations",
+                        "2", "--duration", "3", "--worlds", *SMALL_SET, "--onset-jitter", "0.4",
+                        "--backend", "mujoco", "--video-seconds", "0", "--quiet",
+                        "--out", str(out)]) == 0
+    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    onsets = [r["push_onsets_s"] for r in log]
+    assert [set(o) for o in onsets] == [{"push 20,0.1,90,1.5"}] * 2
+    walked = [o["push 20,0.1,90,1.5"] for o in onsets]
+    assert all(abs(t - 1.5) <= 0.4 + 1e-6 for t in walked) and walked[0] != walked[1]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--onset-jitter", "-0.2"], "--onset-jitter must be 0 s or more"),
     (["--worlds", "moon"], "unknown world 'moon'"),

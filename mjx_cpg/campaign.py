@@ -296,7 +296,7 @@ class Campaign:
         from mjx_cpg import plots
 
         plots.plot_fitness(self.folder.read_lines("log.jsonl"), self.s["threshold"],
-                           self.folder.path / "fitness.png")
+                           self.folder.path / "fitness.png", self.obj.best_possible)
 
 
 def table_entry(speed: float, runs: list[dict], s: dict, obj, how: str = "median",

@@ -52,6 +52,7 @@ class Scores:
 
 class Gait:
     name = "gait"
+    best_possible = 3.0  # eq. (3)
     gene_names = gait.GENES
 
     def __init__(self, settings: dict, terrain: str, slope: float):
@@ -90,6 +91,7 @@ class Gait:
 
 class Feedback(Gait):
     name = "feedback"
+    best_possible = 4.0  # fitness.robust_score
     gene_names = feedback.GAIN_GENE_NAMES
 
     def __init__(self, settings: dict, nbody: int):
@@ -181,6 +183,7 @@ def measured_lean(genes: tuple[float, ...], xi: float, k_f: float) -> float:
 
 class ClosedLoop(Feedback):
     name = "closed-loop"
+    best_possible = 5.0  # fitness.closed_loop_score
     gain_genes = feedback.CLOSED_LOOP_GAIN_GENES
     gain_names = tuple(name for name, _, _ in gain_genes)
     gene_names = gait.GENES + gain_names

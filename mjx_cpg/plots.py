@@ -72,9 +72,10 @@ def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path, trac
     plt.close(fig)
 
 
-def plot_fitness(log: list[dict], threshold: float, path) -> None:
+def plot_fitness(log: list[dict], threshold: float, path, best_possible: float) -> None:
     """Best, median and mean fitness per generation, one panel per speed, one line style per GA
-    run (evolve's log.jsonl records), with the acceptance threshold."""
+    run (evolve's log.jsonl records), with the acceptance threshold; best_possible: the
+    objective's highest score (eq. (3): 3)."""
     speeds = sorted({r["speed_cm_s"] for r in log})
     if not speeds:
         return
@@ -94,7 +95,7 @@ def plot_fitness(log: list[dict], threshold: float, path) -> None:
         ax.set_title(f"{v:g} cm/s")
         ax.set_xlabel("generation")
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("fitness (max 3)")
+    axes[0][0].set_ylabel(f"fitness (max {best_possible:g})")
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

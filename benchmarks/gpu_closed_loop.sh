@@ -5,7 +5,8 @@
 # RUN_DIR (default runs/closed-loop-gpu; carry it in with the call) is resumed when it holds a
 # run, else started: `evolve --closed-loop` at 1 3 5 7 9 cm/s seeded from the shipped closed-loop
 # table's gaits and gains (SEEDS=TABLE for others; WORLDS="ITEM ..." for another world set, e.g.
-# "closed-loop workspace workspace workspace": NOTES 46; JITTER=S for --onset-jitter S), 40
+# "closed-loop workspace workspace workspace": NOTES 46; JITTER=S for --onset-jitter S; SPEEDS="3 5 7 9"
+# for fewer speeds; POPULATION=N for another population than evolve's 400), 40
 # generations with patience 40 (patience 4 stopped every run on its seeds: NOTES 44), no video
 # (the GPU image has no OpenGL: the check after a failed render aborted once). The evolve is
 # stopped before BUDGET seconds (the generation in flight is walked again on resume); the run
@@ -21,10 +22,11 @@ python3 -c "import sys, jax, mujoco, warp; print(sys.version.split()[0], 'jax', 
 if [ -f "$RUN/config.json" ]; then
   args=(--resume "$RUN")
 else
-  args=(--closed-loop --speed 1 3 5 7 9 --generations "${GENERATIONS:-40}"
+  args=(--closed-loop --speed ${SPEEDS:-1 3 5 7 9} --generations "${GENERATIONS:-40}"
         --patience "${PATIENCE:-40}" --video-seconds 0 --table "${SEEDS:-closed-loop}" --out "$RUN")
   [ -n "${WORLDS:-}" ] && args+=(--worlds $WORLDS)
   [ -n "${JITTER:-}" ] && args+=(--onset-jitter "$JITTER")
+  [ -n "${POPULATION:-}" ] && args+=(--population "$POPULATION")
 fi
 echo "python -m mjx_cpg.evolve ${args[*]}"
 timeout $(( $(left) - 40 )) python3 -m mjx_cpg.evolve "${args[@]}" --quiet 2>&1 | grep -v Warning | tail -25

@@ -1,7 +1,8 @@
 """A `closed-loop` table from a GPU closed-loop search's run folder that the device calls' time
 limit cut before its last generation: a copy of the folder is resumed on this CPU with its
-generation limit set to the generations it walked (and C MuJoCo as its backend), so that evolve
-itself ends each run where it stood, writes its tables and checks them in C MuJoCo; that best
+generation limit set to the generations it walked (the fewest any speed walked: a speed one
+generation ahead ends there too; and C MuJoCo as its backend), so that evolve itself ends each
+run where it stood, writes its tables and checks them in C MuJoCo; that best
 table, with its provenance (the run's device, commit, worlds, population and what seeded it),
 is written to --out. With --speeds, only those speeds' entries go into the table at --out, in
 place of its entries at those speeds (the others stay as they are, with their provenance), so
@@ -43,28 +44,32 @@ def main(argv=None) -> int:
         print(f"error: --speeds merges into --out: {e}", file=sys.stderr)
         return 2
     log = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
-    walked = max(r["generation"] for r in log)
+    walked = {}  # generations each speed walked
+    for r in log:
+        walked[r["speed_cm_s"]] = max(walked.get(r["speed_cm_s"], 0), r["generation"])
     with tempfile.TemporaryDirectory() as tmp:
         copy = pathlib.Path(tmp) / "run"
         shutil.copytree(run, copy)
         config = json.loads((copy / "config.json").read_text())
         planned = config["settings"]["generations"]
-        config["settings"]["generations"], config["backend"] = walked, "mujoco"
+        config["settings"]["generations"], config["backend"] = min(walked.values()), "mujoco"
         (copy / "config.json").write_text(json.dumps(config, indent=2))
         best = mjx_cpg.run_evolution(resume=str(copy), quiet=True).best_table
     s = config["settings"]
     entries = []
     for e in best.entries:
         e.extra["closed_loop_search"].update(
-            seeded_from=a.seeded_from, generations_walked=walked, device=config["device"],
+            seeded_from=a.seeded_from, generations_walked=walked[e.speed_cm_s], device=config["device"],
             run=str(run), note=f"the calls' time limit cut the run after this many generations "
                                f"(of {planned}); resumable")
         entries.append(e)
+    gens = sorted(set(walked.values()))
+    jitter = f" --onset-jitter {s['onset_jitter']:g}" if s.get("onset_jitter") else ""
     source = (
-        f"evolve --closed-loop --worlds {' '.join(s['worlds'])} on one {config['device']} "
+        f"evolve --closed-loop --worlds {' '.join(s['worlds'])}{jitter} on one {config['device']} "
         f"({config['created'][:10]}, the tree of commit {config['commit']}), population "
-        f"{s['population']} x {len(config['cases'])} worlds x {s['duration']:g} s, {walked} "
-        f"generations seeded from {a.seeded_from}; each speed's best genome "
+        f"{s['population']} x {len(config['cases'])} worlds x {s['duration']:g} s, "
+        f"{'-'.join(map(str, gens))} generations seeded from {a.seeded_from}; each speed's best genome "
         f"(benchmarks/closed_loop_table.py)")
     if a.speeds:
         entries = [e for e in entries if any(abs(e.speed_cm_s - v) < 1e-6 for v in a.speeds)]

@@ -10,9 +10,13 @@ described, so the operators are the standard ones).
 The box is the config's (`low`, `high`): by default Table VI's ten gait genes; the feedback-gains
 search (objectives.py) gives its own. Genes live in the unit box inside the operators (each range
 mapped to [0, 1]) so that one crossover and mutation setting fits genes whose ranges differ
-30-fold (bias4 spans 0.08 rad, d and e 1.2). The elite (the `elite` best individuals,
-unchanged) keeps the best fitness from ever decreasing. Every child is made by `child`, written
-for one individual and vmapped.
+30-fold (bias4 spans 0.08 rad, d and e 1.2). The elite (the `elite` best individuals) is carried
+unchanged and walked again; its fitness is the mean of every walk it has had, so under a noisy
+objective (a search whose push onsets are drawn anew each generation) neither selection nor the
+best genome rests on one lucky draw, and under a deterministic one the mean is the walk's own
+fitness and the best never decreases. With `noisy`, the best genome is chosen among those walked
+more than once (the elite) once there are any. Every child is made by `child`, written for one
+individual and vmapped.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ class GAConfig:
     mutation_sigma: float = 0.1  # of the gene's range in the box
     patience: int = 3  # stop rule: this many generations ...
     tolerance: float = 0.001  # ... whose best fitness varies by less than this
+    noisy: bool = False  # fitness is a random draw: the best is picked among the re-walked elite
     low: tuple[float, ...] = tuple(map(float, GENE_LOW))  # the box searched (default: Table VI)
     high: tuple[float, ...] = tuple(map(float, GENE_HIGH))
 
@@ -58,9 +63,10 @@ class GAConfig:
 @dataclasses.dataclass(frozen=True)
 class GAState:
     population: jax.Array  # (P, G) genes of the last evaluated generation (initial before)
-    fitness: jax.Array  # (P,) their fitness; -inf before the first tell
+    fitness: jax.Array  # (P,) their fitness (the elite's: mean over its walks); -inf before
+    evaluations: jax.Array  # (P,) int32 walks each fitness is the mean of
     best_genes: jax.Array  # (G,) best individual seen
-    best_fitness: jax.Array  # ()
+    best_fitness: jax.Array  # () its fitness (mean over its walks)
     generation: jax.Array  # () int32: generations told so far
     history: jax.Array  # (generations,) best fitness so far after each generation; NaN after
 
@@ -86,7 +92,8 @@ def init(key: jax.Array, cfg: GAConfig) -> GAState:
     pop = from_unit(jax.random.uniform(key, (cfg.population, len(cfg.low))), cfg)
     f32 = jnp.float32
     return GAState(population=pop, fitness=jnp.full(cfg.population, -jnp.inf, f32),
-                   best_genes=pop[0], best_fitness=jnp.asarray(-jnp.inf, f32),
+                   evaluations=jnp.zeros(cfg.population, jnp.int32), best_genes=pop[0],
+                   best_fitness=jnp.asarray(-jnp.inf, f32),
                    generation=jnp.asarray(0, jnp.int32),
                    history=jnp.full(cfg.generations, jnp.nan, f32))
 
@@ -123,30 +130,51 @@ def child(key, unit_pop, fitness, cfg: GAConfig):
     return jnp.clip(mutate(k_m, crossed, cfg.mutation_prob, cfg.mutation_sigma), 0.0, 1.0)
 
 
+def elite_rows(state: GAState, cfg: GAConfig) -> jax.Array:
+    """Rows of the last evaluated generation that `ask` carries into the next, fittest first."""
+    return jnp.argsort(-state.fitness, stable=True)[:cfg.n_elite()]
+
+
 def ask(key: jax.Array, state: GAState, cfg: GAConfig) -> jax.Array:
     """Genes to evaluate next: the initial population at generation 0; then the elite followed by
     children of the last evaluated generation."""
-    fitness = jnp.where(jnp.isfinite(state.fitness), state.fitness, -jnp.inf)
-    n_elite = cfg.n_elite()
-    elite = state.population[jnp.argsort(-fitness)[:n_elite]]
-    keys = jax.random.split(key, cfg.population - n_elite)
+    elite = state.population[elite_rows(state, cfg)]
+    keys = jax.random.split(key, cfg.population - cfg.n_elite())
     unit = to_unit(state.population, cfg)
-    children = jax.vmap(child, in_axes=(0, None, None, None))(keys, unit, fitness, cfg)
+    children = jax.vmap(child, in_axes=(0, None, None, None))(keys, unit, state.fitness, cfg)
     nxt = jnp.concatenate([elite, from_unit(children, cfg)])
     return jnp.where(state.generation == 0, state.population, nxt)
 
 
 def tell(state: GAState, genes: jax.Array, fitness: jax.Array, cfg: GAConfig) -> GAState:
-    """Record an evaluated generation (fitness maximised; non-finite counts as -inf)."""
+    """Record an evaluated generation (fitness maximised; non-finite counts as -inf). Rows that
+    are `ask`'s elite, unchanged, keep the mean of all their walks; the best genome is the one
+    of highest mean, the last best kept unless one beats its fitness now (its mean updated when
+    it walked again)."""
     fitness = jnp.where(jnp.isfinite(fitness), fitness, -jnp.inf)
-    i = jnp.argmax(fitness)
-    better = fitness[i] > state.best_fitness
-    best_fitness = jnp.where(better, fitness[i], state.best_fitness)
+    n = cfg.n_elite()
+    prev = elite_rows(state, cfg)
+    carried = (state.generation > 0) & jnp.all(genes[:n] == state.population[prev], axis=1)
+    runs = jnp.where(carried, state.evaluations[prev] + 1, 1)
+    old, new = state.fitness[prev], fitness[:n]
+    mean = jnp.where(jnp.isfinite(old) & jnp.isfinite(new), old + (new - old) / runs, -jnp.inf)
+    fitness = fitness.at[:n].set(jnp.where(carried, mean, new))
+    evaluations = jnp.ones_like(state.evaluations).at[:n].set(runs)
+    again = carried & jnp.all(genes[:n] == state.best_genes, axis=1)  # the best walked again
+    best_now = jnp.where(again.any(), fitness[jnp.argmax(again)], state.best_fitness)
+    pick = fitness
+    if cfg.noisy:  # among the re-walked, once there are any
+        twice = evaluations > 1
+        pick = jnp.where(twice | ~twice.any(), fitness, -jnp.inf)
+    i = jnp.argmax(pick)
+    better = pick[i] > best_now
+    best_fitness = jnp.where(better, pick[i], best_now)
     best_genes = jnp.where(better, genes[i], state.best_genes)
     g = state.generation
     history = state.history.at[jnp.minimum(g, cfg.generations - 1)].set(best_fitness)
-    return GAState(population=genes, fitness=fitness, best_genes=best_genes,
-                   best_fitness=best_fitness, generation=g + 1, history=history)
+    return GAState(population=genes, fitness=fitness, evaluations=evaluations,
+                   best_genes=best_genes, best_fitness=best_fitness, generation=g + 1,
+                   history=history)
 
 
 def should_stop(state: GAState, cfg: GAConfig) -> tuple[bool, str]:

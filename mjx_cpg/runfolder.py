@@ -146,9 +146,14 @@ class Checkpoints:
             step = self.manager.latest_step()
             if step is None:
                 return False
+            target = _as_numpy(like)
             try:
-                d = self.manager.restore(step,
-                                         args=self._ocp.args.StandardRestore(_as_numpy(like)))
+                try:
+                    d = self.manager.restore(step, args=self._ocp.args.StandardRestore(target))
+                except Exception:  # a run of before ga.GAState.evaluations: one walk each
+                    target.pop("evaluations")
+                    d = self.manager.restore(step, args=self._ocp.args.StandardRestore(target))
+                    d["evaluations"] = np.ones_like(np.asarray(like.evaluations))
                 assert int(d["generation"]) == step
             except Exception as e:  # orbax raises many kinds for truncated or garbled files
                 raise cli.UserError(f"--resume: checkpoint {self.path / str(step)} is damaged "

@@ -32,7 +32,7 @@ def test_the_genome_decodes_into_the_gait_and_gains_it_encodes():
     genes = jnp.asarray(low + (high - low) * np.random.default_rng(0).uniform(size=(3, len(low))),
                         jnp.float32)
     state = objectives.ga.GAState(population=genes, fitness=jnp.zeros(3),
-                                  best_genes=genes[0], best_fitness=jnp.asarray(-2.0),
+                                  evaluations=jnp.ones(3, jnp.int32), best_genes=genes[0], best_fitness=jnp.asarray(-2.0),
                                   history=jnp.zeros(8), generation=jnp.asarray(1))
     inds = obj.individuals(obj.template(None, state, 5.0), genes)
     inds = obj.with_reference(inds, jnp.asarray([0.1, 0.2, 0.3]))
@@ -219,6 +219,8 @@ def test_onset_jitter_moves_each_timed_push_alike_for_the_whole_population():
     plain = objectives.ClosedLoop(settings(worlds=worlds), nbody)
     moved = objectives.ClosedLoop(settings(worlds=worlds, onset_jitter=0.3), nbody)
     cfg = evolution.ga_config(settings(population=5), plain)
+    assert not cfg.noisy and evolution.ga_config(settings(population=5, onset_jitter=0.3),
+                                                 moved).noisy
     state = objectives.ga.init(jax.random.key(0), cfg)
     template = plain.template(None, state, 5.0)
     given = np.asarray(template.push.start_s)[:, 0].reshape(5, 4)
@@ -247,7 +249,8 @@ def test_onset_jitter_moves_each_timed_push_alike_for_the_whole_population():
 def test_the_log_names_the_onsets_each_generation_walked_under_onset_jitter(tmp_path):
     """`evolve --closed-loop --onset-jitter 0.4` in C MuJoCo: each log line has the onset the
     generation walked each timed push at (within 0.4 s of the given one, another each
-    generation); the flat world has none."""
+    generation); the flat world has none. The run's best genome is generation 1's best, the
+    one walked twice (a noisy search's best is chosen among the re-walked elite)."""
     out = tmp_path / "run"
     assert evolve.main(["--closed-loop", "--speed", "5", "--population", "4", "--generations",
                         "2", "--duration", "3", "--worlds", *SMALL_SET, "--onset-jitter", "0.4",
@@ -258,6 +261,9 @@ def test_the_log_names_the_onsets_each_generation_walked_under_onset_jitter(tmp_
     assert [set(o) for o in onsets] == [{"push 20,0.1,90,1.5"}] * 2
     walked = [o["push 20,0.1,90,1.5"] for o in onsets]
     assert all(abs(t - 1.5) <= 0.4 + 1e-6 for t in walked) and walked[0] != walked[1]
+    (run,) = [json.loads(x) for x in (out / "runs.jsonl").read_text().splitlines()]
+    assert run["best_genes"] == pytest.approx(log[0]["genes_of_best"])
+    assert log[1]["best_so_far"] == pytest.approx(run["best_fitness"])
 
 
 @pytest.mark.parametrize("args, message", [

@@ -434,3 +434,27 @@ def test_each_tables_gait_is_rendered_once_under_its_tables_name(uninterrupted, 
         "walk_v3.mp4", "walk_v3.mp4", "best-walk_v3.mp4"]
     assert sorted(p.name for p in tmp_path.glob("*.mp4")) == ["best-walk_v3.mp4", "walk_v3.mp4"]
     assert all(p.stat().st_size > 1000 for p in tmp_path.glob("*.mp4"))
+
+
+def test_a_checkpoint_of_before_the_elite_walk_counts_resumes(tmp_path):
+    """A run folder written before ga.GAState.evaluations (the committed GPU runs) resumes: its
+    state comes back as saved, every row counted as walked once."""
+    import dataclasses
+
+    import jax
+
+    from mjx_cpg import ga
+    from mjx_cpg.runfolder import Checkpoints, _as_numpy
+
+    cfg = ga.GAConfig(population=12, generations=4)
+    s0 = ga.init(jax.random.key(0), cfg)
+    s = ga.tell(s0, s0.population, np.arange(12.0, dtype=np.float32), cfg)
+    old = Checkpoints(tmp_path / "c")
+    saved = {k: v for k, v in _as_numpy(s).items() if k != "evaluations"}
+    old.manager.save(1, args=old._ocp.args.StandardSave(saved))
+    old.manager.wait_until_finished()
+    back = Checkpoints(tmp_path / "c").latest(s0)
+    np.testing.assert_array_equal(back.evaluations, np.ones(12))
+    for f in dataclasses.fields(s):
+        if f.name != "evaluations":
+            np.testing.assert_array_equal(getattr(back, f.name), getattr(s, f.name))

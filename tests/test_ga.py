@@ -89,6 +89,54 @@ def test_tell_tracks_the_best_and_never_loses_it():
     np.testing.assert_allclose(np.asarray(worse.history)[:2], [2.5, 2.5])
 
 
+def test_the_elite_walked_again_keeps_the_mean_of_its_walks():
+    """A carried elite row's fitness is the mean of every walk it had (evaluations counts them);
+    children start at one walk; a walk equal to the last leaves the fitness bit for bit."""
+    cfg = dataclasses.replace(CFG, elite=4)
+    fit0 = np.arange(64.0) / 64
+    s = ga.tell(ga.init(jax.random.key(0), cfg), ga.init(jax.random.key(0), cfg).population,
+                jnp.asarray(fit0, jnp.float32), cfg)
+    top = np.argsort(-fit0)[:4]
+    genes = ask(jax.random.key(1), s, cfg)
+    fit1 = np.full(64, -1.0)
+    fit1[:4] = fit0[top] - 0.2  # the elite walks worse this time
+    s1 = ga.tell(s, genes, jnp.asarray(fit1, jnp.float32), cfg)
+    np.testing.assert_allclose(np.asarray(s1.fitness)[:4], fit0[top] - 0.1, rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(s1.evaluations), [2] * 4 + [1] * 60)
+    np.testing.assert_array_equal(s1.best_genes, genes[0])  # still the best, at its mean
+    assert float(s1.best_fitness) == pytest.approx(fit0[top[0]] - 0.1)
+    genes2 = ask(jax.random.key(2), s1, cfg)
+    np.testing.assert_array_equal(genes2[:4], genes[:4])
+    s2 = ga.tell(s1, genes2, jnp.asarray(np.r_[fit0[top] - 0.4, np.full(60, -1.0)],
+                                         jnp.float32), cfg)
+    np.testing.assert_allclose(np.asarray(s2.fitness)[:4], fit0[top] - 0.2, rtol=1e-6)
+    assert np.asarray(s2.evaluations)[:4].tolist() == [3] * 4
+    same = ga.tell(s1, genes2, jnp.asarray(np.r_[np.asarray(s1.fitness)[:4], np.full(60, -1.0)],
+                                           jnp.float32), cfg)  # a deterministic walk
+    np.testing.assert_array_equal(np.asarray(same.fitness)[:4], np.asarray(s1.fitness)[:4])
+    assert float(same.best_fitness) == float(s1.best_fitness)
+
+
+def test_a_noisy_search_picks_its_best_among_the_walked_again():
+    """With `noisy`, a child's one lucky walk does not make it the best: the best is the
+    re-walked elite row of highest mean, and the best fitness may fall as the lucky first
+    draw is walked again. Without it, the child's walk counts as it is."""
+    fit0 = np.zeros(64)
+    fit0[10], fit0[20] = 2.5, 2.0  # row 10: a lucky first draw
+    for noisy, best_row, best_fit in ((True, 1, 2.1), (False, 5, 3.0)):
+        cfg = dataclasses.replace(CFG, elite=2, noisy=noisy)
+        s0 = ga.init(jax.random.key(0), cfg)
+        s = ga.tell(s0, s0.population, jnp.asarray(fit0, jnp.float32), cfg)
+        assert float(s.best_fitness) == 2.5  # generation 0: nothing walked twice yet
+        genes = ask(jax.random.key(1), s, cfg)
+        np.testing.assert_array_equal(genes[:2], np.asarray(s0.population)[[10, 20]])
+        fit1 = np.zeros(64)
+        fit1[0], fit1[1], fit1[5] = 1.5, 2.2, 3.0  # 10 walks 1.5 (mean 2.0), 20 2.2 (2.1)
+        s1 = ga.tell(s, genes, jnp.asarray(fit1, jnp.float32), cfg)
+        np.testing.assert_array_equal(s1.best_genes, genes[best_row])
+        assert float(s1.best_fitness) == pytest.approx(best_fit)
+
+
 def test_tell_treats_nan_as_worst():
     fit = np.zeros(64)
     fit[3] = np.nan

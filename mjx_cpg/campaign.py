@@ -68,7 +68,8 @@ def objective_of(s: dict) -> objectives.Gait:
 def ga_config(s: dict, obj) -> ga.GAConfig:
     low, high = obj.box()
     return ga.GAConfig(population=s["population"], generations=s["generations"],
-                       patience=s["patience"], noisy=bool(s.get("onset_jitter")),
+                       patience=s["patience"], elite=s.get("elite", 0),
+                       noisy=bool(s.get("onset_jitter")),
                        low=tuple(map(float, low)), high=tuple(map(float, high)))
 
 

@@ -19,15 +19,16 @@ from mjx_cpg.runfolder import SCHEMA, RunFolder
 # Settings a run folder records; --resume takes them from there.
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
                "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
-               "worlds", "feedback", "patience", "segment", "batch_robots", "onset_jitter")
+               "worlds", "feedback", "patience", "segment", "batch_robots", "onset_jitter", "elite")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
             "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
             "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
-            "batch_robots": 240_000, "onset_jitter": 0.0}
+            "batch_robots": 240_000, "onset_jitter": 0.0, "elite": 0}
 PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
 OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", "feedback",
-                                           "patience", "batch_robots", "onset_jitter")},
+                                           "patience", "batch_robots", "onset_jitter",
+                                           "elite")},
               "segment": 0.0}  # what a run folder from before these options walked with
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
@@ -71,6 +72,9 @@ def check_settings(s: dict) -> None:
         raise cli.UserError(f"--population must be at least 4 (got {s['population']})")
     if s["generations"] < 1:
         raise cli.UserError(f"--generations must be at least 1 (got {s['generations']})")
+    if not 0 <= s["elite"] < s["population"]:
+        raise cli.UserError(f"--elite must be 0 (1 % of the population) or more, and fewer than "
+                            f"the population (got {s['elite']})")
     if s["patience"] < 1:
         raise cli.UserError(f"--patience must be at least 1 (got {s['patience']})")
     if s["repeats"] < 1:

@@ -66,6 +66,10 @@ def parser() -> argparse.ArgumentParser:
                         ">= 4)")
     p.add_argument("--generations", type=int,
                    help="generation limit per GA run (default 8, the paper's)")
+    p.add_argument("--elite", type=int,
+                   help="genomes carried unchanged into the next generation and walked again, "
+                        "ranked by the mean of their walks (default 0: 1 %% of the population, "
+                        "at least one); a noisy search (--onset-jitter) picks its best among them")
     p.add_argument("--patience", type=int,
                    help="stop a GA run after this many generations whose best fitness varies "
                         "by under 0.001 (default 3, the paper's rule)")

@@ -221,6 +221,8 @@ def test_onset_jitter_moves_each_timed_push_alike_for_the_whole_population():
     cfg = evolution.ga_config(settings(population=5), plain)
     assert not cfg.noisy and evolution.ga_config(settings(population=5, onset_jitter=0.3),
                                                  moved).noisy
+    assert cfg.n_elite() == 1 and evolution.ga_config(settings(population=5, elite=3),
+                                                      plain).n_elite() == 3
     state = objectives.ga.init(jax.random.key(0), cfg)
     template = plain.template(None, state, 5.0)
     given = np.asarray(template.push.start_s)[:, 0].reshape(5, 4)

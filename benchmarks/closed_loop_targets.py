@@ -71,8 +71,9 @@ def main(folder: str) -> None:
           "held out, closed / open | held out less the slopes beyond the searched +/-12 deg, "
           "closed / open | report cases, closed / open |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for v in (1, 3, 5, 7, 9):
-        print(row(f, v))
+    for v in (1, 3, 5, 7, 9):  # the speeds the folder has reports of
+        if (f / f"flat-v{v}.json").exists():
+            print(row(f, v))
 
 
 if __name__ == "__main__":

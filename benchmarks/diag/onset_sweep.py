@@ -1,11 +1,11 @@
 """How much of the gait cycle a table gait survives a push at: the paper's 25 N, 0.1 s head push
 from each of AZIMUTHS at ONSETS instants spread over 2 s after 10 s (more than a CPG period at
 every speed), walked in C MuJoCo to 16 s, open loop and with every controller on (the entry's
-own gains). A count over many onsets reads less on the last digits of the gains than the
-held-out set's 12 random pushes (benchmarks/diag/gain_jitter.py). Prints survived / walked per
+own gains); with --ablate, also with each controller off in turn (the rest on). A count over
+many onsets reads less on the last digits of the gains than the held-out set's 12 random pushes (benchmarks/diag/gain_jitter.py). Prints survived / walked per
 azimuth and in all; --json writes every walk.
 
-    python benchmarks/diag/onset_sweep.py TABLE SPEED [--onsets 16] [--json FILE]
+    python benchmarks/diag/onset_sweep.py TABLE SPEED [--onsets 16] [--ablate] [--json FILE]
 """
 
 import argparse
@@ -14,6 +14,7 @@ import json
 import numpy as np
 
 import mjx_cpg
+from mjx_cpg.feedback import CONTROLLERS
 
 AZIMUTHS = (0, 45, 90, 135, 180, 225, 270, 315)
 
@@ -21,13 +22,18 @@ p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 p.add_argument("table")
 p.add_argument("speed", type=float)
 p.add_argument("--onsets", type=int, default=16, help="instants in 10..12 s (16)")
+p.add_argument("--ablate", action="store_true",
+               help="also walk with each controller off in turn, the rest on")
 p.add_argument("--json", help="write every walk here")
 args = p.parse_args()
 onsets = 10.0 + 2.0 * np.arange(args.onsets) / args.onsets
 cases = [f"push:25,0.1,{az},{t:.3f}" for az in AZIMUTHS for t in onsets]
 out = {"table": args.table, "speed_cm_s": args.speed, "azimuths_deg": AZIMUTHS,
        "onsets_s": onsets.round(3).tolist(), "controllers": {}}
-for name, fb in (("open loop", "none"), ("closed loop", "all")):
+settings = [("open loop", "none"), ("closed loop", "all")]
+if args.ablate:
+    settings += [(f"without {c}", ",".join(n for n in CONTROLLERS if n != c)) for c in CONTROLLERS]
+for name, fb in settings:
     r = mjx_cpg.walk_many(args.table, args.speed, cases, feedback=fb, backend="mujoco",
                           duration=16.0)
     stood = ~np.asarray(r["fell"]).reshape(len(AZIMUTHS), args.onsets)

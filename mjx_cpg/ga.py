@@ -68,7 +68,7 @@ class GAState:
     best_genes: jax.Array  # (G,) best individual seen
     best_fitness: jax.Array  # () its fitness (mean over its walks)
     generation: jax.Array  # () int32: generations told so far
-    history: jax.Array  # (generations,) best fitness so far after each generation; NaN after
+    history: jax.Array  # (generations,) best_fitness after each generation; NaN after
 
 
 def _box(cfg: GAConfig):

@@ -134,6 +134,9 @@ def parser() -> argparse.ArgumentParser:
                         "and the same for the whole population, so that the search walks its "
                         "pushes at other gait phases from generation to generation (default 0: "
                         "the worlds as given)")
+    f.add_argument("--search-posture-tau", action="store_true", default=None,
+                   help="--evolve closed-loop: search the posture loop's averaging time too "
+                        "(posture_tau_s, 0.5-5 s, one more gene; without it the gains' 1 s)")
     f.add_argument("--feedback", metavar="LIST",
                    help="controllers that run: 'all' (default) or a comma-separated list of "
                         "posture, stepping, stride, turn, reset")

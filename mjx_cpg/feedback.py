@@ -21,7 +21,8 @@ Centred on the gait (docs/design.md, "Closed loop"): on flat ground without dist
 controller leaves the open-loop walk as it is.
 * Posture: theta_ref is the gait's own lean (a table entry's gains carry the one measured from
   its open-loop walk on flat ground, `metrics` "mean_lean"); the proportional term regulates
-  the lean averaged over POSTURE_TAU_S, not the lean of each instant, so the loop corrects a
+  the lean averaged over the gains' posture_tau_s (default POSTURE_TAU_S, 1 s; a closed-loop
+  search may search it per speed), not the lean of each instant, so the loop corrects a
   lean that lasts (a slope, a push) and leaves the gait's own sway in a stride alone (on the
   raw lean, k1 = -1 made an evolved 5 cm/s gait fall on flat ground); the reference blends
   from the stand pose's lean (the t = 0 reading, on flat ground: rollout.FIRST_READING) into
@@ -54,10 +55,10 @@ from mjx_cpg.world import world_name
 # degrees each) learnt at PUSH_TEMPLATE_RATE a tick, no detection before RESET_ARMED_AFTER_S (the
 # gait ramps in over 1 s and the template learns over two cycles or more), the sectors
 # PUSH_DIRECTIONS of the estimated azimuth; BIAS1_RANGE, Table VI's, inside which the posture
-# loop keeps bias1, and POSTURE_TAU_S, the average of the lean the posture loop's proportional
-# term regulates (module docstring).
+# loop keeps bias1, and POSTURE_TAU_S, the default of the gains' posture_tau_s: the average of
+# the lean the posture loop's proportional term regulates (module docstring).
 from mjx_cpg.standalone import (ATTITUDE_SETTLE_S, ATTITUDE_START_TAU_S, ATTITUDE_TAU_S,
-                                BIAS1_RANGE, CONTROLLERS, GRAVITY, POSTURE_TAU_S,
+                                BIAS1_RANGE, CONTROLLERS, GRAVITY, OPTIONAL_GAINS, POSTURE_TAU_S,
                                 PUSH_DIRECTIONS, PUSH_TEMPLATE_BINS, PUSH_TEMPLATE_RATE,
                                 RESET_ARMED_AFTER_S)
 
@@ -112,6 +113,7 @@ class Gains:
     reset_threshold: jax.Array  # m/s^2 of horizontal acceleration off the gait's at that phase
     reset_cooldown_s: jax.Array  # no new detection for this long after one
     reset_phase_deg: jax.Array  # (4,) target phase for a push from the front, left, back, right
+    posture_tau_s: jax.Array  # posture: s the lean is averaged over before k1 acts on it
 
 
 # Hand-set on the paper's 5 cm/s gait, C MuJoCo, 20 s on flat ground, one controller at a time
@@ -127,7 +129,7 @@ class Gains:
 DEFAULT_GAINS = {
     "k1": -0.4, "k2": -0.02, "theta_ref": 0.0, "k3": 0.0005, "k4": 0.5, "kappa_cm": 3.0,
     "reset_delay_s": 0.04, "reset_threshold": 5.0, "reset_cooldown_s": 3.0,
-    "reset_phase_deg": (15.0, 180.0, 315.0, 180.0),
+    "reset_phase_deg": (15.0, 180.0, 315.0, 180.0), "posture_tau_s": POSTURE_TAU_S,
 }
 FIELDS = tuple(f.name for f in dataclasses.fields(Gains))
 
@@ -150,11 +152,13 @@ def gains_to_json(g: Gains) -> dict:
 
 
 def gains_from_json(doc, where: str = "gains") -> Gains:
-    """Gains from a JSON object: every field required, numbers only (ValueError otherwise)."""
+    """Gains from a JSON object: every field required but OPTIONAL_GAINS (a block written before
+    it existed takes its default), numbers only (ValueError otherwise)."""
     if not isinstance(doc, dict):
         raise ValueError(f"{where}: expected a JSON object of gains")
     if "schema" in doc and doc["schema"] != GAINS_SCHEMA:
         raise ValueError(f'{where}: schema {doc["schema"]!r} is not "{GAINS_SCHEMA}"')
+    doc = {**OPTIONAL_GAINS, **doc}
     missing = [k for k in FIELDS if k not in doc]
     if missing:
         raise ValueError(f"{where}: missing field(s) {', '.join(missing)}")
@@ -249,6 +253,10 @@ CLOSED_LOOP_GAIN_GENES = (
     ("kappa_cm", -1.0, 5.0), ("reset_delay_s", 0.0, 0.1), ("reset_threshold", 3.0, 30.0),
     *((f"reset_phase_{d}", 0.0, 360.0) for d in PUSH_DIRECTIONS),
 )
+# The posture loop's averaging time as one more gene of a closed-loop search (`evolve
+# --search-posture-tau`): 0.5 s is about a stride at 5 cm/s (shorter, the loop follows the
+# gait's own sway), 5 s lets most of a push's lean pass (benchmarks/diag/posture_tau_probe.py).
+POSTURE_TAU_GENE = ("posture_tau_s", 0.5, 5.0)
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
 # negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
 NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}
@@ -298,7 +306,7 @@ class State:
     pitch: jax.Array  # theta_hat, rad
     roll: jax.Array  # rad
     stand_pitch: jax.Array  # theta_hat at t = 0: the stand pose's lean on flat ground
-    slow_pitch: jax.Array  # theta_hat averaged over POSTURE_TAU_S: the lean the posture loop sees
+    slow_pitch: jax.Array  # theta_hat averaged over posture_tau_s: the lean the posture loop sees
     accel_template: jax.Array  # (PUSH_TEMPLATE_BINS, 2) the gait's horizontal acceleration
     #                            by CPG phase (levelled, m/s^2)
     reset_at: jax.Array  # time a pending reset is due (s), +inf if none
@@ -457,7 +465,7 @@ def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_d
     pitch, roll, pitch_rate = (estimate_attitude(st, s, t, dt) if s.accel is not None
                                else (st.pitch, st.roll, zero))
     ref, ref_rate = posture_reference(st, g, ramp, ramp_rate)
-    slow = st.slow_pitch + dt / (POSTURE_TAU_S + dt) * (pitch - st.slow_pitch)
+    slow = st.slow_pitch + dt / (g.posture_tau_s + dt) * (pitch - st.slow_pitch)
     error, rate = ref - slow, ref_rate - pitch_rate
     bias1 = posture_bias1(bias1_0, g, error, rate) if sw.posture else bias1_0
     mu_x = sagittal_margin_cm(s, pitch, roll)

@@ -101,9 +101,11 @@ PUSH_TEMPLATE_BINS = 32
 PUSH_TEMPLATE_RATE = 0.2
 RESET_ARMED_AFTER_S = 4.0
 BIAS1_RANGE = (-1.7, 0.5)
-POSTURE_TAU_S = 1.0
+POSTURE_TAU_S = 1.0  # the default of the gains' posture_tau_s
 GAIN_FIELDS = ("k1", "k2", "theta_ref", "k3", "k4", "kappa_cm", "reset_delay_s",
-               "reset_threshold", "reset_cooldown_s", "reset_phase_deg")  # feedback.Gains's
+               "reset_threshold", "reset_cooldown_s", "reset_phase_deg",
+               "posture_tau_s")  # feedback.Gains's
+OPTIONAL_GAINS = {"posture_tau_s": POSTURE_TAU_S}  # a block written before it took the default
 GRAVITY = 9.81
 SUPPORT_FORCE_N = 1.0  # an FSR corner carrying more is in the support polygon (stability.py)
 NO_SUPPORT_MARGIN_M = -0.05  # the margin with no corner loaded
@@ -272,6 +274,7 @@ class ClosedLoop:
         if unknown:
             raise ValueError(f"unknown controller {', '.join(unknown)}")
         self.cpg = Controller(genes, xi, k_f, k5, dt, ramp_s, stand)
+        gains = {**OPTIONAL_GAINS, **gains}
         missing = [k for k in GAIN_FIELDS if k not in gains]
         if missing:
             raise ValueError(f"gains missing: {', '.join(missing)}")
@@ -313,7 +316,7 @@ class ClosedLoop:
             self.pitch, self.roll = map(float, tilt_from_accel(accel))
             self.stand_pitch = self.slow_pitch = self.pitch
         pitch_rate = self._attitude(accel, gyro, t)
-        self.slow_pitch += dt / (POSTURE_TAU_S + dt) * (self.pitch - self.slow_pitch)
+        self.slow_pitch += dt / (g["posture_tau_s"] + dt) * (self.pitch - self.slow_pitch)
         ramp, ramp_rate = min(max(t / c.ramp_s, 0.0), 1.0), (1.0 / c.ramp_s if t < c.ramp_s
                                                               else 0.0)
         bias1_0 = c.genes["bias1"]

@@ -22,22 +22,27 @@ def settings(**kw) -> dict:
             "speed": [5.0], **kw}
 
 
-def test_the_genome_decodes_into_the_gait_and_gains_it_encodes():
+@pytest.mark.parametrize("tau_gene", [False, True])
+def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene):
     """Robot i * S + s walks genome i's ten gait genes with its gains in case s; theta_ref is
-    the genome's measured lean, not a gene; the table's gains block carries them all."""
+    the genome's measured lean, not a gene; the table's gains block carries them all. With
+    --search-posture-tau the posture loop's averaging time is one more gene, else 1 s."""
     nbody = robot.load_model().nbody
-    obj = objectives.ClosedLoop(settings(), nbody)
+    obj = objectives.ClosedLoop(settings(search_posture_tau=tau_gene), nbody)
     assert obj.gene_names[:10] == gait.GENES and "theta_ref" not in obj.gene_names
+    names = [n for n, _, _ in feedback.CLOSED_LOOP_GAIN_GENES] + ["posture_tau_s"] * tau_gene
+    assert list(obj.gene_names[10:]) == names
     low, high = map(np.asarray, obj.box())
+    assert (low[-1], high[-1]) == ((0.5, 5.0) if tau_gene else (0.0, 360.0))
     genes = jnp.asarray(low + (high - low) * np.random.default_rng(0).uniform(size=(3, len(low))),
                         jnp.float32)
     state = objectives.ga.GAState(population=genes, fitness=jnp.zeros(3),
-                                  evaluations=jnp.ones(3, jnp.int32), best_genes=genes[0], best_fitness=jnp.asarray(-2.0),
+                                  evaluations=jnp.ones(3, jnp.int32), best_genes=genes[0],
+                                  best_fitness=jnp.asarray(-2.0),
                                   history=jnp.zeros(8), generation=jnp.asarray(1))
     inds = obj.individuals(obj.template(None, state, 5.0), genes)
     inds = obj.with_reference(inds, jnp.asarray([0.1, 0.2, 0.3]))
     s = len(SMALL_SET)
-    names = [n for n, _, _ in feedback.CLOSED_LOOP_GAIN_GENES]
     for i in range(3):
         for c in range(s):
             r = i * s + c
@@ -55,6 +60,7 @@ def test_the_genome_decodes_into_the_gait_and_gains_it_encodes():
     assert float(back.theta_ref) == pytest.approx(0.25)
     assert float(back.k1) == pytest.approx(float(genes[1, 10]))
     assert float(back.kappa_cm) == pytest.approx(float(genes[1, 14]))
+    assert float(back.posture_tau_s) == (pytest.approx(float(genes[1, -1])) if tau_gene else 1.0)
 
 
 def test_the_fitness_is_eq_3_on_flat_ground_plus_survival_and_progress_elsewhere():
@@ -86,7 +92,7 @@ def test_posture_acts_from_the_first_tick_on_the_stand_pose():
     m = robot.load_model(imu=True)
     idx = robot.RobotIndex.resolve(m)
     e = tables.paper_table().entry(5.0)
-    g = feedback.gains(theta_ref=0.2, k1=-0.8, k2=0.0)
+    g = feedback.gains(theta_ref=0.2, k1=-0.8, k2=0.0, posture_tau_s=0.5)
     ind = controller.Individual.build(e.genes, e.xi, e.K_f, gains=g)
     sw = feedback.Switches(posture=True)
     from tests.test_feedback import sensors, tilted_gravity
@@ -110,9 +116,9 @@ def test_posture_acts_from_the_first_tick_on_the_stand_pose():
         np.testing.assert_allclose(a, b, atol=5e-3)  # flat: the reference moves off 0.18 only
     ctrl, tr, st = walk(sw, uphill)[-1]
     assert float(tr.theta_hat) == pytest.approx(0.18 - np.deg2rad(10), abs=0.005)
-    # the loop regulates the lean averaged over POSTURE_TAU_S, 0.2 s into its first second
+    # the loop regulates the lean averaged over the gains' posture_tau_s, 0.2 s into the walk
     slow = float(st.feedback.slow_pitch)
-    settled = 1 - np.exp(-0.2 / feedback.POSTURE_TAU_S)
+    settled = 1 - np.exp(-0.2 / 0.5)
     assert slow == pytest.approx(0.18 - np.deg2rad(10) * settled, abs=0.01)
     ref = 0.18 + 0.2 * (0.2 - 0.18)  # the reference 0.2 s into the 1 s ramp
     delta = ctrl - open_loop[-1][0]  # the same CPG, the same blend: only the correction

@@ -387,6 +387,9 @@ def test_config_names_the_device_the_walks_run_on(backend, device, tmp_path, mon
     ({"speeds": [3.0], "popul": 8}, "unknown setting(s) popul"),
     ({"speeds": [3.0], "population": 2}, "--population must be at least 4"),
     ({"speeds": [3.0], "population": 8, "elite": 8}, "--elite must be 0"),
+    ({"speeds": [3.0], "search_posture_tau": True}, "--search-posture-tau: for --evolve closed"),
+    ({"speeds": [3.0], "evolve": "feedback", "search_posture_tau": True},
+     "--search-posture-tau: for --evolve closed"),
     ({"speeds": [3.0], "evolve": "legs"}, "evolve must be one of gait"),
     ({"speeds": [3.0], "resume": "elsewhere"}, "takes its settings from the run folder"),
 ])

@@ -157,6 +157,10 @@ def test_gains_json_round_trip_and_schema_errors(tmp_path):
         feedback.gains_from_json({**doc, "k2": "fast"})
     with pytest.raises(ValueError, match="list of 4"):
         feedback.gains_from_json({**doc, "reset_phase_deg": [1.0, 2.0]})
+    # a block written before posture_tau_s takes its default; one with it keeps it
+    older = {k: v for k, v in doc.items() if k != "posture_tau_s"}
+    assert float(feedback.gains_from_json(older).posture_tau_s) == feedback.POSTURE_TAU_S == 1.0
+    assert float(feedback.gains_from_json({**doc, "posture_tau_s": 2.5}).posture_tau_s) == 2.5
 
 
 @pytest.fixture(scope="module")

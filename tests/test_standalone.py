@@ -104,7 +104,7 @@ def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings()
     from mjx_cpg import feedback, objectives, world
 
     lean = objectives.measured_lean(tuple(E5.genes), E5.xi, E5.K_f)
-    g = feedback.gains(theta_ref=lean, kappa_cm=4.0)
+    g = feedback.gains(theta_ref=lean, kappa_cm=4.0, posture_tau_s=0.7)
     sw = feedback.Switches.parse("all")
     m = robot.load_model(imu=True)
     idx = robot.RobotIndex.resolve(m)

@@ -59,7 +59,8 @@ def main(argv=None) -> int:
     entries = []
     for e in best.entries:
         e.extra["closed_loop_search"].update(
-            seeded_from=a.seeded_from, generations_walked=walked[e.speed_cm_s], device=config["device"],
+            seeded_from=a.seeded_from, generations_walked=walked[e.speed_cm_s],
+            device=config["device"],
             run=str(run), note=f"the calls' time limit cut the run after this many generations "
                                f"(of {planned}); resumable")
         entries.append(e)
@@ -69,8 +70,8 @@ def main(argv=None) -> int:
         f"evolve --closed-loop --worlds {' '.join(s['worlds'])}{jitter} on one {config['device']} "
         f"({config['created'][:10]}, the tree of commit {config['commit']}), population "
         f"{s['population']} x {len(config['cases'])} worlds x {s['duration']:g} s, "
-        f"{'-'.join(map(str, gens))} generations seeded from {a.seeded_from}; each speed's best genome "
-        f"(benchmarks/closed_loop_table.py)")
+        f"{'-'.join(map(str, gens))} generations seeded from {a.seeded_from}; each speed's best "
+        f"genome (benchmarks/closed_loop_table.py)")
     if a.speeds:
         entries = [e for e in entries if any(abs(e.speed_cm_s - v) < 1e-6 for v in a.speeds)]
         if len(entries) != len(a.speeds):

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_cpg import fitness, ga, multihost, objectives, tables
+from mjx_cpg import fitness, ga, multihost, objectives, tables, world
 from mjx_cpg.runfolder import Checkpoints, RunFolder
 
 
@@ -53,8 +53,6 @@ TABLES = {
 
 def world_of(s: dict) -> tuple[str, float]:
     """(terrain, slope in degrees) of a run's settings (runs from before --world: flat)."""
-    from mjx_cpg import world
-
     return world.parse_world(s.get("world", "flat"))
 
 
@@ -228,7 +226,7 @@ class Campaign:
             return None
         start = np.asarray(inds.push.start_s)[:self.obj.cases, 0]
         return {c.name: float(t) for c, t in zip(self.obj.set.cases, start)
-                if float(c.push.force_n[0]) > 0 and float(c.push.at_support[0]) < 0.5}
+                if bool(world.timed(jax.tree.map(np.asarray, c.push))[0])}
 
     def log_record(self, run: GARun, scores, walk: dict, lean=None, onsets=None) -> dict:
         from mjx_cpg import metrics

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_cpg import (controller, feedback, fitness, ga, gait, metrics, population, rollout,
-                     scenarios, tables)
+                     scenarios, tables, world)
 
 
 @jax.tree_util.register_dataclass
@@ -135,8 +135,7 @@ class Feedback(Gait):
         j, p = float(self.s["onset_jitter"]), template.push
         shift = jax.random.uniform(key, (self.cases,), minval=-j, maxval=j)
         per_robot = jnp.tile(shift, p.start_s.shape[0] // self.cases)[:, None]
-        timed = (p.at_support < 0.5) & (p.force_n > 0)
-        start = jnp.where(timed, jnp.maximum(p.start_s + per_robot, 0.0), p.start_s)
+        start = jnp.where(world.timed(p), jnp.maximum(p.start_s + per_robot, 0.0), p.start_s)
         return dataclasses.replace(template, push=dataclasses.replace(p, start_s=start))
 
     def individuals(self, template: controller.Individual, genes) -> controller.Individual:

@@ -270,13 +270,19 @@ def support_wait_s(k_f):
     return 1.3 * PERIOD_KF1 * k_f
 
 
+def timed(p: Push):
+    """Which pushes come at their start time (not at the paper's event): those a search's onset
+    jitter moves (bool, the fields' shape; numpy or jax as the fields are)."""
+    return (p.at_support < 0.5) & (p.force_n > 0)
+
+
 def push_end_s(p: Push, k_f, jitter_s: float = 0.0) -> float:
     """The latest time a robot's pushes can be over (0 without a push): the onset (moved up to
-    jitter_s later: a search's onset jitter), or the support event's latest (support_wait_s
-    after its start time), plus the push's length."""
-    support = np.asarray(p.at_support)
-    start = np.asarray(p.start_s) + support * support_wait_s(k_f) + (1 - support) * jitter_s
-    end = np.where(np.asarray(p.force_n) > 0, start + np.asarray(p.duration_s), 0.0)
+    jitter_s later if `timed`: a search's onset jitter), or the support event's latest
+    (support_wait_s after its start time), plus the push's length."""
+    p = jax.tree.map(np.asarray, p)
+    start = p.start_s + p.at_support * support_wait_s(k_f) + timed(p) * jitter_s
+    end = np.where(p.force_n > 0, start + p.duration_s, 0.0)
     return float(end.max(initial=0.0))
 
 

@@ -10,27 +10,32 @@ every controller on, C MuJoCo. One line of JSON a TAU:
 
 import argparse
 import json
+import pathlib
+import sys
 
 import numpy as np
 
 import mjx_cpg
 from mjx_cpg import feedback, tables
 
-AZIMUTHS = (0, 45, 90, 135, 180, 225, 270, 315)
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import onset_sweep  # noqa: E402 (this folder)
+
 WORLDS = ("workspace", "slope:10", "slope:-10", "slope:12", "slope:-12", "push:paper")
 
 p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 p.add_argument("table")
 p.add_argument("speed", type=float)
-p.add_argument("tau", type=float, nargs="+", help="seconds the posture loop averages the lean over")
+p.add_argument("tau", type=float, nargs="+",
+               help="seconds the posture loop averages the lean over")
 args = p.parse_args()
-onsets = 10.0 + 2.0 * np.arange(16) / 16
-pushes = [f"push:25,0.1,{az},{t:.3f}" for az in AZIMUTHS for t in onsets]
-block = feedback.gains_to_json(feedback.entry_gains(tables.load_table(args.table).entry(args.speed)))
+pushes, _ = onset_sweep.cases()
+entry = tables.load_table(args.table).entry(args.speed)
+block = feedback.gains_to_json(feedback.entry_gains(entry))
 for tau in args.tau:
     g = {**block, "posture_tau_s": tau}
     sweep = mjx_cpg.walk_many(args.table, args.speed, pushes, feedback="all", gains=g,
-                              backend="mujoco", duration=16.0)
+                              backend="mujoco", duration=onset_sweep.WALK_S)
     w = mjx_cpg.walk_many(args.table, args.speed, WORLDS, feedback="all", gains=g,
                           backend="mujoco", duration=60.0)
     print(json.dumps({"table": args.table, "speed_cm_s": args.speed, "posture_tau_s": tau,

@@ -173,6 +173,9 @@ def gains_from_json(doc, where: str = "gains") -> Gains:
             want = f"a list of {n} numbers" if n else "a number"
             raise ValueError(f"{where}: field {k} must be {want}, got {v!r}")
         values[k] = tuple(float(x) for x in v) if n else float(v)
+    if values["posture_tau_s"] <= 0:
+        raise ValueError(f"{where}: field posture_tau_s must be above 0 s, got "
+                         f"{values['posture_tau_s']:g}")
     return gains(**values)
 
 

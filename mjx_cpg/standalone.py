@@ -280,6 +280,9 @@ class ClosedLoop:
             raise ValueError(f"gains missing: {', '.join(missing)}")
         self.g = {k: (np.asarray(gains[k], float) if k == "reset_phase_deg" else float(gains[k]))
                   for k in GAIN_FIELDS}
+        if self.g["posture_tau_s"] <= 0:
+            raise ValueError(f"gains: posture_tau_s must be above 0 s, got "
+                             f"{self.g['posture_tau_s']:g}")
         self.on = set(controllers)
         self.pitch = self.roll = self.stand_pitch = self.slow_pitch = None
         self.template = np.zeros((PUSH_TEMPLATE_BINS, 2))

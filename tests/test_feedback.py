@@ -161,6 +161,8 @@ def test_gains_json_round_trip_and_schema_errors(tmp_path):
     older = {k: v for k, v in doc.items() if k != "posture_tau_s"}
     assert float(feedback.gains_from_json(older).posture_tau_s) == feedback.POSTURE_TAU_S == 1.0
     assert float(feedback.gains_from_json({**doc, "posture_tau_s": 2.5}).posture_tau_s) == 2.5
+    with pytest.raises(ValueError, match="posture_tau_s must be above 0 s, got 0"):
+        feedback.gains_from_json({**doc, "posture_tau_s": 0.0})
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,15 @@ def test_standalone_imports_neither_jax_nor_mujoco():
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
 
 
+def test_the_numpy_closed_loop_refuses_a_posture_average_of_no_time():
+    """posture_tau_s <= 0 would divide by zero in the lean's average: refused in one line."""
+    from mjx_cpg import feedback
+
+    gains = {**feedback.gains_to_json(feedback.gains()), "posture_tau_s": -0.01}
+    with pytest.raises(ValueError, match="posture_tau_s must be above 0 s, got -0.01"):
+        standalone.ClosedLoop(list(E5.genes), E5.xi, E5.K_f, gains)
+
+
 def test_stand_pose_is_the_models_keyframe():
     idx = robot.RobotIndex.resolve(robot.load_model())
     model = {gait.JOINTS[j]: v for j, v in zip(idx.joint_of_actuator, idx.stand_ctrl)}

@@ -75,7 +75,9 @@ def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path, trac
 def plot_fitness(log: list[dict], threshold: float, path, best_possible: float) -> None:
     """Best, median and mean fitness per generation, one panel per speed, one line style per GA
     run (evolve's log.jsonl records), with the acceptance threshold; best_possible: the
-    objective's highest score (eq. (3): 3)."""
+    objective's highest score (eq. (3): 3). Under onset jitter (records with push_onsets_s),
+    where each generation's best is one draw's, also the best genome's mean over its walks
+    (best_so_far: what the table carries)."""
     speeds = sorted({r["speed_cm_s"] for r in log})
     if not speeds:
         return
@@ -91,6 +93,9 @@ def plot_fitness(log: list[dict], threshold: float, path, best_possible: float) 
             ax.plot(g, [r["median"] for r in rs], "s--", color="C1", ms=3,
                     label="median" if first else None)
             ax.plot(g, [r["mean"] for r in rs], ":", color="C2", label="mean" if first else None)
+            if "push_onsets_s" in rs[0]:
+                ax.plot(g, [r["best_so_far"] for r in rs], "-", color="C3", lw=2.5, alpha=0.6,
+                        label="best genome, mean of its walks" if first else None)
         ax.axhline(threshold, color="k", lw=0.8, ls="--", label=f"threshold {threshold:g}")
         ax.set_title(f"{v:g} cm/s")
         ax.set_xlabel("generation")

@@ -20,17 +20,18 @@ from mjx_cpg.runfolder import SCHEMA, RunFolder
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
                "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
                "worlds", "feedback", "patience", "segment", "batch_robots", "onset_jitter", "elite",
-               "search_posture_tau")
+               "search_posture_tau", "search_posture_hold")
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
             "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
             "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
             "batch_robots": 240_000, "onset_jitter": 0.0, "elite": 0,
-            "search_posture_tau": False}
+            "search_posture_tau": False, "search_posture_hold": False}
 PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
 OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", "feedback",
                                            "patience", "batch_robots", "onset_jitter",
-                                           "elite", "search_posture_tau")},
+                                           "elite", "search_posture_tau",
+                                           "search_posture_hold")},
               "segment": 0.0}  # what a run folder from before these options walked with
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
@@ -54,8 +55,9 @@ def settings(given: dict) -> dict:
         raise cli.UserError(f"{names}: for --evolve feedback or closed-loop only")
     if s["evolve"] not in ("gait", *SEARCHES):
         raise cli.UserError(f"evolve must be one of gait, {', '.join(SEARCHES)}")
-    if s["search_posture_tau"] and s["evolve"] != "closed-loop":
-        raise cli.UserError("--search-posture-tau: for --evolve closed-loop only")
+    for flag in ("search_posture_tau", "search_posture_hold"):
+        if s[flag] and s["evolve"] != "closed-loop":
+            raise cli.UserError(f"--{flag.replace('_', '-')}: for --evolve closed-loop only")
     if s["evolve"] in SEARCHES:
         s.update({k: v for k, v in SEARCH_DEFAULTS[s["evolve"]].items() if k not in given})
         if s["table"] not in tables.NAMES:  # a resume elsewhere finds the same table

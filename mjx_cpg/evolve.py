@@ -137,6 +137,11 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--search-posture-tau", action="store_true", default=None,
                    help="--evolve closed-loop: search the posture loop's averaging time too "
                         "(posture_tau_s, 0.5-5 s, one more gene; without it the gains' 1 s)")
+    f.add_argument("--search-posture-hold", action="store_true", default=None,
+                   help="--evolve closed-loop: search the posture hold too, beyond the paper "
+                        "(posture_hold_s 0-3 s, posture_hold_threshold 3-12 m/s^2: for that "
+                        "long after a jolt the posture loop leaves the gait's bias1; two more "
+                        "genes; without them no hold)")
     f.add_argument("--feedback", metavar="LIST",
                    help="controllers that run: 'all' (default) or a comma-separated list of "
                         "posture, stepping, stride, turn, reset")

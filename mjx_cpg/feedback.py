@@ -33,6 +33,13 @@ controller leaves the open-loop walk as it is.
   same CPG phase, a template over PUSH_TEMPLATE_BINS phase bins learnt online (least squares,
   rate PUSH_TEMPLATE_RATE a tick), so the walk's own rhythm, a slope or a ramp read near zero
   and a push stands out. The template stops learning from a detection until the cooldown ends.
+
+Beyond the paper, the posture hold (off unless a gains block sets posture_hold_s > 0): for
+posture_hold_s after the detector's signal passes posture_hold_threshold (its own threshold, the
+reset's unchanged), the posture loop leaves bias1 at the gait's, and the template does not
+learn. A ramp and a push both lean the robot; only the push is a jolt, and correcting the lean a
+push leaves cost the 7 cm/s gait more pushes than it saved (docs/design.md, "Closed loop"). It
+needs the detector, so it acts only with the reset controller on.
 """
 
 from __future__ import annotations
@@ -114,6 +121,8 @@ class Gains:
     reset_cooldown_s: jax.Array  # no new detection for this long after one
     reset_phase_deg: jax.Array  # (4,) target phase for a push from the front, left, back, right
     posture_tau_s: jax.Array  # posture: s the lean is averaged over before k1 acts on it
+    posture_hold_s: jax.Array  # posture hold: s bias1 stays the gait's after a jolt (0: never)
+    posture_hold_threshold: jax.Array  # posture hold: m/s^2 off the template that is a jolt
 
 
 # Hand-set on the paper's 5 cm/s gait, C MuJoCo, 20 s on flat ground, one controller at a time
@@ -129,7 +138,7 @@ class Gains:
 DEFAULT_GAINS = {
     "k1": -0.4, "k2": -0.02, "theta_ref": 0.0, "k3": 0.0005, "k4": 0.5, "kappa_cm": 3.0,
     "reset_delay_s": 0.04, "reset_threshold": 5.0, "reset_cooldown_s": 3.0,
-    "reset_phase_deg": (15.0, 180.0, 315.0, 180.0), "posture_tau_s": POSTURE_TAU_S,
+    "reset_phase_deg": (15.0, 180.0, 315.0, 180.0), **OPTIONAL_GAINS,
 }
 FIELDS = tuple(f.name for f in dataclasses.fields(Gains))
 
@@ -173,9 +182,9 @@ def gains_from_json(doc, where: str = "gains") -> Gains:
             want = f"a list of {n} numbers" if n else "a number"
             raise ValueError(f"{where}: field {k} must be {want}, got {v!r}")
         values[k] = tuple(float(x) for x in v) if n else float(v)
-    if values["posture_tau_s"] <= 0:
-        raise ValueError(f"{where}: field posture_tau_s must be above 0 s, got "
-                         f"{values['posture_tau_s']:g}")
+    problem = standalone.gains_problem(values)
+    if problem:
+        raise ValueError(f"{where}: field {problem}")
     return gains(**values)
 
 
@@ -260,6 +269,9 @@ CLOSED_LOOP_GAIN_GENES = (
 # --search-posture-tau`): 0.5 s is about a stride at 5 cm/s (shorter, the loop follows the
 # gait's own sway), 5 s lets most of a push's lean pass (benchmarks/diag/posture_tau_probe.py).
 POSTURE_TAU_GENE = ("posture_tau_s", 0.5, 5.0)
+# The posture hold as two more genes (`evolve --search-posture-hold`): up to 3 s (two strides at
+# 1 cm/s), the threshold from the walk's own signal (2-4 m/s^2) to above the paper's push (5-8).
+POSTURE_HOLD_GENES = (("posture_hold_s", 0.0, 3.0), ("posture_hold_threshold", 3.0, 12.0))
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
 # negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
 NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}
@@ -315,6 +327,7 @@ class State:
     reset_at: jax.Array  # time a pending reset is due (s), +inf if none
     reset_target: jax.Array  # its target phase (deg)
     quiet_until: jax.Array  # no detection before this time (s)
+    hold_until: jax.Array  # the posture hold lasts until this time (s)
     learn_from: jax.Array  # the template learns from this time on (s)
     resets: jax.Array  # resets done (int)
 
@@ -334,7 +347,7 @@ def init(s: Sensors, g: Gains) -> State:
     return State(pitch=pitch, roll=roll, stand_pitch=pitch, slow_pitch=pitch,
                  accel_template=jnp.zeros((PUSH_TEMPLATE_BINS, 2), dtype), reset_at=inf,
                  reset_target=zero, quiet_until=jnp.asarray(RESET_ARMED_AFTER_S, dtype),
-                 learn_from=zero, resets=jnp.zeros((), jnp.int32))
+                 hold_until=zero, learn_from=zero, resets=jnp.zeros((), jnp.int32))
 
 
 def estimate_attitude(st: State, s: Sensors, t, dt: float
@@ -470,7 +483,9 @@ def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_d
     ref, ref_rate = posture_reference(st, g, ramp, ramp_rate)
     slow = st.slow_pitch + dt / (g.posture_tau_s + dt) * (pitch - st.slow_pitch)
     error, rate = ref - slow, ref_rate - pitch_rate
-    bias1 = posture_bias1(bias1_0, g, error, rate) if sw.posture else bias1_0
+    held = t < st.hold_until
+    bias1 = (jnp.where(held, bias1_0, posture_bias1(bias1_0, g, error, rate)) if sw.posture
+             else bias1_0)
     mu_x = sagittal_margin_cm(s, pitch, roll)
     xi = stride_xi(xi_0, g, mu_x) if sw.stride else xi_0
     f = stepping_input(g, f_left, f_right) if sw.stepping else jnp.zeros(4, s.fsr.dtype)
@@ -483,9 +498,11 @@ def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_d
         lin = linear_acceleration(s.accel, pitch, roll)
         detected, signal, dev = detect_push(st, lin, phase_deg, g, t)
         _, sector = push_direction(dev)
-        learning = ~detected & (t >= st.learn_from)
+        jolt = ((g.posture_hold_s > 0) & (signal > g.posture_hold_threshold)
+                & (t >= RESET_ARMED_AFTER_S) & ~held)
+        learning = ~detected & ~held & ~jolt & (t >= st.learn_from)
         new = dataclasses.replace(
-            new,
+            new, hold_until=jnp.where(jolt, t + g.posture_hold_s, st.hold_until),
             accel_template=jnp.where(learning, learn_template(st.accel_template, phase_deg,
                                                               lin[:2]), st.accel_template),
             learn_from=jnp.where(detected, t + g.reset_cooldown_s, st.learn_from),

@@ -191,8 +191,10 @@ class ClosedLoop(Feedback):
         super().__init__(settings, nbody)
         if settings.get("search_posture_tau"):  # the posture loop's averaging time a gene too
             self.gain_genes = self.gain_genes + (feedback.POSTURE_TAU_GENE,)
-            self.gain_names = tuple(name for name, _, _ in self.gain_genes)
-            self.gene_names = gait.GENES + self.gain_names
+        if settings.get("search_posture_hold"):  # and the posture hold's two
+            self.gain_genes = self.gain_genes + feedback.POSTURE_HOLD_GENES
+        self.gain_names = tuple(name for name, _, _ in self.gain_genes)
+        self.gene_names = gait.GENES + self.gain_names
         flat = [i for i, c in enumerate(self.set.cases) if c.group == "flat"]
         if not flat or len(self.set) < 2:
             raise ValueError("a closed-loop world set needs the flat world and at least one "

@@ -104,11 +104,24 @@ BIAS1_RANGE = (-1.7, 0.5)
 POSTURE_TAU_S = 1.0  # the default of the gains' posture_tau_s
 GAIN_FIELDS = ("k1", "k2", "theta_ref", "k3", "k4", "kappa_cm", "reset_delay_s",
                "reset_threshold", "reset_cooldown_s", "reset_phase_deg",
-               "posture_tau_s")  # feedback.Gains's
-OPTIONAL_GAINS = {"posture_tau_s": POSTURE_TAU_S}  # a block written before it took the default
+               "posture_tau_s", "posture_hold_s", "posture_hold_threshold")  # feedback.Gains's
+# Gains a block written before them takes the defaults of: the posture loop's 1 s average, no
+# posture hold (its threshold then unused).
+OPTIONAL_GAINS = {"posture_tau_s": POSTURE_TAU_S, "posture_hold_s": 0.0,
+                  "posture_hold_threshold": 4.0}
 GRAVITY = 9.81
 SUPPORT_FORCE_N = 1.0  # an FSR corner carrying more is in the support polygon (stability.py)
 NO_SUPPORT_MARGIN_M = -0.05  # the margin with no corner loaded
+
+
+def gains_problem(g: dict) -> str | None:
+    """What is wrong with a full set of gains (GAIN_FIELDS) that a controller cannot run with,
+    or None: posture_tau_s <= 0 divides by zero in the lean's average."""
+    if g["posture_tau_s"] <= 0:
+        return f"posture_tau_s must be above 0 s, got {g['posture_tau_s']:g}"
+    if g["posture_hold_s"] < 0:
+        return f"posture_hold_s must be 0 s or more, got {g['posture_hold_s']:g}"
+    return None
 
 
 def derivative(x: np.ndarray, k_f: float, f) -> np.ndarray:
@@ -280,14 +293,15 @@ class ClosedLoop:
             raise ValueError(f"gains missing: {', '.join(missing)}")
         self.g = {k: (np.asarray(gains[k], float) if k == "reset_phase_deg" else float(gains[k]))
                   for k in GAIN_FIELDS}
-        if self.g["posture_tau_s"] <= 0:
-            raise ValueError(f"gains: posture_tau_s must be above 0 s, got "
-                             f"{self.g['posture_tau_s']:g}")
+        problem = gains_problem(self.g)
+        if problem:
+            raise ValueError(f"gains: {problem}")
         self.on = set(controllers)
         self.pitch = self.roll = self.stand_pitch = self.slow_pitch = None
         self.template = np.zeros((PUSH_TEMPLATE_BINS, 2))
         self.reset_at, self.reset_target = np.inf, 0.0
         self.quiet_until, self.learn_from, self.resets = RESET_ARMED_AFTER_S, 0.0, 0
+        self.hold_until = 0.0
         self.last = {}  # this tick's signals: theta_hat, bias1, xi, f, push_signal, ...
 
     def _attitude(self, accel, gyro, t) -> float:
@@ -325,7 +339,10 @@ class ClosedLoop:
         bias1_0 = c.genes["bias1"]
         out = {"theta_hat": self.pitch}
         bias1 = xi = None
-        if "posture" in self.on:
+        held = t < self.hold_until
+        if "posture" in self.on and held:
+            bias1 = float(bias1_0)
+        elif "posture" in self.on:
             ref = self.stand_pitch + ramp * (g["theta_ref"] - self.stand_pitch)
             rate = ramp_rate * (g["theta_ref"] - self.stand_pitch) - pitch_rate
             bias1 = float(np.clip(bias1_0 + g["k1"] * (ref - self.slow_pitch) + g["k2"] * rate,
@@ -348,7 +365,11 @@ class ClosedLoop:
             rise = float(np.hypot(*dev))
             detected = bool(rise > g["reset_threshold"] and t >= self.quiet_until
                             and np.isinf(pending))
-            if not detected and t >= self.learn_from:
+            jolt = bool(g["posture_hold_s"] > 0 and rise > g["posture_hold_threshold"]
+                        and t >= RESET_ARMED_AFTER_S and not held)
+            if jolt:
+                self.hold_until = t + g["posture_hold_s"]
+            if not (detected or held or jolt) and t >= self.learn_from:
                 for b, w in zip(bins, wts):
                     self.template[b] += PUSH_TEMPLATE_RATE * w * dev
             if detected:

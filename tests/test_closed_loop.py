@@ -22,18 +22,22 @@ def settings(**kw) -> dict:
             "speed": [5.0], **kw}
 
 
-@pytest.mark.parametrize("tau_gene", [False, True])
-def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene):
+@pytest.mark.parametrize("tau_gene, hold_genes", [(False, False), (True, False), (True, True)])
+def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene, hold_genes):
     """Robot i * S + s walks genome i's ten gait genes with its gains in case s; theta_ref is
     the genome's measured lean, not a gene; the table's gains block carries them all. With
-    --search-posture-tau the posture loop's averaging time is one more gene, else 1 s."""
+    --search-posture-tau the posture loop's averaging time is one more gene, else 1 s; with
+    --search-posture-hold the hold's time and threshold two more, else no hold."""
     nbody = robot.load_model().nbody
-    obj = objectives.ClosedLoop(settings(search_posture_tau=tau_gene), nbody)
+    obj = objectives.ClosedLoop(settings(search_posture_tau=tau_gene,
+                                         search_posture_hold=hold_genes), nbody)
     assert obj.gene_names[:10] == gait.GENES and "theta_ref" not in obj.gene_names
-    names = [n for n, _, _ in feedback.CLOSED_LOOP_GAIN_GENES] + ["posture_tau_s"] * tau_gene
+    names = ([n for n, _, _ in feedback.CLOSED_LOOP_GAIN_GENES] + ["posture_tau_s"] * tau_gene
+             + ["posture_hold_s", "posture_hold_threshold"] * hold_genes)
     assert list(obj.gene_names[10:]) == names
     low, high = map(np.asarray, obj.box())
-    assert (low[-1], high[-1]) == ((0.5, 5.0) if tau_gene else (0.0, 360.0))
+    assert (low[-1], high[-1]) == ((3.0, 12.0) if hold_genes else (0.5, 5.0) if tau_gene
+                                   else (0.0, 360.0))
     genes = jnp.asarray(low + (high - low) * np.random.default_rng(0).uniform(size=(3, len(low))),
                         jnp.float32)
     state = objectives.ga.GAState(population=genes, fitness=jnp.zeros(3),
@@ -60,7 +64,10 @@ def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene):
     assert float(back.theta_ref) == pytest.approx(0.25)
     assert float(back.k1) == pytest.approx(float(genes[1, 10]))
     assert float(back.kappa_cm) == pytest.approx(float(genes[1, 14]))
-    assert float(back.posture_tau_s) == (pytest.approx(float(genes[1, -1])) if tau_gene else 1.0)
+    tau = genes[1, 10 + names.index("posture_tau_s")] if tau_gene else 1.0
+    assert float(back.posture_tau_s) == pytest.approx(float(tau))
+    hold = genes[1, 10 + names.index("posture_hold_s")] if hold_genes else 0.0
+    assert float(back.posture_hold_s) == pytest.approx(float(hold))
 
 
 def test_the_fitness_is_eq_3_on_flat_ground_plus_survival_and_progress_elsewhere():

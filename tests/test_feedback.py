@@ -145,6 +145,40 @@ def test_state_at_phase_is_on_the_limit_cycle():
     np.testing.assert_allclose(s.u, cpg.state_at_phase(90.0).u, atol=2e-4)
 
 
+def test_posture_hold_leaves_the_gaits_bias1_for_its_time_after_a_jolt():
+    """A robot standing leant 0.2 rad forward (the posture loop correcting it) gets a jolt of
+    6 m/s^2 forward at tick 450: above the hold's 5 m/s^2, below the reset's 30. From the next
+    tick until 0.5 s after it (posture_hold_s: ticks 451-499), bias1 is the gait's own and the template
+    does not learn; before and after it the loop corrects as without a hold, and with no hold
+    (posture_hold_s = 0) the same readings give the walk the loop gave before the hold existed."""
+    e = tables.paper_table().entry(5.0)
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    sw = feedback.Switches(posture=True, reset=True)
+    lean, jolt = sensors(accel=tilted_gravity(0.2)), sensors(accel=tilted_gravity(0.2) + [6, 0, 0])
+
+    def walk(**hold):
+        g = feedback.gains(k1=-0.8, reset_threshold=30.0, **hold)
+        ind = controller.Individual.build(e.genes, e.xi, e.K_f, gains=g)
+        step = jax.jit(lambda st, s, t: controller.tick(ind, st, s, t, idx, sw, DT, 1.0))
+        st, out = controller.init(ind, lean), []
+        for k in range(560):
+            st, _, tr = step(st, jolt if k == 450 else lean, k * DT)
+            out.append((float(tr.bias1), np.asarray(st.feedback.accel_template).copy()))
+        return out
+
+    held = walk(posture_hold_s=0.5, posture_hold_threshold=5.0)
+    free, default = walk(posture_hold_s=0.0), walk()
+    bias1_0 = float(np.float32(e.genes[6]))
+    assert [k for k, (b, _) in enumerate(held) if b == bias1_0] == list(range(451, 500))
+    assert all(abs(free[k][0] - bias1_0) > 0.05 for k in range(440, 520))  # the loop corrects
+    assert [h[0] for h in held[:451]] == [f[0] for f in free[:451]]
+    assert [f[0] for f in free] == [d[0] for d in default]
+    # the template learns nothing during the hold, and learns again after it
+    np.testing.assert_array_equal(held[450][1], held[499][1])
+    assert np.abs(held[510][1] - held[499][1]).max() > 0
+    assert np.abs(free[500][1] - free[451][1]).max() > 0
+
+
 def test_gains_json_round_trip_and_schema_errors(tmp_path):
     g = feedback.gains(k1=-0.7)
     doc = feedback.gains_to_json(g)
@@ -163,6 +197,11 @@ def test_gains_json_round_trip_and_schema_errors(tmp_path):
     assert float(feedback.gains_from_json({**doc, "posture_tau_s": 2.5}).posture_tau_s) == 2.5
     with pytest.raises(ValueError, match="posture_tau_s must be above 0 s, got 0"):
         feedback.gains_from_json({**doc, "posture_tau_s": 0.0})
+    # a block written before the posture hold has none
+    older = {k: v for k, v in doc.items() if not k.startswith("posture_hold")}
+    assert float(feedback.gains_from_json(older).posture_hold_s) == 0.0
+    with pytest.raises(ValueError, match="posture_hold_s must be 0 s or more, got -1"):
+        feedback.gains_from_json({**doc, "posture_hold_s": -1.0})
 
 
 @pytest.fixture(scope="module")

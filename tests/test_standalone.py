@@ -109,11 +109,12 @@ def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings()
     push, its readings recorded (FSRs, accelerometer, gyro, sole corners): replayed into the
     jax controller (controller.tick, float64) and into standalone.ClosedLoop, the joint targets
     agree within 1e-5 rad at every tick; the walk exercised every controller (a reset, a
-    shortened stride, posture corrections, stepping inputs)."""
+    shortened stride, posture corrections, stepping inputs, a posture hold after the push)."""
     from mjx_cpg import feedback, objectives, world
 
     lean = objectives.measured_lean(tuple(E5.genes), E5.xi, E5.K_f)
-    g = feedback.gains(theta_ref=lean, kappa_cm=4.0, posture_tau_s=0.7)
+    g = feedback.gains(theta_ref=lean, kappa_cm=4.0, posture_tau_s=0.7, posture_hold_s=1.0,
+                       posture_hold_threshold=5.0)
     sw = feedback.Switches.parse("all")
     m = robot.load_model(imu=True)
     idx = robot.RobotIndex.resolve(m)
@@ -148,6 +149,7 @@ def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings()
     assert np.abs(mine - ref).max() < 1e-5
     assert standalone.GAIN_FIELDS == feedback.FIELDS
     assert c.resets >= 1 and np.ptp(np.asarray(bias1)) > 0.02
+    assert np.sum(np.asarray(bias1) == np.float64(f32(E5.genes[6]))) >= 90  # held a second
 
 
 def test_export_writes_csv_naoqi_and_json(tmp_path):

@@ -116,7 +116,8 @@ NO_SUPPORT_MARGIN_M = -0.05  # the margin with no corner loaded
 
 def gains_problem(g: dict) -> str | None:
     """What is wrong with a full set of gains (GAIN_FIELDS) that a controller cannot run with,
-    or None: posture_tau_s <= 0 divides by zero in the lean's average."""
+    or None: posture_tau_s <= 0 divides by zero in the lean's average, a hold shorter than 0 s
+    means nothing."""
     if g["posture_tau_s"] <= 0:
         return f"posture_tau_s must be above 0 s, got {g['posture_tau_s']:g}"
     if g["posture_hold_s"] < 0:

@@ -28,7 +28,10 @@ controller leaves the open-loop walk as it is.
   from the stand pose's lean (the t = 0 reading, on flat ground: rollout.FIRST_READING) into
   theta_ref over the gait's ramp, as the joints do, and the correction acts from the first tick
   on the stand pose's hip pitch too, so a robot standing on a slope leans into it before it
-  walks.
+  walks. With posture_warmup_s > 0 the averaging time grows from ATTITUDE_START_TAU_S to
+  posture_tau_s over that time: the average starts at the stand pose's reading on flat ground
+  (rollout.FIRST_READING), and on a slope a full-length average holds the loop near it while
+  the robot tips.
 * Push detection: the levelled horizontal acceleration is compared with what the gait did at the
   same CPG phase, a template over PUSH_TEMPLATE_BINS phase bins learnt online (least squares,
   rate PUSH_TEMPLATE_RATE a tick), so the walk's own rhythm, a slope or a ramp read near zero
@@ -121,6 +124,8 @@ class Gains:
     reset_cooldown_s: jax.Array  # no new detection for this long after one
     reset_phase_deg: jax.Array  # (4,) target phase for a push from the front, left, back, right
     posture_tau_s: jax.Array  # posture: s the lean is averaged over before k1 acts on it
+    posture_warmup_s: jax.Array  # posture: s over which the averaging time grows to
+    #                              posture_tau_s from the start (0: posture_tau_s from t = 0)
     posture_hold_s: jax.Array  # posture hold: s bias1 stays the gait's after a jolt (0: never)
     posture_hold_threshold: jax.Array  # posture hold: m/s^2 off the template that is a jolt
 
@@ -374,6 +379,17 @@ def posture_reference(st: State, g: Gains, ramp, ramp_rate):
         g.theta_ref - st.stand_pitch)
 
 
+def posture_average_s(g: Gains, t):
+    """The time the posture loop averages the lean over at time t: posture_tau_s, or with a
+    warm-up, posture_tau_s * t / posture_warmup_s (at least ATTITUDE_START_TAU_S) until it
+    reaches it. The average starts from the stand pose's reading on flat ground; on a slope a
+    full-length average would hold the loop near that reading for a second while the robot
+    tips (module docstring)."""
+    warm = jnp.clip(g.posture_tau_s * t / jnp.maximum(g.posture_warmup_s, 1e-9),
+                    ATTITUDE_START_TAU_S, g.posture_tau_s)
+    return jnp.where(g.posture_warmup_s > 0, warm, g.posture_tau_s)
+
+
 def posture_bias1(bias1_0, g: Gains, error, error_rate):
     """II.C.1: bias1 = bias1_0 + k1 (theta - theta_hat) + k2 d(theta - theta_hat)/dt, in
     Table VI's range."""
@@ -481,7 +497,7 @@ def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_d
     pitch, roll, pitch_rate = (estimate_attitude(st, s, t, dt) if s.accel is not None
                                else (st.pitch, st.roll, zero))
     ref, ref_rate = posture_reference(st, g, ramp, ramp_rate)
-    slow = st.slow_pitch + dt / (g.posture_tau_s + dt) * (pitch - st.slow_pitch)
+    slow = st.slow_pitch + dt / (posture_average_s(g, t) + dt) * (pitch - st.slow_pitch)
     error, rate = ref - slow, ref_rate - pitch_rate
     held = t < st.hold_until
     bias1 = (jnp.where(held, bias1_0, posture_bias1(bias1_0, g, error, rate)) if sw.posture

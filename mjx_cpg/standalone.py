@@ -104,11 +104,12 @@ BIAS1_RANGE = (-1.7, 0.5)
 POSTURE_TAU_S = 1.0  # the default of the gains' posture_tau_s
 GAIN_FIELDS = ("k1", "k2", "theta_ref", "k3", "k4", "kappa_cm", "reset_delay_s",
                "reset_threshold", "reset_cooldown_s", "reset_phase_deg",
-               "posture_tau_s", "posture_hold_s", "posture_hold_threshold")  # feedback.Gains's
-# Gains a block written before them takes the defaults of: the posture loop's 1 s average, no
-# posture hold (its threshold then unused).
-OPTIONAL_GAINS = {"posture_tau_s": POSTURE_TAU_S, "posture_hold_s": 0.0,
-                  "posture_hold_threshold": 4.0}
+               "posture_tau_s", "posture_warmup_s", "posture_hold_s",
+               "posture_hold_threshold")  # feedback.Gains's
+# Gains a block written before them takes the defaults of: the posture loop's 1 s average from
+# the start, no posture hold (its threshold then unused).
+OPTIONAL_GAINS = {"posture_tau_s": POSTURE_TAU_S, "posture_warmup_s": 0.0,
+                  "posture_hold_s": 0.0, "posture_hold_threshold": 4.0}
 GRAVITY = 9.81
 SUPPORT_FORCE_N = 1.0  # an FSR corner carrying more is in the support polygon (stability.py)
 NO_SUPPORT_MARGIN_M = -0.05  # the margin with no corner loaded
@@ -120,6 +121,8 @@ def gains_problem(g: dict) -> str | None:
     means nothing."""
     if g["posture_tau_s"] <= 0:
         return f"posture_tau_s must be above 0 s, got {g['posture_tau_s']:g}"
+    if g["posture_warmup_s"] < 0:
+        return f"posture_warmup_s must be 0 s or more, got {g['posture_warmup_s']:g}"
     if g["posture_hold_s"] < 0:
         return f"posture_hold_s must be 0 s or more, got {g['posture_hold_s']:g}"
     return None
@@ -334,7 +337,10 @@ class ClosedLoop:
             self.pitch, self.roll = map(float, tilt_from_accel(accel))
             self.stand_pitch = self.slow_pitch = self.pitch
         pitch_rate = self._attitude(accel, gyro, t)
-        self.slow_pitch += dt / (g["posture_tau_s"] + dt) * (self.pitch - self.slow_pitch)
+        tau = g["posture_tau_s"]  # feedback.posture_average_s
+        if g["posture_warmup_s"] > 0:
+            tau = min(max(tau * t / g["posture_warmup_s"], ATTITUDE_START_TAU_S), tau)
+        self.slow_pitch += dt / (tau + dt) * (self.pitch - self.slow_pitch)
         ramp, ramp_rate = min(max(t / c.ramp_s, 0.0), 1.0), (1.0 / c.ramp_s if t < c.ramp_s
                                                               else 0.0)
         bias1_0 = c.genes["bias1"]

@@ -145,6 +145,36 @@ def test_state_at_phase_is_on_the_limit_cycle():
     np.testing.assert_allclose(s.u, cpg.state_at_phase(90.0).u, atol=2e-4)
 
 
+def test_posture_warmup_grows_the_average_from_the_start_and_leaves_it_after():
+    """Without a warm-up the lean is averaged over posture_tau_s from t = 0; with one the time
+    grows as posture_tau_s * t / posture_warmup_s from ATTITUDE_START_TAU_S, so a robot that
+    stood up on flat ground and finds itself on a slope has the loop see the slope's lean within
+    a fraction of a second, not after posture_tau_s."""
+    plain, warm = feedback.gains(posture_tau_s=0.8), feedback.gains(posture_tau_s=0.8,
+                                                                    posture_warmup_s=2.0)
+    times = jnp.asarray([0.0, 0.5, 1.0, 2.0, 3.0])
+    np.testing.assert_allclose(feedback.posture_average_s(plain, times), 0.8)
+    np.testing.assert_allclose(feedback.posture_average_s(warm, times),
+                               [feedback.ATTITUDE_START_TAU_S, 0.2, 0.4, 0.8, 0.8], rtol=1e-6)
+    e = tables.paper_table().entry(5.0)
+    idx = robot.RobotIndex.resolve(robot.load_model())
+    sw = feedback.Switches(posture=True)
+    flat, slope = sensors(), sensors(accel=tilted_gravity(-0.17))  # tipped back 10 degrees
+
+    def slow_pitch(g, ticks=40):
+        ind = controller.Individual.build(e.genes, e.xi, e.K_f, gains=g)
+        step = jax.jit(lambda st, s, t: controller.tick(ind, st, s, t, idx, sw, DT, 1.0)[0])
+        st = controller.init(ind, flat)
+        for k in range(ticks):
+            st = step(st, slope, k * DT)
+        return float(st.feedback.slow_pitch)
+
+    pitch_0 = float(feedback.tilt_from_accel(flat.accel)[0])
+    after = {w: slow_pitch(feedback.gains(posture_warmup_s=w)) for w in (0.0, 1.0)}
+    assert after[1.0] < -0.12  # most of the way to -0.17 in 0.4 s
+    assert after[0.0] > pitch_0 - 0.07  # a third of it
+
+
 def test_posture_hold_leaves_the_gaits_bias1_for_its_time_after_a_jolt():
     """A robot standing leant 0.2 rad forward (the posture loop correcting it) gets a jolt of
     6 m/s^2 forward at tick 450: above the hold's 5 m/s^2, below the reset's 30. From the next
@@ -197,9 +227,12 @@ def test_gains_json_round_trip_and_schema_errors(tmp_path):
     assert float(feedback.gains_from_json({**doc, "posture_tau_s": 2.5}).posture_tau_s) == 2.5
     with pytest.raises(ValueError, match="posture_tau_s must be above 0 s, got 0"):
         feedback.gains_from_json({**doc, "posture_tau_s": 0.0})
-    # a block written before the posture hold has none
-    older = {k: v for k, v in doc.items() if not k.startswith("posture_hold")}
+    # a block written before the posture hold and the warm-up has neither
+    older = {k: v for k, v in doc.items() if k not in ("posture_hold_s", "posture_warmup_s")}
     assert float(feedback.gains_from_json(older).posture_hold_s) == 0.0
+    assert float(feedback.gains_from_json(older).posture_warmup_s) == 0.0
+    with pytest.raises(ValueError, match="posture_warmup_s must be 0 s or more, got -0.5"):
+        feedback.gains_from_json({**doc, "posture_warmup_s": -0.5})
     with pytest.raises(ValueError, match="posture_hold_s must be 0 s or more, got -1"):
         feedback.gains_from_json({**doc, "posture_hold_s": -1.0})
 

@@ -109,12 +109,13 @@ def test_the_numpy_closed_loop_matches_the_jax_controller_on_recorded_readings()
     push, its readings recorded (FSRs, accelerometer, gyro, sole corners): replayed into the
     jax controller (controller.tick, float64) and into standalone.ClosedLoop, the joint targets
     agree within 1e-5 rad at every tick; the walk exercised every controller (a reset, a
-    shortened stride, posture corrections, stepping inputs, a posture hold after the push)."""
+    shortened stride, posture corrections with a warm-up, stepping inputs, a posture hold after
+    the push)."""
     from mjx_cpg import feedback, objectives, world
 
     lean = objectives.measured_lean(tuple(E5.genes), E5.xi, E5.K_f)
-    g = feedback.gains(theta_ref=lean, kappa_cm=4.0, posture_tau_s=0.7, posture_hold_s=1.0,
-                       posture_hold_threshold=5.0)
+    g = feedback.gains(theta_ref=lean, kappa_cm=4.0, posture_tau_s=0.7, posture_warmup_s=1.0,
+                       posture_hold_s=1.0, posture_hold_threshold=5.0)
     sw = feedback.Switches.parse("all")
     m = robot.load_model(imu=True)
     idx = robot.RobotIndex.resolve(m)

@@ -7,7 +7,8 @@
 # table's gaits and gains (SEEDS=TABLE for others; WORLDS="ITEM ..." for another world set, e.g.
 # "closed-loop workspace workspace workspace": NOTES 46; JITTER=S for --onset-jitter S; SPEEDS="3 5 7 9"
 # for fewer speeds; POPULATION=N for another population than evolve's 400; ELITE=N for --elite N;
-# TAU=1 for --search-posture-tau; HOLD=1 for --search-posture-hold), 40
+# TAU=1 for --search-posture-tau; WARMUP=1 for --search-posture-warmup; HOLD=1 for
+# --search-posture-hold), 40
 # generations with patience 40 (patience 4 stopped every run on its seeds: NOTES 44), no video
 # (the GPU image has no OpenGL: the check after a failed render aborted once). The evolve is
 # stopped before BUDGET seconds (the generation in flight is walked again on resume); the run
@@ -30,6 +31,7 @@ else
   [ -n "${POPULATION:-}" ] && args+=(--population "$POPULATION")
   [ -n "${ELITE:-}" ] && args+=(--elite "$ELITE")
   [ -n "${TAU:-}" ] && args+=(--search-posture-tau)
+  [ -n "${WARMUP:-}" ] && args+=(--search-posture-warmup)
   [ -n "${HOLD:-}" ] && args+=(--search-posture-hold)
 fi
 echo "python -m mjx_cpg.evolve ${args[*]}"

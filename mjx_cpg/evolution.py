@@ -11,7 +11,7 @@ import math
 import pathlib
 import sys
 
-from mjx_cpg import cli, fitness, provenance, tables
+from mjx_cpg import cli, fitness, objectives, provenance, tables
 from mjx_cpg.campaign import (TABLES, ga_config, objective_of, table_entry, world_of,
                               write_table)
 from mjx_cpg.runfolder import SCHEMA, RunFolder
@@ -20,18 +20,17 @@ from mjx_cpg.runfolder import SCHEMA, RunFolder
 RUN_OPTIONS = ("speed", "population", "generations", "duration", "repeats", "threshold", "seed",
                "backend", "chunk", "extrapolate", "video_seconds", "world", "evolve", "table",
                "worlds", "feedback", "patience", "segment", "batch_robots", "onset_jitter", "elite",
-               "search_posture_tau", "search_posture_hold")
+               *objectives.OPTIONAL_GAIN_GENES)
 DEFAULTS = {"population": 12000, "generations": 8, "duration": 30.0, "repeats": 1,
             "threshold": 2.4, "seed": 0, "backend": "auto", "chunk": None, "extrapolate": False,
             "video_seconds": 10.0, "world": "flat", "evolve": "gait", "table": "paper",
             "worlds": ["search"], "feedback": "all", "patience": 3, "segment": 1.0,
             "batch_robots": 240_000, "onset_jitter": 0.0, "elite": 0,
-            "search_posture_tau": False, "search_posture_hold": False}
+            **{flag: False for flag in objectives.OPTIONAL_GAIN_GENES}}
 PAPER = {"speed": [1.0, 3.0, 5.0, 7.0, 9.0], "repeats": 50}  # --paper; the rest are DEFAULTS
 OLDER_RUNS = {**{k: DEFAULTS[k] for k in ("world", "evolve", "table", "worlds", "feedback",
                                            "patience", "batch_robots", "onset_jitter",
-                                           "elite", "search_posture_tau",
-                                           "search_posture_hold")},
+                                           "elite", *objectives.OPTIONAL_GAIN_GENES)},
               "segment": 0.0}  # what a run folder from before these options walked with
 FEEDBACK_POPULATION = 360  # gain sets per generation of --evolve feedback: x 34 cases (the
 #                            default set) about one gait generation's 12,000 walks
@@ -55,7 +54,7 @@ def settings(given: dict) -> dict:
         raise cli.UserError(f"{names}: for --evolve feedback or closed-loop only")
     if s["evolve"] not in ("gait", *SEARCHES):
         raise cli.UserError(f"evolve must be one of gait, {', '.join(SEARCHES)}")
-    for flag in ("search_posture_tau", "search_posture_hold"):
+    for flag in objectives.OPTIONAL_GAIN_GENES:
         if s[flag] and s["evolve"] != "closed-loop":
             raise cli.UserError(f"--{flag.replace('_', '-')}: for --evolve closed-loop only")
     if s["evolve"] in SEARCHES:

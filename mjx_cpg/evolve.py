@@ -137,6 +137,10 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--search-posture-tau", action="store_true", default=None,
                    help="--evolve closed-loop: search the posture loop's averaging time too "
                         "(posture_tau_s, 0.5-5 s, one more gene; without it the gains' 1 s)")
+    f.add_argument("--search-posture-warmup", action="store_true", default=None,
+                   help="--evolve closed-loop: search the posture average's warm-up too "
+                        "(posture_warmup_s, 0-1 s: the averaging time grows to posture_tau_s "
+                        "over it from the start; one more gene; without it none)")
     f.add_argument("--search-posture-hold", action="store_true", default=None,
                    help="--evolve closed-loop: search the posture hold too, beyond the paper "
                         "(posture_hold_s 0-3 s, posture_hold_threshold 3-12 m/s^2: for that "

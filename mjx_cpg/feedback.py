@@ -277,6 +277,9 @@ POSTURE_TAU_GENE = ("posture_tau_s", 0.5, 5.0)
 # The posture hold as two more genes (`evolve --search-posture-hold`): up to 3 s (two strides at
 # 1 cm/s), the threshold from the walk's own signal (2-4 m/s^2) to above the paper's push (5-8).
 POSTURE_HOLD_GENES = (("posture_hold_s", 0.0, 3.0), ("posture_hold_threshold", 3.0, 12.0))
+# The posture average's warm-up as a gene (`evolve --search-posture-warmup`): up to 1 s (with
+# the 1 s average, 1.25 s and longer made the 7 cm/s entry follow its own sway and lose slopes).
+POSTURE_WARMUP_GENE = ("posture_warmup_s", 0.0, 1.0)
 # Gains that leave the gait alone: no posture or stepping input, the stride loop only below a
 # negative margin (never while a foot carries the ZMP), no push detected short of 30 m/s^2.
 NEUTRAL_GAINS = {"k1": 0.0, "k2": 0.0, "k3": 0.0, "kappa_cm": -1.0, "reset_threshold": 30.0}

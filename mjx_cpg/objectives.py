@@ -180,6 +180,14 @@ def measured_lean(genes: tuple[float, ...], xi: float, k_f: float) -> float:
     return float(gait_lean(acc))
 
 
+# Gains a closed-loop search takes as genes only when its setting says so (else the defaults:
+# a 1 s average from the start, no hold); a run folder records each, so older runs resume as
+# they were.
+OPTIONAL_GAIN_GENES = {"search_posture_tau": (feedback.POSTURE_TAU_GENE,),
+                       "search_posture_warmup": (feedback.POSTURE_WARMUP_GENE,),
+                       "search_posture_hold": feedback.POSTURE_HOLD_GENES}
+
+
 class ClosedLoop(Feedback):
     name = "closed-loop"
     best_possible = 5.0  # fitness.closed_loop_score
@@ -189,10 +197,9 @@ class ClosedLoop(Feedback):
 
     def __init__(self, settings: dict, nbody: int):
         super().__init__(settings, nbody)
-        if settings.get("search_posture_tau"):  # the posture loop's averaging time a gene too
-            self.gain_genes = self.gain_genes + (feedback.POSTURE_TAU_GENE,)
-        if settings.get("search_posture_hold"):  # and the posture hold's two
-            self.gain_genes = self.gain_genes + feedback.POSTURE_HOLD_GENES
+        for flag, genes in OPTIONAL_GAIN_GENES.items():
+            if settings.get(flag):
+                self.gain_genes = self.gain_genes + genes
         self.gain_names = tuple(name for name, _, _ in self.gain_genes)
         self.gene_names = gait.GENES + self.gain_names
         flat = [i for i, c in enumerate(self.set.cases) if c.group == "flat"]

@@ -22,17 +22,21 @@ def settings(**kw) -> dict:
             "speed": [5.0], **kw}
 
 
-@pytest.mark.parametrize("tau_gene, hold_genes", [(False, False), (True, False), (True, True)])
-def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene, hold_genes):
+@pytest.mark.parametrize("tau_gene, warmup_gene, hold_genes",
+                         [(False, False, False), (True, False, False), (True, True, True)])
+def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene, warmup_gene, hold_genes):
     """Robot i * S + s walks genome i's ten gait genes with its gains in case s; theta_ref is
     the genome's measured lean, not a gene; the table's gains block carries them all. With
     --search-posture-tau the posture loop's averaging time is one more gene, else 1 s; with
+    --search-posture-warmup the average's warm-up one more, else none; with
     --search-posture-hold the hold's time and threshold two more, else no hold."""
     nbody = robot.load_model().nbody
     obj = objectives.ClosedLoop(settings(search_posture_tau=tau_gene,
+                                         search_posture_warmup=warmup_gene,
                                          search_posture_hold=hold_genes), nbody)
     assert obj.gene_names[:10] == gait.GENES and "theta_ref" not in obj.gene_names
     names = ([n for n, _, _ in feedback.CLOSED_LOOP_GAIN_GENES] + ["posture_tau_s"] * tau_gene
+             + ["posture_warmup_s"] * warmup_gene
              + ["posture_hold_s", "posture_hold_threshold"] * hold_genes)
     assert list(obj.gene_names[10:]) == names
     low, high = map(np.asarray, obj.box())
@@ -66,6 +70,8 @@ def test_the_genome_decodes_into_the_gait_and_gains_it_encodes(tau_gene, hold_ge
     assert float(back.kappa_cm) == pytest.approx(float(genes[1, 14]))
     tau = genes[1, 10 + names.index("posture_tau_s")] if tau_gene else 1.0
     assert float(back.posture_tau_s) == pytest.approx(float(tau))
+    warmup = genes[1, 10 + names.index("posture_warmup_s")] if warmup_gene else 0.0
+    assert float(back.posture_warmup_s) == pytest.approx(float(warmup))
     hold = genes[1, 10 + names.index("posture_hold_s")] if hold_genes else 0.0
     assert float(back.posture_hold_s) == pytest.approx(float(hold))
 

@@ -391,6 +391,8 @@ def test_config_names_the_device_the_walks_run_on(backend, device, tmp_path, mon
     ({"speeds": [3.0], "evolve": "feedback", "search_posture_tau": True},
      "--search-posture-tau: for --evolve closed"),
     ({"speeds": [3.0], "search_posture_hold": True}, "--search-posture-hold: for --evolve closed"),
+    ({"speeds": [3.0], "search_posture_warmup": True},
+     "--search-posture-warmup: for --evolve closed"),
     ({"speeds": [3.0], "evolve": "legs"}, "evolve must be one of gait"),
     ({"speeds": [3.0], "resume": "elsewhere"}, "takes its settings from the run folder"),
 ])

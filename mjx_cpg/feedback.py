@@ -28,10 +28,9 @@ controller leaves the open-loop walk as it is.
   from the stand pose's lean (the t = 0 reading, on flat ground: rollout.FIRST_READING) into
   theta_ref over the gait's ramp, as the joints do, and the correction acts from the first tick
   on the stand pose's hip pitch too, so a robot standing on a slope leans into it before it
-  walks. With posture_warmup_s > 0 the averaging time grows from ATTITUDE_START_TAU_S to
-  posture_tau_s over that time: the average starts at the stand pose's reading on flat ground
-  (rollout.FIRST_READING), and on a slope a full-length average holds the loop near it while
-  the robot tips.
+  walks. The average starts at that reading too, so on a slope a full-length average holds
+  the loop near the flat-ground lean while the robot tips: with posture_warmup_s > 0 the
+  averaging time grows from ATTITUDE_START_TAU_S to posture_tau_s over that time.
 * Push detection: the levelled horizontal acceleration is compared with what the gait did at the
   same CPG phase, a template over PUSH_TEMPLATE_BINS phase bins learnt online (least squares,
   rate PUSH_TEMPLATE_RATE a tick), so the walk's own rhythm, a slope or a ramp read near zero
@@ -383,14 +382,9 @@ def posture_reference(st: State, g: Gains, ramp, ramp_rate):
 
 
 def posture_average_s(g: Gains, t):
-    """The time the posture loop averages the lean over at time t: posture_tau_s, or with a
-    warm-up, posture_tau_s * t / posture_warmup_s (at least ATTITUDE_START_TAU_S) until it
-    reaches it. The average starts from the stand pose's reading on flat ground; on a slope a
-    full-length average would hold the loop near that reading for a second while the robot
-    tips (module docstring)."""
-    warm = jnp.clip(g.posture_tau_s * t / jnp.maximum(g.posture_warmup_s, 1e-9),
-                    ATTITUDE_START_TAU_S, g.posture_tau_s)
-    return jnp.where(g.posture_warmup_s > 0, warm, g.posture_tau_s)
+    """The time the posture loop averages the lean over at time t (standalone.posture_average_s:
+    posture_tau_s, or growing to it over posture_warmup_s)."""
+    return standalone.posture_average_s(g.posture_tau_s, g.posture_warmup_s, t, jnp)
 
 
 def posture_bias1(bias1_0, g: Gains, error, error_rate):

@@ -257,6 +257,14 @@ def tilt_from_accel(accel, xp=np):
             xp.arctan2(accel[1], accel[2]))
 
 
+def posture_average_s(tau_s, warmup_s, t, xp=np):
+    """The time the posture loop averages the lean over at time t: tau_s (the gains'
+    posture_tau_s), or with a warm-up (posture_warmup_s > 0) tau_s * t / warmup_s, at least
+    ATTITUDE_START_TAU_S, until it reaches tau_s (feedback's module docstring)."""
+    warm = xp.clip(tau_s * t / xp.maximum(warmup_s, 1e-9), ATTITUDE_START_TAU_S, tau_s)
+    return xp.where(warmup_s > 0, warm, tau_s)
+
+
 def levelled(points, pitch, roll, xp=np):
     """Body-frame points (n, 3) turned by the estimated roll and pitch into a frame whose z is
     vertical and whose x is the robot's heading: R_y(pitch) R_x(roll) p, written out term by
@@ -337,9 +345,7 @@ class ClosedLoop:
             self.pitch, self.roll = map(float, tilt_from_accel(accel))
             self.stand_pitch = self.slow_pitch = self.pitch
         pitch_rate = self._attitude(accel, gyro, t)
-        tau = g["posture_tau_s"]  # feedback.posture_average_s
-        if g["posture_warmup_s"] > 0:
-            tau = min(max(tau * t / g["posture_warmup_s"], ATTITUDE_START_TAU_S), tau)
+        tau = float(posture_average_s(g["posture_tau_s"], g["posture_warmup_s"], t))
         self.slow_pitch += dt / (tau + dt) * (self.pitch - self.slow_pitch)
         ramp, ramp_rate = min(max(t / c.ramp_s, 0.0), 1.0), (1.0 / c.ramp_s if t < c.ramp_s
                                                               else 0.0)

@@ -178,13 +178,15 @@ def test_posture_warmup_grows_the_average_from_the_start_and_leaves_it_after():
 def test_posture_hold_leaves_the_gaits_bias1_for_its_time_after_a_jolt():
     """A robot standing leant 0.2 rad forward (the posture loop correcting it) gets a jolt of
     6 m/s^2 forward at tick 450: above the hold's 5 m/s^2, below the reset's 30. From the next
-    tick until 0.5 s after it (posture_hold_s: ticks 451-499), bias1 is the gait's own and the template
-    does not learn; before and after it the loop corrects as without a hold, and with no hold
-    (posture_hold_s = 0) the same readings give the walk the loop gave before the hold existed."""
+    tick until 0.5 s after it (posture_hold_s: ticks 451-499), bias1 is the gait's own and the
+    template does not learn; before and after it the loop corrects as without a hold, and with
+    no hold (posture_hold_s = 0) the same readings give the walk the loop gave before the hold
+    existed."""
     e = tables.paper_table().entry(5.0)
     idx = robot.RobotIndex.resolve(robot.load_model())
     sw = feedback.Switches(posture=True, reset=True)
-    lean, jolt = sensors(accel=tilted_gravity(0.2)), sensors(accel=tilted_gravity(0.2) + [6, 0, 0])
+    lean = sensors(accel=tilted_gravity(0.2))
+    jolt = sensors(accel=tilted_gravity(0.2) + [6, 0, 0])
 
     def walk(**hold):
         g = feedback.gains(k1=-0.8, reset_threshold=30.0, **hold)

@@ -29,7 +29,8 @@ __all__ = ["load_table", "walk", "Walk", "walk_many", "run_evolution", "Evolutio
            "TRACE_COLUMNS"]
 
 TRACE_COLUMNS = ("t", "y1", "y2", "y3", "y4", "theta_hat", "F_L", "F_R", "mu_X_cm", "accel_x",
-                 "accel_y", "accel_z", "xi", "bias1", "push_signal", "push_detected", "reset")
+                 "accel_y", "accel_z", "xi", "bias1", "push_signal", "push_detected", "reset",
+                 "posture_held")
 CONTROL_DT = 0.01  # s: one controller tick (rollout.Scenario.control_dt)
 
 
@@ -129,6 +130,7 @@ class Walk:
         return np.column_stack([
             np.arange(len(tr.xi)) * CONTROL_DT, tr.y, tr.theta_hat, tr.f_left, tr.f_right,
             tr.mu_x_cm, tr.accel, tr.xi, tr.bias1, tr.push_signal, tr.detected, tr.reset,
+            tr.posture_held,
         ]).astype(float)
 
     def save_trace(self, path) -> None:

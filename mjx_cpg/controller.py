@@ -93,6 +93,7 @@ class Trace:
     push_signal: jax.Array  # horizontal acceleration off the gait's at this phase, m/s^2
     detected: jax.Array  # a push detected at this tick
     reset: jax.Array  # the CPG was reset at this tick
+    posture_held: jax.Array  # the posture hold left bias1 at the gait's at this tick
 
 
 def init(ind: Individual, s: Sensors) -> State:
@@ -118,7 +119,8 @@ def tick(ind: Individual, st: State, s: Sensors, t, idx: RobotIndex, sw: feedbac
     accel = s.accel if s.accel is not None else jnp.zeros(3, s.fsr.dtype)
     trace = Trace(y=c.y, theta_hat=fb.pitch, f_left=fx.f_left, f_right=fx.f_right,
                   mu_x_cm=fx.mu_x_cm, accel=accel, xi=fx.xi, bias1=fx.bias1,
-                  push_signal=fx.push_signal, detected=fx.detected, reset=fx.reset_now)
+                  push_signal=fx.push_signal, detected=fx.detected, reset=fx.reset_now,
+                  posture_held=fx.held)
     return State(cpg=cpg.step(c, dt, p.k_f, fx.f), feedback=fb), ctrl, trace
 
 

@@ -73,7 +73,8 @@ def parser() -> argparse.ArgumentParser:
                                                           "table entry's")
     p.add_argument("--trace", metavar="FILE.csv",
                    help="write per tick: t, y1..y4, theta_hat, F_L, F_R, mu_X, accelerometer x/y/z, "
-                        "the modulated xi and bias1, push signal, push detected, reset")
+                        "the modulated xi and bias1, push signal, push detected, reset, "
+                        "posture held (the posture hold: bias1 left at the gait's)")
     p.add_argument("--video", metavar="PATH.mp4", help="render the walk offscreen into this .mp4")
     p.add_argument("--strip", metavar="PATH.png",
                    help="six snapshots of the walk, evenly spaced from start to end, as one PNG")

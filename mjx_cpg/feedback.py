@@ -476,6 +476,7 @@ class Effect:
     reset_to: jax.Array | None  # CPG phase to jump to now (deg), or None when no reset is built
     reset_now: jax.Array  # bool
     detected: jax.Array  # bool: a push was detected at this tick
+    held: jax.Array  # bool: the posture hold leaves bias1 at the gait's at this tick
     push_signal: jax.Array  # the horizontal acceleration off the gait's at this phase, m/s^2
     mu_x_cm: jax.Array
     f_left: jax.Array
@@ -526,6 +527,7 @@ def update(sw: Switches, st: State, s: Sensors, g: Gains, bias1_0, xi_0, phase_d
             resets=st.resets + reset_now.astype(jnp.int32))
     return new, Effect(bias1=bias1, stand_hip_pitch=bias1 - bias1_0, xi=xi, f=f,
                        reset_to=reset_to, reset_now=reset_now, detected=detected,
+                       held=held & sw.posture,
                        push_signal=signal, mu_x_cm=mu_x, f_left=f_left, f_right=f_right)
 
 

@@ -61,10 +61,14 @@ def plot_walk(t: np.ndarray, torso_xy: np.ndarray, speed_cm_s: float, path, trac
             for name, style in (("push_detected", "r--"), ("reset", "k:")):
                 for x in tt[col[name] > 0.5]:
                     ax.axvline(x, color=style[0], ls=style[1:], lw=0.8)
+            if "posture_held" in col:  # traces written before the posture hold have none
+                ax.fill_between(tt, 0, 1, where=col["posture_held"] > 0.5, color="g", alpha=0.15,
+                                lw=0, transform=ax.get_xaxis_transform())
             ax.set_title(title, fontsize=9)
             ax.legend(fontsize=7, loc="upper right")
             axes.append(ax)
-        axes[-1].set_xlabel("t (s)  (red dashes: push detected; black dots: phase reset)")
+        axes[-1].set_xlabel("t (s)  (red dashes: push detected; black dots: phase reset; "
+                            "green: posture hold)", fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -353,6 +353,7 @@ class ClosedLoop:
         out = {"theta_hat": self.pitch}
         bias1 = xi = None
         held = t < self.hold_until
+        out["posture_held"] = held and "posture" in self.on
         if "posture" in self.on and held:
             bias1 = float(bias1_0)
         elif "posture" in self.on:

@@ -195,13 +195,16 @@ def test_posture_hold_leaves_the_gaits_bias1_for_its_time_after_a_jolt():
         st, out = controller.init(ind, lean), []
         for k in range(560):
             st, _, tr = step(st, jolt if k == 450 else lean, k * DT)
-            out.append((float(tr.bias1), np.asarray(st.feedback.accel_template).copy()))
+            out.append((float(tr.bias1), np.asarray(st.feedback.accel_template).copy(),
+                        bool(tr.posture_held)))
         return out
 
     held = walk(posture_hold_s=0.5, posture_hold_threshold=5.0)
     free, default = walk(posture_hold_s=0.0), walk()
     bias1_0 = float(np.float32(e.genes[6]))
-    assert [k for k, (b, _) in enumerate(held) if b == bias1_0] == list(range(451, 500))
+    assert [k for k, (b, _, _) in enumerate(held) if b == bias1_0] == list(range(451, 500))
+    assert [k for k, (_, _, h) in enumerate(held) if h] == list(range(451, 500))  # the trace
+    assert not any(h for _, _, h in free)
     assert all(abs(free[k][0] - bias1_0) > 0.05 for k in range(440, 520))  # the loop corrects
     assert [h[0] for h in held[:451]] == [f[0] for f in free[:451]]
     assert [f[0] for f in free] == [d[0] for d in default]
@@ -301,7 +304,8 @@ def test_evaluate_closed_loop_writes_trace_plot_and_json(tmp_path):
     assert "heading_change_deg" in out and "path_radius_m" in out
     rows = np.loadtxt(trace, delimiter=",", skiprows=1)
     header = trace.read_text().splitlines()[0].split(",")
-    assert header[:6] == ["t", "y1", "y2", "y3", "y4", "theta_hat"] and rows.shape == (200, 17)
+    assert header[:6] == ["t", "y1", "y2", "y3", "y4", "theta_hat"] and rows.shape == (200, 18)
+    assert header[-1] == "posture_held" and not rows[:, -1].any()  # no hold in these gains
     assert np.all(rows[:, header.index("xi")] == 0.0)
     assert plot.read_bytes()[:4] == b"\x89PNG"
 

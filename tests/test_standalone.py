@@ -89,7 +89,8 @@ def test_feedback_inputs_act_as_in_the_jax_controller(monkeypatch):
             return st, feedback.Effect(
                 bias1=b1, stand_hip_pitch=b1 - bias1_0, xi=x, f=jnp.stack([fi, fi, -fi, -fi]),
                 reset_to=jnp.asarray(120.0, jnp.float64), reset_now=r,
-                detected=jnp.asarray(False), push_signal=zero, mu_x_cm=zero, f_left=zero,
+                detected=jnp.asarray(False), held=jnp.asarray(False), push_signal=zero,
+                mu_x_cm=zero, f_left=zero,
                 f_right=zero)
 
         monkeypatch.setattr(feedback, "update", modulated)

@@ -11,7 +11,9 @@ block, or `--gains FILE`) and, without `--gains`, the gains the entry has for th
 * the workspace (Fig. 3): crossed within 60 s (`--workspace-duration`), or where it fell;
 * `--sets`: the closed-loop search's world set (scenarios.CLOSED_LOOP_ITEMS) and the cases it
   never walks (scenarios.HELD_OUT_ITEMS), the share of each survived, reported apart: a
-  robustness that holds only where the search looked is overfitting.
+  robustness that holds only where the search looked is overfitting. `--held-out-seed` draws
+  the held-out pushes and bodies afresh (scenarios.held_out_items), for cases no choice made
+  while looking at the default draw has seen.
 Slopes, pushes and sets of one controller are one batched call (scenarios.py), the workspace
 another.
 Writes robustness.json (every walk), robustness.png and robustness.md into the output folder.
@@ -68,6 +70,10 @@ def parser() -> argparse.ArgumentParser:
                         f"({len(scenarios.parse(['closed-loop'], 1))} cases) and the held-out "
                         f"ones ({len(scenarios.parse(['held-out'], 1))} cases, never searched): "
                         "'both' (default), 'search', 'held-out' or 'none'")
+    p.add_argument("--held-out-seed", type=int, default=scenarios.HELD_OUT_SEED, metavar="SEED",
+                   help="draw the held-out set's pushes and bodies from SEED (default "
+                        f"{scenarios.HELD_OUT_SEED}, the set `held-out`); its slopes and slopes "
+                        "with a push stay the same")
     return p
 
 
@@ -104,9 +110,12 @@ def sweep_items(quick: bool, max_force: float):
     return slopes, forces, items
 
 
-def set_items(names) -> dict[str, tuple[str, ...]]:
-    """scenarios.SETS name -> its items, for the sets walked."""
-    return {name: scenarios.SETS[name] for name in names}
+def set_items(names, held_out_seed: int = scenarios.HELD_OUT_SEED
+              ) -> dict[str, tuple[str, ...]]:
+    """scenarios.SETS name -> its items, for the sets walked (the held-out set drawn from
+    held_out_seed)."""
+    return {name: scenarios.held_out_items(held_out_seed) if name == "held-out"
+            else scenarios.SETS[name] for name in names}
 
 
 def survived_share(walks: dict, start: int, cases: scenarios.ScenarioSet) -> dict:
@@ -166,6 +175,13 @@ def summarise(walks: dict, slopes, forces, sets: dict | None = None) -> dict:
 SET_TITLES = {"closed-loop": "the search's worlds", "held-out": "held out (never searched)"}
 
 
+def set_title(report: dict, name: str) -> str:
+    """A set's title in the report, with the held-out draw's seed where it is not the default."""
+    seed = report.get("held_out_seed", scenarios.HELD_OUT_SEED)
+    return (f"{SET_TITLES[name][:-1]}, seed {seed})" if name == "held-out"
+            and seed != scenarios.HELD_OUT_SEED else SET_TITLES[name])
+
+
 def markdown(report: dict) -> str:
     lines = [f"# Robustness: {report['table']} at {report['speed_cm_s']:g} cm/s",
              "", f"{report['device']}, {report['date']}, backend {report['backend']}; "
@@ -186,12 +202,12 @@ def markdown(report: dict) -> str:
     sets = list(next(iter(report["controllers"].values()))["summary"]["sets"])
     header = ["controller", "slopes walked for the whole walk (contiguous from 0)",
               "largest survived push impulse at the event, front / left / back / right (N s)",
-              "workspace", *(f"{SET_TITLES[n]}: survived" for n in sets)]
+              "workspace", *(f"{set_title(report, n)}: survived" for n in sets)]
     out = [*lines, md.table(header, rows)]
     for n in sets:
         groups = list(next(iter(report["controllers"].values()))["summary"]["sets"][n]
                       ["by_group"])
-        out += ["", f"{SET_TITLES[n]}, survived by group:", "", md.table(
+        out += ["", f"{set_title(report, n)}, survived by group:", "", md.table(
             ["controller", *groups],
             [[name, *(f"{g['survived']}/{g['cases']}" for g in
                       (r["summary"]["sets"][n]["by_group"][k] for k in groups))]
@@ -264,7 +280,10 @@ def main(argv: list[str] | None = None) -> int:
         raise cli.UserError("--max-force must be 0 N or more")
     impl = population.resolve_backend(args.backend)
     slopes, forces, items = sweep_items(args.quick, args.max_force)
-    sets = set_items(SETS[args.sets])
+    try:
+        sets = set_items(SETS[args.sets], args.held_out_seed)
+    except ValueError as e:
+        raise cli.UserError(f"--held-out-seed: {e}") from None
     for name, set_ in sets.items():  # a push that never came would count as survived
         late = max(world.push_end_s(c.push, entry.K_f) for c in scenarios.parse(set_, 1).cases)
         if late >= args.duration:
@@ -279,6 +298,7 @@ def main(argv: list[str] | None = None) -> int:
               "workspace_duration_s": args.workspace_duration,
               "slopes_deg": slopes, "push_forces_n": forces, "push_duration_s": PUSH_S,
               "azimuths_deg": AZIMUTHS, "sets": {k: list(v) for k, v in sets.items()},
+              "held_out_seed": args.held_out_seed,
               "command": " ".join(
                   ["python -m mjx_cpg.robustness", *(sys.argv[1:] if argv is None else argv)]),
               "controllers": {}}

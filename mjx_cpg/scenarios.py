@@ -19,6 +19,8 @@ Items (the command line's `--worlds`; `parse`):
     search                  the gains search's default set (SEARCH_ITEMS)
     closed-loop             the closed-loop search's default set (CLOSED_LOOP_ITEMS)
     held-out                cases the closed-loop search never walks (HELD_OUT_ITEMS)
+    held-out:SEED           a fresh draw of them: their pushes and bodies from SEED
+                            (held_out_items)
     quick                   a CPU-sized set (QUICK_ITEMS)
 
 The closed-loop search walks slopes of 4, 8 and 12 degrees, pushes at the paper's event and at
@@ -64,13 +66,16 @@ CLOSED_LOOP_ITEMS = ("flat", *(f"slope:{d}" for d in (-12, -8, -4, 4, 8, 12)), "
 HELD_OUT_SEED = 20261222
 
 
-def _held_out() -> tuple[str, ...]:
-    """Cases the closed-loop search never walks, drawn once from HELD_OUT_SEED: every integer
-    slope within +/-15 degrees but the searched ones; 25 N pushes at random onsets 8..20 s and
-    azimuths at least 15 degrees from a sector centre; 0.1 s pushes of 15-30 N at the paper's
-    event from between the sectors; six bodies of another seed; slopes of 3, 6 and 9 degrees
-    with the paper's push from the side."""
-    rng = np.random.default_rng(HELD_OUT_SEED)
+def held_out_items(seed: int = HELD_OUT_SEED) -> tuple[str, ...]:
+    """Cases the closed-loop search never walks, drawn from `seed` (HELD_OUT_SEED: the set
+    `held-out`; another seed: a fresh draw of the same kinds): every integer slope within +/-15
+    degrees but the searched ones; 25 N pushes at random onsets 8..20 s and azimuths at least 15
+    degrees from a sector centre; 0.1 s pushes of 15-30 N at the paper's event from between the
+    sectors; six bodies of another seed than the search's; slopes of 3, 6 and 9 degrees with the
+    paper's push from the side. Only the pushes and the bodies change with the seed."""
+    if seed == BODY_SEED:
+        raise ValueError(f"held-out seed {seed} is the searched bodies' seed: pick another")
+    rng = np.random.default_rng(seed)
     searched = {0, 4, 8, 12, -4, -8, -12}
     slopes = [f"slope:{d}" for d in range(-15, 16) if d not in searched]
     az = lambda: (90 * rng.integers(4) + rng.uniform(15, 75)) % 360  # noqa: E731
@@ -78,10 +83,11 @@ def _held_out() -> tuple[str, ...]:
     forces = [f"push:{rng.uniform(15, 30):.1f},0.1,{az():.1f},support" for _ in range(6)]
     combined = [f"slope:{d}+push:25,0.1,{a},support" for d in (-9, -6, -3, 3, 6, 9)
                 for a in ((90,) if d > 0 else (270,))]
-    return (*slopes, *onset, *forces, f"body:6:{BODY_SEED + 1}", *combined)
+    bodies_seed = BODY_SEED + 1 if seed == HELD_OUT_SEED else seed
+    return (*slopes, *onset, *forces, f"body:6:{bodies_seed}", *combined)
 
 
-HELD_OUT_ITEMS = _held_out()
+HELD_OUT_ITEMS = held_out_items()
 QUICK_ITEMS = ("flat", "slope:10", "slope:-10", "workspace", "push:paper", "body:1")
 SETS = {"search": SEARCH_ITEMS, "closed-loop": CLOSED_LOOP_ITEMS, "held-out": HELD_OUT_ITEMS,
         "quick": QUICK_ITEMS}
@@ -162,6 +168,14 @@ def _body_item(raw: str) -> tuple[int, int]:
     return n, seed
 
 
+def _held_out_seed(raw: str) -> int:
+    """SEED of 'held-out:SEED'."""
+    try:
+        return int(raw.strip().split(":", 1)[1])
+    except ValueError:
+        raise ValueError(f"world {raw!r}: held-out:SEED needs a whole number") from None
+
+
 def _combined(raw: str, nbody: int) -> Case:
     """'slope:DEG+push:...': the push on that ground."""
     parts = raw.split("+")
@@ -182,6 +196,8 @@ def parse(items, nbody: int) -> ScenarioSet:
         item = raw.strip().lower()
         if item in SETS:
             cases += parse(SETS[item], nbody).cases
+        elif item.startswith("held-out:"):
+            cases += parse(held_out_items(_held_out_seed(raw)), nbody).cases
         elif "+" in item:
             cases.append(_combined(raw, nbody))
         elif item in ("flat", "workspace") or item.startswith("slope:"):
@@ -202,8 +218,8 @@ def parse(items, nbody: int) -> ScenarioSet:
                                   world.ground(friction=mu, terrain_on=0.0), no_push, mass))
         else:
             raise ValueError(f"unknown world {raw!r} (use flat, slope:DEG, workspace, "
-                             f"push:F,D,AZ,WHEN, body:N[:SEED], slope:DEG+push:... or "
-                             f"{', '.join(SETS)})")
+                             f"push:F,D,AZ,WHEN, body:N[:SEED], slope:DEG+push:..., "
+                             f"held-out:SEED or {', '.join(SETS)})")
     if not cases:
         raise ValueError("the scenario set is empty: give at least one world")
     return ScenarioSet(tuple(cases))

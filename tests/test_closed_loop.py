@@ -336,3 +336,23 @@ def test_the_held_out_cases_are_none_of_the_searched_ones():
             az = float(np.asarray(c.push.azimuth_deg)[0]) % 90
             assert 15 <= az <= 75, c.name
     assert {c.group for c in held.cases} == {"slope", "push", "body", "slope+push"}
+
+
+def test_a_fresh_held_out_draw_changes_only_its_pushes_and_bodies():
+    """`held-out:SEED` draws the random pushes and bodies from SEED: the default seed gives the
+    set `held-out` case for case, another seed the same slopes and slopes with a push but other
+    pushes and bodies, none of them a searched case; the search's body seed and a seed that is
+    not a whole number are refused."""
+    held = scenarios.parse(["held-out"], 25)
+    assert scenarios.parse([f"held-out:{scenarios.HELD_OUT_SEED}"], 25).names == held.names
+    fresh = scenarios.parse(["held-out:7"], 25)
+    assert len(fresh) == len(held)
+    same = {"slope", "slope+push"}
+    for a, b in zip(held.cases, fresh.cases):
+        assert a.group == b.group
+        assert (a.name == b.name) == (a.group in same), (a.name, b.name)
+    assert not set(fresh.names) & set(scenarios.parse(["closed-loop"], 25).names)
+    for bad, why in ((f"held-out:{scenarios.BODY_SEED}", "searched bodies' seed"),
+                     ("held-out:x", "needs a whole number")):
+        with pytest.raises(ValueError, match=why):
+            scenarios.parse([bad], 25)

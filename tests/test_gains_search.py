@@ -185,6 +185,19 @@ def test_robustness_bad_gains_file_is_one_line_and_exit_2(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_robustness_bad_held_out_seed_is_one_line_and_exit_2(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert cli.run(robustness.main, ["paper", "--speed", "5", "--held-out-seed",
+                                     str(scenarios.BODY_SEED), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--held-out-seed: held-out seed" in err[0], err
+    assert not out.exists()
+    # the report's title names a draw that is not the default one
+    assert robustness.set_title({"held_out_seed": 7}, "held-out") == (
+        "held out (never searched, seed 7)")
+    assert robustness.set_title({}, "held-out") == robustness.SET_TITLES["held-out"]
+
+
 def test_robustness_quick_writes_its_report(tmp_path):
     """The report at a smoke size: four controllers (the paper table's 5 cm/s gait ships
     searched gains and gains for the workspace), every walk in the JSON (the sweeps, then the

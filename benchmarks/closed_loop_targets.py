@@ -17,14 +17,20 @@ PAPER_PUSH_N = 25.0
 SEARCHED_SLOPE_DEG = 12  # scenarios.CLOSED_LOOP_ITEMS' steepest
 
 
+def within_searched_slopes(case: str) -> bool:
+    """False for a slope steeper than the search's steepest (SEARCHED_SLOPE_DEG): held out, as
+    issue 42 defines it, is the cases between the searched values; the steeper slopes are the
+    slope sweep's."""
+    m = re.fullmatch(r"slope ([-+]?\d+) deg", case)
+    return not (m and abs(int(m.group(1))) > SEARCHED_SLOPE_DEG)
+
+
 def inside_search(controller: dict, n_held_out: int) -> tuple[int, int]:
-    """(survived, cases) of the held-out walks (the report's last n_held_out) less the slopes
-    steeper than the search's steepest (SEARCHED_SLOPE_DEG): the cases between the searched
-    values, as issue 42 defines held out; the steeper ones are the slope sweep's."""
+    """(survived, cases) of the held-out walks (the report's last n_held_out) within the
+    searched slopes."""
     w = controller["walks"]
     kept = [fell for case, fell in zip(w["case"][-n_held_out:], w["fell"][-n_held_out:])
-            if not ((m := re.fullmatch(r"slope ([-+]?\d+) deg", case))
-                    and abs(int(m.group(1))) > SEARCHED_SLOPE_DEG)]
+            if within_searched_slopes(case)]
     return kept.count(False), len(kept)
 
 

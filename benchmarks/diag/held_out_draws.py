@@ -2,21 +2,21 @@
 controller on (the entry's own gains), on the held-out set drawn from each SEED
 (`held-out:SEED`, scenarios.held_out_items: the pushes and bodies change with the seed, the
 slopes and slopes with a push do not), C MuJoCo, 30 s walks. Counts the cases within the
-search's slope range (the slopes steeper than 12 degrees left out, as closed_loop_targets.py
-does) and, apart, the 24 drawn ones. Prints one line per speed and seed; --json writes every
-walk.
+search's slopes (closed_loop_targets.within_searched_slopes) and, apart, the 24 drawn ones.
+Prints one line per speed and seed; --json writes every walk.
 
     python benchmarks/diag/held_out_draws.py TABLE --speeds 1 3 5 7 9 --seeds 20261224 ...
 """
 
 import argparse
 import json
+import pathlib
+import sys
 
 import mjx_cpg
 
-
-def inside(case: str) -> bool:
-    return not (case.startswith("slope") and "push" not in case and abs(int(case.split()[1])) > 12)
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from closed_loop_targets import within_searched_slopes  # noqa: E402
 
 
 def main() -> None:
@@ -33,7 +33,7 @@ def main() -> None:
             for name, fb in (("closed", "all"), ("open", "none")):
                 w = mjx_cpg.walk_many(a.table, v, [f"held-out:{seed}"], feedback=fb,
                                       backend="mujoco", duration=30.0)
-                kept = [(c, f) for c, f in zip(w["case"], w["fell"]) if inside(c)]
+                kept = [(c, f) for c, f in zip(w["case"], w["fell"]) if within_searched_slopes(c)]
                 drawn = [(c, f) for c, f in kept if c.startswith(("push", "body"))]
                 row[name] = {"survived": sum(not f for _, f in kept), "cases": len(kept),
                              "drawn_survived": sum(not f for _, f in drawn),

@@ -216,14 +216,16 @@ def markdown(report: dict) -> str:
 
 
 def plot(report: dict, slopes, forces, path) -> None:
-    """Time standing against slope; survival against push impulse per azimuth; the workspace."""
+    """Time standing against slope; survival against push impulse per azimuth; the workspace;
+    and, for each world set walked, the share survived by group."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(13, 6.4))
-    grid = fig.add_gridspec(2, 4)
+    sets = list(next(iter(report["controllers"].values()))["summary"]["sets"])
+    fig = plt.figure(figsize=(13, 9.6 if sets else 6.4))
+    grid = fig.add_gridspec(3 if sets else 2, 4)
     ax_slope, ax_ws = fig.add_subplot(grid[0, :3]), fig.add_subplot(grid[0, 3])
     ax_push = [fig.add_subplot(grid[1, j]) for j in range(len(AZIMUTHS))]
     n_s, names = len(slopes), list(report["controllers"])
@@ -250,11 +252,32 @@ def plot(report: dict, slopes, forces, path) -> None:
     ax_ws.set(xticks=range(len(names)), xticklabels=names, ylabel="farthest x (m)",
               title="workspace (dotted: finish)")
     ax_ws.tick_params(axis="x", labelsize=7)
+    for j, n in enumerate(sets):
+        ax = fig.add_subplot(grid[2, 2 * j:2 * j + 2])
+        plot_set(ax, report, n)
     fig.suptitle(f"{report['table']}, {report['speed_cm_s']:g} cm/s, {report['backend']}",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def plot_set(ax, report: dict, name: str) -> None:
+    """Bars: the share of a world set's cases each controller survived, per group and in all,
+    each bar labelled survived/cases."""
+    rows = {c: r["summary"]["sets"][name] for c, r in report["controllers"].items()}
+    groups = [*next(iter(rows.values()))["by_group"], "all"]
+    width = 0.8 / len(rows)
+    for k, (c, s) in enumerate(rows.items()):
+        counts = [s["by_group"][g] if g != "all" else s for g in groups]
+        x = np.arange(len(groups)) + (k - (len(rows) - 1) / 2) * width
+        ax.bar(x, [n["survived"] / n["cases"] for n in counts], width, color=f"C{k}", label=c)
+        for xi, n in zip(x, counts):
+            ax.text(xi, n["survived"] / n["cases"], f"{n['survived']}/{n['cases']}",
+                    ha="center", va="bottom", fontsize=6)
+    ax.set(xticks=range(len(groups)), xticklabels=groups, ylim=(0, 1.3),
+           ylabel="share survived", title=set_title(report, name))
+    ax.legend(fontsize=7, loc="upper center", ncol=len(rows))
 
 
 def out_folder(out: str | None) -> pathlib.Path:

@@ -198,6 +198,31 @@ def test_robustness_bad_held_out_seed_is_one_line_and_exit_2(tmp_path, capsys):
     assert robustness.set_title({}, "held-out") == robustness.SET_TITLES["held-out"]
 
 
+def test_robustness_set_panel_draws_each_share():
+    """The figure's world-set panel: one bar per controller and group and one for the whole
+    set, each as high as the share survived and labelled survived/cases."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def share(by_group):
+        return {"survived": sum(a for a, _ in by_group.values()),
+                "cases": sum(n for _, n in by_group.values()),
+                "by_group": {g: {"survived": a, "cases": n} for g, (a, n) in by_group.items()}}
+    report = {"controllers": {
+        "open loop": {"summary": {"sets": {"held-out": share({"slope": (3, 4), "push": (0, 2)})}}},
+        "searched": {"summary": {"sets": {"held-out": share({"slope": (4, 4), "push": (1, 2)})}}}}}
+    fig, ax = plt.subplots()
+    robustness.plot_set(ax, report, "held-out")
+    heights = [b.get_height() for b in ax.patches]
+    plt.close(fig)
+    assert heights == pytest.approx([3 / 4, 0, 3 / 6, 1, 1 / 2, 5 / 6])
+    assert [t.get_text() for t in ax.texts] == ["3/4", "0/2", "3/6", "4/4", "1/2", "5/6"]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["slope", "push", "all"]
+    assert ax.get_title() == robustness.SET_TITLES["held-out"]
+
+
 def test_robustness_quick_writes_its_report(tmp_path):
     """The report at a smoke size: four controllers (the paper table's 5 cm/s gait ships
     searched gains and gains for the workspace), every walk in the JSON (the sweeps, then the

@@ -182,6 +182,12 @@ def set_title(report: dict, name: str) -> str:
             and seed != scenarios.HELD_OUT_SEED else SET_TITLES[name])
 
 
+def set_shares(report: dict) -> dict:
+    """The first controller's share of each world set walked (name -> survived_share): the
+    sets and groups every controller's report holds."""
+    return next(iter(report["controllers"].values()))["summary"]["sets"]
+
+
 def markdown(report: dict) -> str:
     lines = [f"# Robustness: {report['table']} at {report['speed_cm_s']:g} cm/s",
              "", f"{report['device']}, {report['date']}, backend {report['backend']}; "
@@ -199,14 +205,13 @@ def markdown(report: dict) -> str:
                                              else f"reached x {w['farthest_x_m']:.2f} m")
         rows.append([name, f"{s['steepest_descent_deg']:+d} .. {s['steepest_ascent_deg']:+d} deg",
                      imp, ws, *(f"{x['survived']} of {x['cases']}" for x in s["sets"].values())])
-    sets = list(next(iter(report["controllers"].values()))["summary"]["sets"])
+    sets = list(set_shares(report))
     header = ["controller", "slopes walked for the whole walk (contiguous from 0)",
               "largest survived push impulse at the event, front / left / back / right (N s)",
               "workspace", *(f"{set_title(report, n)}: survived" for n in sets)]
     out = [*lines, md.table(header, rows)]
     for n in sets:
-        groups = list(next(iter(report["controllers"].values()))["summary"]["sets"][n]
-                      ["by_group"])
+        groups = list(set_shares(report)[n]["by_group"])
         out += ["", f"{set_title(report, n)}, survived by group:", "", md.table(
             ["controller", *groups],
             [[name, *(f"{g['survived']}/{g['cases']}" for g in
@@ -223,7 +228,7 @@ def plot(report: dict, slopes, forces, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sets = list(next(iter(report["controllers"].values()))["summary"]["sets"])
+    sets = list(set_shares(report))
     fig = plt.figure(figsize=(13, 9.6 if sets else 6.4))
     grid = fig.add_gridspec(3 if sets else 2, 4)
     ax_slope, ax_ws = fig.add_subplot(grid[0, :3]), fig.add_subplot(grid[0, 3])
@@ -266,14 +271,14 @@ def plot_set(ax, report: dict, name: str) -> None:
     """Bars: the share of a world set's cases each controller survived, per group and in all,
     each bar labelled survived/cases."""
     rows = {c: r["summary"]["sets"][name] for c, r in report["controllers"].items()}
-    groups = [*next(iter(rows.values()))["by_group"], "all"]
+    groups = [*set_shares(report)[name]["by_group"], "all"]
     width = 0.8 / len(rows)
-    for k, (c, s) in enumerate(rows.items()):
-        counts = [s["by_group"][g] if g != "all" else s for g in groups]
+    for k, (c, share) in enumerate(rows.items()):
+        counts = [share["by_group"][g] if g != "all" else share for g in groups]
         x = np.arange(len(groups)) + (k - (len(rows) - 1) / 2) * width
         ax.bar(x, [n["survived"] / n["cases"] for n in counts], width, color=f"C{k}", label=c)
-        for xi, n in zip(x, counts):
-            ax.text(xi, n["survived"] / n["cases"], f"{n['survived']}/{n['cases']}",
+        for at, n in zip(x, counts):
+            ax.text(at, n["survived"] / n["cases"], f"{n['survived']}/{n['cases']}",
                     ha="center", va="bottom", fontsize=6)
     ax.set(xticks=range(len(groups)), xticklabels=groups, ylim=(0, 1.3),
            ylabel="share survived", title=set_title(report, name))

@@ -216,8 +216,10 @@ def test_robustness_set_panel_draws_each_share():
     fig, ax = plt.subplots()
     robustness.plot_set(ax, report, "held-out")
     heights = [b.get_height() for b in ax.patches]
+    centres = [b.get_x() + b.get_width() / 2 for b in ax.patches]
     plt.close(fig)
     assert heights == pytest.approx([3 / 4, 0, 3 / 6, 1, 1 / 2, 5 / 6])
+    assert centres == pytest.approx([-0.2, 0.8, 1.8, 0.2, 1.2, 2.2])  # side by side per group
     assert [t.get_text() for t in ax.texts] == ["3/4", "0/2", "3/6", "4/4", "1/2", "5/6"]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["slope", "push", "all"]
     assert ax.get_title() == robustness.SET_TITLES["held-out"]

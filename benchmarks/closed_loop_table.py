@@ -3,9 +3,11 @@ limit cut before its last generation: a copy of the folder is resumed on this CP
 generation limit set to the generations it walked (the fewest any speed walked: a speed one
 generation ahead ends there too; and C MuJoCo as its backend), so that evolve itself ends each
 run where it stood, writes its tables and checks them in C MuJoCo; that best
-table, with its provenance (the run's device, commit, worlds, population and what seeded it),
+table, with its provenance (the run's device, commit, worlds, search flags, population and
+what seeded it),
 is written to --out. With --speeds, only those speeds' entries go into the table at --out, in
-place of its entries at those speeds (the others stay as they are, with their provenance), so
+place of its entries at those speeds (the others stay as they are, with their provenance: the
+source keeps each earlier speed group's text for the speeds it still holds), so
 that a speed whose new gait meets fewer of issue 42's targets keeps its shipped one. Run from
 the project root, e.g.
     python benchmarks/closed_loop_table.py benchmarks/results/closed-loop-back-H100-dbbc272/run \
@@ -15,12 +17,31 @@ the project root, e.g.
 import argparse
 import json
 import pathlib
+import re
 import shutil
 import sys
 import tempfile
 
 import mjx_cpg
-from mjx_cpg import tables
+from mjx_cpg import objectives, tables
+
+# "1, 5 cm/s: " opening one speed group's provenance in a merged table's source
+SPEED_GROUP = re.compile(r"(?:^|; )((?:\d+(?:\.\d+)?, )*\d+(?:\.\d+)?) cm/s: ")
+
+
+def source_without(source: str, speeds: set[float], kept: list[float]) -> str:
+    """A table's source less the provenance of `speeds`, for the `kept` speeds: a merged source
+    ("1, 9 cm/s: ...; 3 cm/s: ...") keeps each group's text for the speeds it still holds; an
+    unmerged one is all the kept speeds'."""
+    marks = list(SPEED_GROUP.finditer(source))
+    if not marks or marks[0].start() != 0:
+        return f"{', '.join(f'{v:g}' for v in kept)} cm/s: {source}"
+    groups = []
+    for m, nxt in zip(marks, [*marks[1:], None]):
+        held = [v for v in m.group(1).split(", ") if float(v) not in speeds]
+        if held:
+            groups.append(f"{', '.join(held)} cm/s: {source[m.end():nxt.start() if nxt else None]}")
+    return "; ".join(groups)
 
 
 def main(argv=None) -> int:
@@ -65,9 +86,11 @@ def main(argv=None) -> int:
                                f"(of {planned}); resumable")
         entries.append(e)
     gens = sorted(set(walked.values()))
-    jitter = f" --onset-jitter {s['onset_jitter']:g}" if s.get("onset_jitter") else ""
+    flags = [f"--onset-jitter {s['onset_jitter']:g}"] if s.get("onset_jitter") else []
+    flags += [f"--{flag.replace('_', '-')}" for flag in objectives.OPTIONAL_GAIN_GENES if s.get(flag)]
+    flags += [f"--elite {s['elite']}"] if s.get("elite") else []
     source = (
-        f"evolve --closed-loop --worlds {' '.join(s['worlds'])}{jitter} on one {config['device']} "
+        f"evolve --closed-loop --worlds {' '.join([*s['worlds'], *flags])} on one {config['device']} "
         f"({config['created'][:10]}, the tree of commit {config['commit']}), population "
         f"{s['population']} x {len(config['cases'])} worlds x {s['duration']:g} s, "
         f"{'-'.join(map(str, gens))} generations seeded from {a.seeded_from}; each speed's best "
@@ -79,7 +102,7 @@ def main(argv=None) -> int:
             return 2
         new = {e.speed_cm_s for e in entries}
         kept = [e for e in old.entries if e.speed_cm_s not in new]
-        source = (f"{', '.join(f'{e.speed_cm_s:g}' for e in kept)} cm/s: {old.source}; "
+        source = (f"{source_without(old.source, new, [e.speed_cm_s for e in kept])}; "
                   f"{', '.join(f'{v:g}' for v in sorted(new))} cm/s: {source}")
         entries = sorted(kept + entries, key=lambda e: e.speed_cm_s)
     tables.write_json(tables.ParamTable(tuple(entries), source=source), a.out)
